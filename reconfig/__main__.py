@@ -1,0 +1,5 @@
+import sys
+
+from reconfig.cli import main
+
+sys.exit(main())

@@ -1,0 +1,127 @@
+"""The motion file: a whole plan as a timed joint trajectory of the walking arm, with events.
+
+Written by ``reconfig handle``, read by physics validation and rendering. Stored as NPZ
+(``numpy.savez_compressed``, written atomically); every array is indexed by sample ``s`` at a
+fixed time step ``dt``:
+
+- ``q`` (T, 5) float64: joint angles J1..J5 in radians, measured from the arm end that is the
+  current base (after a walking step swaps the ends, angles refer to the new base).
+- ``foothold`` (T,) int32: index into ``footholds`` of the face the base end is latched to.
+- ``footholds`` (F, 2) int32: ``(module, body face)`` of each foothold; ``foothold_frames``
+  (F, 4, 4) float64: world transform of the base frame there (DESIGN "The assembly arm").
+- ``carried`` (T,) int32: module held by the tool, or -1.
+- ``move`` (T,) int32: plan step this sample belongs to, or -1 (between moves).
+- ``phase`` (T,) int8: one of ``PHASES`` (index).
+- ``positions`` (M+1, N, 3) int64, ``rotations`` (M+1, N) int64: the structure before each of
+  the M moves and after the last; the carried module's cell is the one it left until release.
+- ``events``: JSON list of ``{"sample", "kind", "move", "module", ...}`` with kind in
+  ``EVENT_KINDS``; ``report``: JSON list, one object per move (footholds, path length,
+  duration, executable, reason).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from reconfig.task import FormatError
+
+MOTION_FORMAT = "reconfig-motion/1"
+PHASES = ("idle", "walk", "approach", "grasp", "retreat", "carry", "dock", "release", "relay")
+EVENT_KINDS = ("walk", "grasp", "release", "relay", "unexecutable")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Motion:
+    """A timed arm trajectory for a plan; see the module docstring for every field."""
+
+    dt: float
+    q: np.ndarray
+    foothold: np.ndarray
+    footholds: np.ndarray
+    foothold_frames: np.ndarray
+    carried: np.ndarray
+    move: np.ndarray
+    phase: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    events: list = dataclasses.field(default_factory=list)
+    report: list = dataclasses.field(default_factory=list)
+    task: str = ""
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.q.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return self.n_samples * self.dt
+
+    def __post_init__(self):
+        t = self.q.shape[0]
+        if self.q.ndim != 2 or self.q.shape[1] != 5:
+            raise FormatError(f"q: expected shape (T, 5), got {self.q.shape}")
+        for name in ("foothold", "carried", "move", "phase"):
+            arr = getattr(self, name)
+            if arr.shape != (t,):
+                raise FormatError(f"{name}: expected shape ({t},), got {arr.shape}")
+        f = self.footholds.shape[0]
+        if self.foothold_frames.shape != (f, 4, 4):
+            raise FormatError(f"foothold_frames: expected shape ({f}, 4, 4), got {self.foothold_frames.shape}")
+        if t and (self.foothold.min() < 0 or self.foothold.max() >= f):
+            raise FormatError("foothold: index out of range of footholds")
+
+
+_ARRAYS = ("q", "foothold", "footholds", "foothold_frames", "carried", "move", "phase", "positions", "rotations")
+
+
+def save_motion(motion: Motion, path: str | os.PathLike) -> None:
+    """Write a motion NPZ atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf,
+        format=np.array(MOTION_FORMAT),
+        dt=np.array(motion.dt),
+        task=np.array(motion.task),
+        events=np.array(json.dumps(motion.events)),
+        report=np.array(json.dumps(motion.report)),
+        **{name: getattr(motion, name) for name in _ARRAYS},
+    )
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getvalue())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_motion(path: str | os.PathLike) -> Motion:
+    """Read a motion NPZ; FormatError names the file and the missing or malformed field."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "format" not in data or str(data["format"]) != MOTION_FORMAT:
+                raise FormatError(f"format: not a {MOTION_FORMAT} file")
+            missing = [k for k in (*_ARRAYS, "dt", "events", "report") if k not in data]
+            if missing:
+                raise FormatError(f"{missing[0]}: missing")
+            return Motion(
+                dt=float(data["dt"]),
+                events=json.loads(str(data["events"])),
+                report=json.loads(str(data["report"])),
+                task=str(data["task"]) if "task" in data else "",
+                **{name: np.array(data[name]) for name in _ARRAYS},
+            )
+    except FormatError as err:
+        raise FormatError(f"{path}: {err}") from None
+    except (OSError, ValueError) as err:
+        raise FormatError(f"{path}: cannot read motion file: {err}") from None
