@@ -42,3 +42,14 @@ def test_polycube_connected_within_bounds():
     assert len({tuple(c) for c in cells}) == 30 and np.abs(cells).max() <= 2
     with pytest.raises(ValueError):
         generate.random_polycube(np.random.default_rng(0), 30, 1)
+
+
+def test_committed_suites_are_regenerated_not_edited(tmp_path):
+    from pathlib import Path
+
+    from reconfig.commands.suite import STANDARD_SUITES, write_suite
+
+    name = "heldout-n8"
+    write_suite(name, tmp_path / "s.json", **STANDARD_SUITES[name])
+    committed = Path(__file__).parent.parent / "experiments" / "suites" / f"{name}.json"
+    assert committed.read_text() == (tmp_path / "s.json").read_text()
