@@ -35,7 +35,7 @@ class State:
     rotations: np.ndarray
 
     @classmethod
-    def of(cls, task: Task) -> "State":
+    def of(cls, task: Task) -> State:
         return cls(task.positions.copy(), task.rotations.copy())
 
 

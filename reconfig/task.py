@@ -80,7 +80,7 @@ class Task:
         """Pose 6-vectors of the modules, shape (N, 6)."""
         return lattice.POSES[self.rotations]
 
-    def with_state(self, positions, rotations) -> "Task":
+    def with_state(self, positions, rotations) -> Task:
         """The same task starting from another configuration (no validation)."""
         return dataclasses.replace(
             self,

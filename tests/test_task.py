@@ -8,7 +8,15 @@ import pytest
 
 from reconfig import generate
 from reconfig.task import (
-    FormatError, Plan, load_plan, load_suite, load_task, parse_task, save_plan, save_suite, save_task,
+    FormatError,
+    Plan,
+    load_plan,
+    load_suite,
+    load_task,
+    parse_task,
+    save_plan,
+    save_suite,
+    save_task,
 )
 
 BASE = {
