@@ -1,0 +1,268 @@
+"""Experiment configs: TOML files (``tomllib``) validated against typed dataclasses.
+
+A config has five tables, ``[env]``, ``[network]``, ``[algo]``, ``[imitation]`` and ``[train]``;
+every key is optional (the dataclass default applies). Unknown tables or keys and values of the
+wrong type are ``ConfigError`` naming the key (``algo.gamma: expected a float, got "high"``).
+``--set key=value`` overrides use dotted keys and TOML value syntax (``algo.lr_actor=3e-4``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any
+
+from reconfig.task import FormatError
+
+ALGORITHMS = ("a2c", "ppo", "sac", "bc", "gail")
+NETWORKS = ("paper", "attention")
+IMITATION = ("none", "bc", "gail")
+
+
+class ConfigError(FormatError):
+    """A config file or override that is not valid; the message names the key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Which tasks to train on and how long an episode may last."""
+
+    suite: str = "experiments/suites/train-n8.json"
+    max_steps: int = 32
+    heldout: str = ""  # suite evaluated at the end of training ("" = none)
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkConfig:
+    """``paper``: configuration matrices through convolutions and dense layers to the flat action
+    array. ``attention``: module and goal tokens, self-attention, a pairwise (i, j, k[, r]) head."""
+
+    kind: str = "attention"
+    channels: tuple[int, ...] = (16, 32)  # paper: conv channels
+    hidden: tuple[int, ...] = (256, 256)  # paper: dense layers; critic MLP of both
+    width: int = 64  # attention: token width
+    layers: int = 2  # attention: transformer blocks
+    heads: int = 4  # attention: heads per block
+    shared: bool = False  # actor and critic share the torso
+
+
+@dataclasses.dataclass(frozen=True)
+class AlgoConfig:
+    """The RL (or imitation) algorithm and its hyperparameters; Table I names in comments."""
+
+    name: str = "ppo"
+    num_envs: int = 32  # "threads"
+    num_steps: int = 24  # "footsteps": rollout length per update
+    gamma: float = 0.99  # discount factor
+    gae_lambda: float = 0.95  # PPO only; A2C uses n-step returns (lambda = 1)
+    lr_actor: float = 1e-4
+    lr_critic: float = 2e-4
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    clip_eps: float = 0.2  # PPO
+    update_epochs: int = 4  # PPO
+    num_minibatches: int = 4  # PPO
+    batch_size: int = 64  # SAC minibatch
+    buffer_size: int = 480_000  # SAC replay buffer (transitions per seed)
+    tau: float = 1e-3  # SAC soft update of the target critics
+    learning_starts: int = 1_000  # SAC: env steps before the first update
+    updates_per_rollout: int = 1  # SAC gradient steps per collected rollout
+    target_entropy_scale: float = 0.3  # SAC: target entropy = scale * log(number of legal actions)
+    init_alpha: float = 0.1  # SAC
+    policy: str = "ppo"  # GAIL: policy update rule, "ppo" or "a2c"
+    disc_lr: float = 3e-4  # GAIL discriminator
+    disc_steps: int = 1  # GAIL discriminator updates per rollout
+
+
+@dataclasses.dataclass(frozen=True)
+class ImitationConfig:
+    """Initialise the RL policy from a behaviour cloning or GAIL run (``IL+A3C`` etc.)."""
+
+    kind: str = "none"
+    steps: int = 2_000  # BC: gradient steps; GAIL: env steps
+    lr: float = 1e-3  # BC learning rate
+    batch_size: int = 256  # BC minibatch of expert (state, action) pairs
+    expert: str = ""  # expert NPZ (reconfig.experts); "" = the suite's reversed random walks
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Budget, seeds and outputs of the host loop."""
+
+    total_steps: int = 400_000  # env steps per seed
+    seed: int = 0
+    num_seeds: int = 1  # vmapped seeds in one compiled program
+    chunks: int = 20  # host-loop chunks (progress line, logs, checkpoint after each)
+    out: str = "runs/default"  # checkpoints, TensorBoard and JSONL logs
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    env: EnvConfig = EnvConfig()
+    network: NetworkConfig = NetworkConfig()
+    algo: AlgoConfig = AlgoConfig()
+    imitation: ImitationConfig = ImitationConfig()
+    train: TrainConfig = TrainConfig()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (tuples as lists), as written next to checkpoints."""
+        return {
+            f.name: {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(getattr(self, f.name)).items()}
+            for f in dataclasses.fields(self)
+        }
+
+
+_CHOICES = {
+    ("algo", "name"): ALGORITHMS,
+    ("algo", "policy"): ("ppo", "a2c"),
+    ("network", "kind"): NETWORKS,
+    ("imitation", "kind"): IMITATION,
+}
+_POSITIVE = {
+    ("env", "max_steps"), ("algo", "num_envs"), ("algo", "num_steps"), ("algo", "update_epochs"),
+    ("algo", "num_minibatches"), ("algo", "batch_size"), ("algo", "buffer_size"), ("algo", "updates_per_rollout"),
+    ("algo", "disc_steps"), ("network", "width"), ("network", "layers"), ("network", "heads"),
+    ("imitation", "batch_size"), ("train", "total_steps"), ("train", "num_seeds"), ("train", "chunks"),
+}
+_UNIT = {("algo", "gamma"), ("algo", "gae_lambda"), ("algo", "tau")}
+
+
+def _describe(value) -> str:
+    return f'"{value}"' if isinstance(value, str) else repr(value)
+
+
+def _coerce(value, annotation, key: str):
+    """``value`` as ``annotation`` (int, float, str, bool, tuple[int, ...]) or ConfigError."""
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {_describe(value)}")
+        return value
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {_describe(value)}")
+        return value
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key}: expected a float, got {_describe(value)}")
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {_describe(value)}")
+        return value
+    if typing.get_origin(annotation) is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key}: expected a list of integers, got {_describe(value)}")
+        return tuple(_coerce(v, int, f"{key}[{n}]") for n, v in enumerate(value))
+    raise TypeError(f"unsupported config annotation {annotation!r}")  # a bug in this module, not input
+
+
+def _section_types(cls) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def _check_value(section: str, name: str, value) -> None:
+    key = f"{section}.{name}"
+    choices = _CHOICES.get((section, name))
+    if choices is not None and value not in choices:
+        raise ConfigError(f"{key}: must be one of {', '.join(choices)}, got {_describe(value)}")
+    if (section, name) in _POSITIVE and value <= 0:
+        raise ConfigError(f"{key}: must be > 0, got {value}")
+    if (section, name) in _UNIT and not 0.0 <= value <= 1.0:
+        raise ConfigError(f"{key}: must be within [0, 1], got {value}")
+    if isinstance(value, float) and value < 0:
+        raise ConfigError(f"{key}: must be >= 0, got {value}")
+    if isinstance(value, tuple) and (not value or min(value) <= 0):
+        raise ConfigError(f"{key}: must be a non-empty list of positive integers, got {list(value)}")
+
+
+def from_dict(data: dict[str, Any]) -> Config:
+    """Validate a decoded TOML document and build the ``Config``."""
+    hints = typing.get_type_hints(Config)
+    built = {}
+    for section, table in data.items():
+        if section not in hints:
+            raise ConfigError(f"{section}: unknown table (tables: {', '.join(hints)})")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{section}: expected a table, got {_describe(table)}")
+        fields = _section_types(hints[section])
+        values = {}
+        for name, value in table.items():
+            if name not in fields:
+                raise ConfigError(f"{section}.{name}: unknown key (keys: {', '.join(fields)})")
+            values[name] = _coerce(value, fields[name], f"{section}.{name}")
+            _check_value(section, name, values[name])
+        built[section] = hints[section](**values)
+    config = Config(**built)
+    _check_consistent(config)
+    return config
+
+
+def _check_consistent(config: Config) -> None:
+    a = config.algo
+    if a.name == "ppo" and (a.num_envs * a.num_steps) % a.num_minibatches:
+        raise ConfigError(
+            f"algo.num_minibatches: {a.num_minibatches} does not divide num_envs * num_steps = {a.num_envs * a.num_steps}"
+        )
+    if a.name in ("bc", "gail") and config.imitation.kind != "none":
+        raise ConfigError(f"imitation.kind: {a.name} is itself imitation; use imitation.kind = \"none\"")
+    per_update = a.num_envs * a.num_steps
+    if a.name != "bc" and config.train.total_steps < per_update * config.train.chunks:
+        raise ConfigError(
+            f"train.total_steps: {config.train.total_steps} is less than one rollout "
+            f"({per_update} env steps) per chunk for {config.train.chunks} chunks"
+        )
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``"algo.lr_actor=3e-4"`` -> (["algo", "lr_actor"], 3e-4); bare words are strings."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"--set {text}: expected key=value")
+    path = key.strip().split(".")
+    if len(path) != 2:
+        raise ConfigError(f"--set {text}: key must be table.key, got {key.strip()!r}")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return path, value
+
+
+def load(path: str | Path | None, overrides: list[str] = ()) -> Config:
+    """Read a TOML config (``None``: all defaults) and apply ``--set`` overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except OSError as err:
+            raise ConfigError(f"{path}: cannot read: {err.strerror}") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    for text in overrides:
+        (section, name), value = parse_override(text)
+        data.setdefault(section, {})
+        if not isinstance(data[section], dict):
+            raise ConfigError(f"{section}: expected a table")
+        data[section][name] = value
+    try:
+        return from_dict(data)
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}" if path is not None else str(err)) from None
+
+
+def replace(config: Config, **sections: dict[str, Any]) -> Config:
+    """A copy of ``config`` with some keys of some tables changed, validated again."""
+    data = config.to_dict()
+    for section, values in sections.items():
+        data[section].update(values)
+    return from_dict(data)
+
+
+__all__ = [
+    "ALGORITHMS", "AlgoConfig", "Config", "ConfigError", "EnvConfig", "ImitationConfig", "NetworkConfig",
+    "TrainConfig", "from_dict", "load", "parse_override", "replace",
+]

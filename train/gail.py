@@ -1,0 +1,60 @@
+"""GAIL: a discriminator D(s, a) against expert pairs, and a policy rewarded by the discriminator.
+
+The discriminator loss is the paper's eq. (1), ``L = -E_expert[log D] - E_policy[log(1 - D)]``
+(expert pairs labelled 1). The policy reward is ``-log(1 - D(s, a))`` from the current
+discriminator, normalised by running statistics; the discriminator and policy updates are
+interleaved in the same jitted loop (``train.loop``), one rollout at a time.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+
+@struct.dataclass
+class RunningStats:
+    """Running mean and variance of a scalar stream (parallel Welford merge)."""
+
+    mean: jax.Array
+    var: jax.Array
+    count: jax.Array
+
+    @classmethod
+    def create(cls) -> RunningStats:
+        return cls(jnp.zeros(()), jnp.ones(()), jnp.asarray(1e-4))
+
+    def update(self, x: jax.Array) -> RunningStats:
+        x = x.reshape(-1)
+        n = x.shape[0]
+        b_mean, b_var = jnp.mean(x), jnp.var(x)
+        total = self.count + n
+        delta = b_mean - self.mean
+        mean = self.mean + delta * n / total
+        m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / total
+        return RunningStats(mean, m2 / total, total)
+
+    def normalise(self, x: jax.Array) -> jax.Array:
+        return (x - self.mean) / jnp.sqrt(self.var + 1e-8)
+
+
+def discriminator_loss(params, disc_apply, expert: dict, policy: dict):
+    """Eq. (1) with logits: ``softplus(-l)`` is ``-log D`` and ``softplus(l)`` is ``-log(1 - D)``."""
+    l_exp = disc_apply(params, expert["obs"], expert["action"])
+    l_pol = disc_apply(params, policy["obs"], policy["action"])
+    loss = jnp.mean(jax.nn.softplus(-l_exp)) + jnp.mean(jax.nn.softplus(l_pol))
+    accuracy = 0.5 * (jnp.mean(l_exp > 0) + jnp.mean(l_pol < 0))
+    return loss, {"disc_loss": loss, "disc_accuracy": accuracy}
+
+
+def reward(params, disc_apply, obs, action) -> jax.Array:
+    """The policy's GAIL reward ``-log(1 - D(s, a))`` = ``softplus(logit)``."""
+    return jax.nn.softplus(disc_apply(params, obs, action))
+
+
+def update_discriminator(params, opt_state, tx, disc_apply, expert: dict, policy: dict):
+    grads, info = jax.grad(discriminator_loss, has_aux=True)(params, disc_apply, expert, policy)
+    updates, opt_state = tx.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state, info
