@@ -1,0 +1,308 @@
+"""One MuJoCo model of the walking arm and the structure, built with ``mujoco.MjSpec``.
+
+The same compiled model serves C MuJoCo and MJX; what differs between trajectories is data:
+
+- the arm base is a mocap body placed at the foothold's base frame (DESIGN "The assembly arm"):
+  J1 roll about base z, L1 = 1.0, J2..J4 pitch about y, L2 = L3 = 1.5, L4 = 1.0, J5 roll, the
+  ``tool`` site at the tool interface centre (z out of the tool);
+- ``n_slots`` structure modules are mocap unit boxes; a slot not in use is parked far away;
+- the carried module is a free ``payload`` body, welded to the tool (its face centre on the
+  tool interface, its centre 0.5 along tool z) while the weld equality is active.
+
+Each joint has a position servo (``kp``) and a velocity servo (``kv``, driven by the reference
+velocity) whose sum is clamped by the joint's torque limit (``actfrcrange``). Gravity is zero.
+
+Collisions are probed with envelope geoms: each arm link that can reach the structure (L2, L3,
+L4) and the payload carry a copy inflated by ``ENVELOPE``; envelopes collide with structure
+boxes only (contype/conaffinity) and their contacts are soft (impedance 1e-4), so they hardly
+push. A contact sensor per envelope reports its deepest contact: clearance is
+``ENVELOPE + dist`` and the true geometry penetrates by ``-(ENVELOPE + dist)`` when positive.
+MJX reports no distance for separated boxes; the inflation gives clearances below ENVELOPE.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+
+import mujoco
+import numpy as np
+
+from reconfig.kinematics import JOINT_LIMITS, LINKS
+
+JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
+#: Bodies of the chain, base to tool; joint ``JOINT_NAMES[k]`` sits at the origin of body k+1.
+ARM_BODIES = ("base", "link1", "link2", "link3", "link4", "tool")
+#: Radius of the arm's capsule links (module edges).
+ARM_RADIUS = 0.1
+#: Inflation of the collision envelopes: clearances below it are measured.
+ENVELOPE = 0.1
+#: Arm links that can touch the structure; L1 stands in the free cell above its foothold.
+PROBED_LINKS = ("link2", "link3", "link4")
+LINK_MASS = 5.0
+MODULE_MASS = 10.0
+#: Rotor inertia reflected through the joint gear (kg m^2), the same on every joint.
+ARMATURE = 10.0
+KP = 2.0e4
+KV = 2.0e3
+#: Joint torque limits (N m), J1..J5.
+TORQUE_LIMITS = np.array([400.0, 400.0, 400.0, 400.0, 200.0])
+TIMESTEP = 0.01
+SOLVER_ITERATIONS = 2
+LS_ITERATIONS = 4
+#: MJX broad phase: closest geom pairs kept per collision function, contacts kept per condim.
+MAX_GEOM_PAIRS = 8
+MAX_CONTACT_POINTS = 16
+#: Where unused structure slots and the idle payload wait: far from any lattice cell.
+PARK_DISTANCE = 1000.0
+_SOFT_SOLIMP = (1e-4, 1e-4, 0.001, 0.5, 2.0)
+
+#: Colours of module types (RGBA); other types get a colour from ``type_colour``'s hash.
+TYPE_COLOURS = {
+    "core": (0.85, 0.75, 0.2, 1.0),
+    "camera": (0.2, 0.45, 0.85, 1.0),
+    "thruster": (0.85, 0.3, 0.2, 1.0),
+    "antenna": (0.7, 0.7, 0.75, 1.0),
+    "battery": (0.3, 0.7, 0.3, 1.0),
+    "solar": (0.15, 0.2, 0.5, 1.0),
+    "structure": (0.55, 0.55, 0.55, 1.0),
+}
+_ARM_RGBA = (0.9, 0.9, 0.92, 1.0)
+_ENVELOPE_RGBA = (1.0, 0.3, 0.3, 0.15)
+VISUAL_GROUP, ENVELOPE_GROUP = 0, 3
+
+
+def type_colour(name: str) -> tuple[float, float, float, float]:
+    """RGBA of a module type: ``TYPE_COLOURS`` or a stable colour derived from the name."""
+    if name in TYPE_COLOURS:
+        return TYPE_COLOURS[name]
+    h = sum((i + 1) * ord(c) for i, c in enumerate(name))
+    return (0.3 + 0.6 * (h % 7) / 6, 0.3 + 0.6 * (h % 5) / 4, 0.3 + 0.6 * (h % 3) / 2, 1.0)
+
+
+def _capsule(body, name: str, length: float, radius: float, *, group: int, rgba, probe: bool, mass: float):
+    """A capsule along body z from 0 to ``length``, its end caps inside that span."""
+    geom = body.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, 0, radius, 0, 0, length - radius],
+        size=[radius, 0, 0],
+        group=group,
+        rgba=rgba,
+        mass=mass,
+    )
+    _collision_role(geom, probe)
+    return geom
+
+
+def _collision_role(geom, probe: bool) -> None:
+    """Envelopes collide with structure boxes only (softly); other geoms with nothing."""
+    geom.contype = 1 if probe else 0
+    geom.conaffinity = 0
+    geom.condim = 1
+    if probe:
+        geom.solimp = _SOFT_SOLIMP
+
+
+def add_arm(spec: mujoco.MjSpec):
+    """Add the arm to ``spec``: mocap ``base`` body, five hinged links, ``tool`` body and site.
+
+    The chain follows DESIGN exactly; visual capsules are ``ARM_RADIUS`` thick and carry the
+    link mass. Returns the tool body.
+    """
+    base = spec.worldbody.add_body(name="base", mocap=True)
+    base.add_geom(
+        name="base_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.3, 0.02, 0],
+        pos=[0, 0, 0.02], rgba=_ARM_RGBA, group=VISUAL_GROUP, mass=1.0,
+    )
+    _collision_role(base.geoms[0], probe=False)
+    parent = base
+    offsets = (0.0, *LINKS[:3])
+    axes = ((0, 0, 1), (0, 1, 0), (0, 1, 0), (0, 1, 0))
+    for k, (offset, axis) in enumerate(zip(offsets, axes)):
+        body = parent.add_body(name=ARM_BODIES[k + 1], pos=[0, 0, offset])
+        _add_joint(body, k, axis)
+        name = ARM_BODIES[k + 1]
+        _capsule(body, f"{name}_visual", LINKS[k], ARM_RADIUS, group=VISUAL_GROUP, rgba=_ARM_RGBA, probe=False, mass=LINK_MASS)
+        if name in PROBED_LINKS:
+            _capsule(
+                body, f"{name}_envelope", LINKS[k], ARM_RADIUS + ENVELOPE,
+                group=ENVELOPE_GROUP, rgba=_ENVELOPE_RGBA, probe=True, mass=0.0,
+            )
+        parent = body
+    tool = parent.add_body(name="tool", pos=[0, 0, LINKS[3]])
+    _add_joint(tool, 4, (0, 0, 1))
+    tool.add_geom(
+        name="tool_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.3, 0.02, 0],
+        pos=[0, 0, -0.02], rgba=_ARM_RGBA, group=VISUAL_GROUP, mass=1.0,
+    )
+    _collision_role(tool.geoms[0], probe=False)
+    tool.add_site(name="tool", pos=[0, 0, 0], size=[0.05, 0, 0])
+    return tool
+
+
+def _add_joint(body, k: int, axis) -> None:
+    body.add_joint(
+        name=JOINT_NAMES[k],
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=list(axis),
+        range=list(JOINT_LIMITS[k]),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=ARMATURE,
+        actfrclimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        actfrcrange=[-TORQUE_LIMITS[k], TORQUE_LIMITS[k]],
+    )
+
+
+def _set_options(spec: mujoco.MjSpec) -> None:
+    spec.compiler.degree = False
+    spec.option.timestep = TIMESTEP
+    spec.option.gravity = [0, 0, 0]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    spec.option.iterations = SOLVER_ITERATIONS
+    spec.option.ls_iterations = LS_ITERATIONS
+
+
+def arm_spec() -> mujoco.MjSpec:
+    """The arm alone (base mocap at the world origin, servos on every joint), zero gravity."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "reconfig_arm"
+    _set_options(spec)
+    add_arm(spec)
+    _add_servos(spec)
+    return spec
+
+
+def _add_servos(spec: mujoco.MjSpec) -> None:
+    """Position servos ``p1..p5`` (ctrl = reference angle), then velocity servos ``v1..v5``."""
+    for kind in ("p", "v"):
+        for k, joint in enumerate(JOINT_NAMES):
+            act = spec.add_actuator(name=f"{kind}{k + 1}", target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            if kind == "p":
+                act.set_to_position(kp=KP)
+            else:
+                act.set_to_velocity(kv=KV)
+
+
+def structure_spec(n_slots: int) -> mujoco.MjSpec:
+    """Arm, ``n_slots`` mocap structure boxes ``slot{m}``, welded payload, contact sensors."""
+    if n_slots < 1:
+        raise ValueError("n_slots must be at least 1")
+    spec = mujoco.MjSpec()
+    spec.modelname = f"reconfig_structure_{n_slots}"
+    _set_options(spec)
+    add_arm(spec)
+    for m in range(n_slots):
+        slot = spec.worldbody.add_body(name=f"slot{m}", mocap=True, pos=park_position(m))
+        geom = slot.add_geom(
+            name=f"slot{m}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5],
+            rgba=TYPE_COLOURS["structure"], group=VISUAL_GROUP,
+        )
+        geom.contype, geom.conaffinity, geom.condim = 0, 1, 1
+        geom.solimp = _SOFT_SOLIMP
+    payload = spec.worldbody.add_body(name="payload", pos=park_position(n_slots))
+    payload.add_freejoint(name="payload")
+    visual = payload.add_geom(
+        name="payload_visual", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5],
+        rgba=TYPE_COLOURS["structure"], group=VISUAL_GROUP, mass=MODULE_MASS,
+    )
+    _collision_role(visual, probe=False)
+    envelope = payload.add_geom(
+        name="payload_envelope", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5 + ENVELOPE] * 3,
+        rgba=_ENVELOPE_RGBA, group=ENVELOPE_GROUP, mass=0.0,
+    )
+    _collision_role(envelope, probe=True)
+    spec.add_equality(
+        name="carry",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        name1="tool",
+        name2="payload",
+        data=[0, 0, 0, 0, 0, 0.5, 1, 0, 0, 0, 1, 0],
+        active=False,
+    )
+    _add_servos(spec)
+    for name in ENVELOPE_GEOMS:
+        spec.add_sensor(
+            name=f"contact_{name}",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=name,
+            intprm=[_CONTACT_FOUND | _CONTACT_DIST, _REDUCE_MINDIST, 1],
+            dim=2,
+        )
+    spec.add_numeric(name="max_geom_pairs", data=[MAX_GEOM_PAIRS])
+    spec.add_numeric(name="max_contact_points", data=[MAX_CONTACT_POINTS])
+    return spec
+
+
+#: Envelope geoms, in the order of the contact sensors (2 values each: found, dist).
+ENVELOPE_GEOMS = tuple(f"{name}_envelope" for name in PROBED_LINKS) + ("payload_envelope",)
+_CONTACT_FOUND, _CONTACT_DIST, _REDUCE_MINDIST = 1, 8, 1
+
+
+def park_position(index: int) -> list[float]:
+    """Parking place of slot ``index`` (the payload parks at index ``n_slots``)."""
+    return [PARK_DISTANCE + 3.0 * index, PARK_DISTANCE, PARK_DISTANCE]
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    """Addresses in a compiled structure model that trajectories fill in as data."""
+
+    n_slots: int
+    base_mocap: int
+    slot_mocap: np.ndarray  # (n_slots,)
+    slot_geoms: np.ndarray  # (n_slots,)
+    arm_qpos: np.ndarray  # (5,)
+    payload_qpos: int  # first of 7
+    payload_qvel: int  # first of 6
+    carry_eq: int
+    tool_site: int
+    tool_body: int
+
+    @property
+    def n_sensors(self) -> int:
+        return len(ENVELOPE_GEOMS)
+
+
+def layout(model: mujoco.MjModel) -> Layout:
+    """Look up the data addresses of a model from ``structure_spec``."""
+    def bid(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    n_slots = sum(1 for b in range(model.nbody) if model.body(b).name.startswith("slot"))
+    payload_joint = model.joint("payload")
+    return Layout(
+        n_slots=n_slots,
+        base_mocap=int(model.body_mocapid[bid("base")]),
+        slot_mocap=np.array([model.body_mocapid[bid(f"slot{m}")] for m in range(n_slots)]),
+        slot_geoms=np.array([model.geom(f"slot{m}").id for m in range(n_slots)]),
+        arm_qpos=np.array([model.jnt_qposadr[model.joint(j).id] for j in JOINT_NAMES]),
+        payload_qpos=int(payload_joint.qposadr[0]),
+        payload_qvel=int(payload_joint.dofadr[0]),
+        carry_eq=int(model.equality("carry").id),
+        tool_site=int(model.site("tool").id),
+        tool_body=int(bid("tool")),
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled(n_slots: int) -> mujoco.MjModel:
+    return structure_spec(n_slots).compile()
+
+
+def structure_model(n_slots: int) -> mujoco.MjModel:
+    """A fresh copy of the compiled structure model with ``n_slots`` module slots."""
+    return copy.deepcopy(_compiled(n_slots))
+
+
+def paint(model: mujoco.MjModel, module_types, carried_type: str | None = None) -> None:
+    """Colour slot boxes (and the payload) by module type, for rendering."""
+    lay = layout(model)
+    for m, name in enumerate(module_types[: lay.n_slots]):
+        model.geom_rgba[lay.slot_geoms[m]] = type_colour(name)
+    if carried_type is not None:
+        model.geom_rgba[model.geom("payload_visual").id] = type_colour(carried_type)
