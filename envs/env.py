@@ -1,0 +1,199 @@
+"""The reconfiguration environment: pure ``reset(key)`` and ``step(state, action)`` (Jumanji
+style), safe under ``jit``, ``vmap`` and ``lax.scan``, with static shapes fixed by the number of
+modules N and the roll setting."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from envs import mask as masks
+from envs import state as st
+from envs.bank import TaskBank, bank_from_tasks, check_compatible, tasks_of
+from envs.observation import Observation, observe
+from reconfig.task import SuiteEntry, Task, load_suite, load_task
+
+#: ``arm_mask_fn(task, positions, rotations) -> (A,) bool``: moves the arm can execute.
+ArmMaskFn = Callable[[st.TaskArrays, jax.Array, jax.Array], jax.Array]
+
+
+@struct.dataclass
+class EnvParams:
+    """Episode length and reward weights. Per step, with d the unsatisfied goal entries after the
+    move and N the module count: ``-distance_weight * d / N + progress_weight * (d_before - d)
+    + success_bonus * solved - step_cost - illegal_penalty * illegal``."""
+
+    max_steps: int = 100
+    distance_weight: float = 1.0
+    progress_weight: float = 0.0
+    success_bonus: float = 1.0
+    step_cost: float = 0.01
+    illegal_penalty: float = 1.0
+
+
+@struct.dataclass
+class TimeStep:
+    """One step's outcome. ``discount`` is 0 at termination (solved, or no legal action left)
+    and 1 otherwise, truncation at ``max_steps`` included, so bootstrapping stays right.
+    ``extras``: ``illegal`` (the action was a no-op), ``solved``, ``distance``, ``dead_end``."""
+
+    observation: Observation
+    reward: jax.Array
+    discount: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    extras: dict[str, Any]
+
+    def last(self) -> jax.Array:
+        """True where the episode ended here (terminated or truncated)."""
+        return self.terminated | self.truncated
+
+
+class Env(struct.PyTreeNode):
+    """Environment over a task source (a ``TaskBank`` or a ``generator.WalkGenerator``: anything
+    with ``sample(key) -> TaskArrays``). A pytree: pass it as a jit argument to keep a large bank
+    out of the compiled constants."""
+
+    source: Any
+    params: EnvParams
+    n_modules: int = struct.field(pytree_node=False)
+    roll_actions: bool = struct.field(pytree_node=False)
+    type_names: tuple[str, ...] = struct.field(pytree_node=False)
+    arm_mask_fn: ArmMaskFn | None = struct.field(pytree_node=False, default=None)
+
+    @property
+    def n_rolls(self) -> int:
+        return 4 if self.roll_actions else 1
+
+    @property
+    def action_shape(self) -> tuple[int, int, int, int]:
+        """(N, N, 6, R) view of the flat action index."""
+        return (self.n_modules, self.n_modules, 6, self.n_rolls)
+
+    @property
+    def num_actions(self) -> int:
+        return self.n_modules * self.n_modules * 6 * self.n_rolls
+
+    @property
+    def n_types(self) -> int:
+        return len(self.type_names)
+
+    def observation_of(
+        self, task: st.TaskArrays, positions: jax.Array, rotations: jax.Array, steps: jax.Array | int = 0
+    ) -> Observation:
+        """The observation of any configuration of ``task`` (e.g. expert states)."""
+        arm = None if self.arm_mask_fn is None else self.arm_mask_fn(task, positions, rotations)
+        return observe(
+            task, positions, rotations, n_types=self.n_types, n_rolls=self.n_rolls,
+            steps=steps, max_steps=self.params.max_steps, arm_mask=arm,
+        )
+
+    def observe(self, state: st.EnvState) -> Observation:
+        return self.observation_of(state.task, state.positions, state.rotations, state.steps)
+
+    def init_state(self, key: jax.Array) -> st.EnvState:
+        """A fresh episode's state (its ``stuck`` flag is set by ``observe``'s mask in ``reset``)."""
+        key, draw = jax.random.split(key)
+        task = self.source.sample(draw)
+        return st.EnvState(
+            task=task,
+            positions=task.positions,
+            rotations=task.rotations,
+            steps=jnp.int32(0),
+            distance=st.distance(task, task.positions, task.rotations),
+            stuck=jnp.bool_(False),
+            key=key,
+        )
+
+    def reset(self, key: jax.Array) -> tuple[st.EnvState, TimeStep]:
+        state = self.init_state(key)
+        obs = self.observe(state)
+        state = state.replace(stuck=~jnp.any(obs.action_mask))
+        zero = jnp.float32(0.0)
+        no = jnp.bool_(False)
+        extras = {"illegal": no, "solved": state.distance == 0, "distance": state.distance, "dead_end": state.stuck}
+        return state, TimeStep(obs, zero, jnp.float32(1.0), no, no, extras)
+
+    def transition(self, state: st.EnvState, action: jax.Array):
+        """The move without the observation: ``(next_state, reward, terminated, truncated,
+        extras)``. Without an arm mask ``stuck`` cannot change (a legal move leaves its inverse
+        legal, an illegal one changes nothing); with one it is recomputed from the next mask."""
+        n, p = self.n_modules, self.params
+        i, j, k, r, in_range = st.decode_action(action, n, self.n_rolls)
+        legal = in_range & masks.action_legal(state.positions, state.rotations, state.task.bounds, i, j, k)
+        moved_p, moved_q = st.apply_move(state.positions, state.rotations, i, j, k, r)
+        positions = jnp.where(legal, moved_p, state.positions)
+        rotations = jnp.where(legal, moved_q, state.rotations)
+        dist = st.distance(state.task, positions, rotations)
+        solved = dist == 0
+        steps = state.steps + 1
+        if self.arm_mask_fn is None:
+            stuck = state.stuck  # a stuck state allows no move; any other keeps one (reversibility)
+        else:
+            stuck = ~jnp.any(self.observation_of(state.task, positions, rotations).action_mask)
+        terminated = solved | stuck
+        truncated = (steps >= p.max_steps) & ~terminated
+        reward = (
+            -p.distance_weight * dist.astype(jnp.float32) / n
+            + p.progress_weight * (state.distance - dist).astype(jnp.float32)
+            + p.success_bonus * solved.astype(jnp.float32)
+            - p.step_cost
+            - p.illegal_penalty * (~legal).astype(jnp.float32)
+        ).astype(jnp.float32)
+        key, _ = jax.random.split(state.key)
+        nxt = state.replace(positions=positions, rotations=rotations, steps=steps, distance=dist, stuck=stuck, key=key)
+        extras = {"illegal": ~legal, "solved": solved, "distance": dist, "dead_end": stuck & ~solved}
+        return nxt, reward, terminated, truncated, extras
+
+    def step(self, state: st.EnvState, action: jax.Array) -> tuple[st.EnvState, TimeStep]:
+        """Apply flat action ``action`` (an illegal one is a no-op with a penalty)."""
+        nxt, reward, terminated, truncated, extras = self.transition(state, action)
+        obs = self.observe(nxt)
+        discount = jnp.where(terminated, 0.0, 1.0).astype(jnp.float32)
+        return nxt, TimeStep(obs, reward, discount, terminated, truncated, extras)
+
+
+def _check_size(n: int) -> None:
+    if n > masks.MAX_MODULES:
+        raise ValueError(f"the JAX environment holds at most {masks.MAX_MODULES} modules, got {n}")
+
+
+def from_bank(
+    bank: TaskBank, *, n_modules: int, roll_actions: bool, type_names: Sequence[str],
+    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None,
+) -> Env:
+    """An environment that draws each episode's task from ``bank``."""
+    _check_size(n_modules)
+    return Env(bank, params or EnvParams(), n_modules, roll_actions, tuple(type_names), arm_mask_fn)
+
+
+def from_suite(
+    path_or_tasks: str | os.PathLike | Sequence[Task | SuiteEntry], *,
+    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None,
+) -> Env:
+    """An environment that draws a task of a suite (a ``reconfig-suite/1`` file, or a list of
+    tasks or suite entries) uniformly at every reset. All tasks must share N and roll setting."""
+    if isinstance(path_or_tasks, (str, os.PathLike)):
+        _name, entries = load_suite(path_or_tasks)
+        path_or_tasks = entries
+    tasks = tasks_of(path_or_tasks)
+    n, roll = check_compatible(tasks)
+    names = st.type_vocabulary(tasks)
+    return from_bank(
+        bank_from_tasks(tasks, names), n_modules=n, roll_actions=roll, type_names=names,
+        params=params, arm_mask_fn=arm_mask_fn,
+    )
+
+
+def from_task(
+    task: Task | str | os.PathLike, *, params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None
+) -> Env:
+    """An environment whose every reset starts ``task`` (a ``Task`` or a task file path)."""
+    if not isinstance(task, Task):
+        task = load_task(task)
+    return from_suite([task], params=params, arm_mask_fn=arm_mask_fn)

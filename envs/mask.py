@@ -1,0 +1,114 @@
+"""The move rules R1..R8 of DESIGN "Moves" for all actions at once, with array operations only.
+
+Per pair of modules ``(j, m)`` the offset ``pos[m] - pos[j]`` is looked up in
+``tables.OFFSET_BITS``; summing over ``m`` gives each module a 24-bit word of which cells within
+lattice distance 2 are occupied. From it follow, per module ``j`` and world direction ``d``: the
+target cell is in bounds (R3), empty (R4) and has an empty neighbour (R7, with the mover still
+in place). R7 for a given mover ``i`` also holds when ``pos[i]`` is next to the target (the mover
+leaves it). R5 is a breadth-first search from module 0 on N-bit adjacency rows, for every
+removed module at once. Bit sets hold up to 32 modules.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from envs import tables
+
+MAX_MODULES = 32
+
+
+def _u32(x):
+    return jnp.asarray(x, jnp.uint32)
+
+
+def offset_words(positions: jax.Array) -> jax.Array:
+    """``OFFSET_BITS`` of ``pos[m] - pos[j]`` for every pair, (N, N) int32, rows j."""
+    diff = positions[None, :, :] - positions[:, None, :]
+    near = jnp.all(jnp.abs(diff) <= 2, axis=-1)
+    code = (diff[..., 0] + 2) * 25 + (diff[..., 1] + 2) * 5 + (diff[..., 2] + 2)
+    code = jnp.where(near, code, tables.CODE_CENTRE)
+    return jnp.asarray(tables.OFFSET_BITS)[code]
+
+
+def adjacency_rows(words: jax.Array) -> jax.Array:
+    """Face adjacency as bit rows: bit x of row m is set when modules m and x touch, (N,) uint32."""
+    n = words.shape[0]
+    touch = (words & tables.FACE_MASK) != 0
+    return jnp.sum(jnp.where(touch, _u32(1) << jnp.arange(n, dtype=jnp.uint32), _u32(0)), axis=1, dtype=jnp.uint32)
+
+
+def connected_without(rows: jax.Array, removed: jax.Array) -> jax.Array:
+    """R5 for each bit set ``removed`` (any leading shape, uint32, module 0 never in it): whether
+    the modules outside it stay face-connected. Breadth-first from module 0, N-2 rounds."""
+    n = rows.shape[0]
+    everyone = _u32((1 << n) - 1) if n < 32 else _u32(0xFFFFFFFF)
+    allowed = everyone & ~removed
+    bits = _u32(1) << jnp.arange(n, dtype=jnp.uint32)
+
+    def grow(_, reached):
+        hit = (reached[..., None] & bits) != 0
+        spread = lax.reduce(jnp.where(hit, rows, _u32(0)), _u32(0), lax.bitwise_or, (reached.ndim,))
+        return (reached | spread) & allowed
+
+    reached = lax.fori_loop(0, max(n - 2, 0), grow, jnp.broadcast_to(_u32(1), removed.shape), unroll=True)
+    return reached == allowed
+
+
+def _direction_bits(flags: jax.Array) -> jax.Array:
+    """Pack a (..., 6) bool array into 6-bit words."""
+    return jnp.sum(jnp.where(flags, 1 << jnp.arange(6, dtype=jnp.int32), 0), axis=-1, dtype=jnp.int32)
+
+
+def target_words(positions: jax.Array, bounds: jax.Array, words: jax.Array):
+    """Per module j, 6-bit words over world directions d of the cell ``pos[j] + n[d]``:
+    ``open_`` when it is in bounds and empty (R3, R4), ``free`` when it also has an empty
+    neighbour with everyone in place (R7 for any mover)."""
+    hood = jnp.sum(words & tables.NEIGHBOURHOOD_MASK, axis=1, dtype=jnp.int32)  # distinct bits
+    cells = positions[:, None, :] + jnp.asarray(tables.NORMALS)[None]
+    inside = _direction_bits(jnp.all(jnp.abs(cells) <= bounds, axis=-1))
+    free_mask = jnp.asarray(tables.FREE_MASK)
+    enclosed = _direction_bits((hood[:, None] & free_mask) == free_mask)
+    open_ = inside & ~hood & tables.FACE_MASK
+    return open_, open_ & ~enclosed, hood
+
+
+def legal_world(positions: jax.Array, bounds: jax.Array) -> jax.Array:
+    """Legal moves in world directions: ``[i, j]`` is a 6-bit word over the direction d of the
+    target ``pos[j] + n[d]``, zero when i cannot move; (N, N) int32."""
+    n = positions.shape[0]
+    words = offset_words(positions)
+    open_, free, hood = target_words(positions, bounds, words)
+    ids = jnp.arange(n)
+    removed = _u32(1) << ids.astype(jnp.uint32)
+    grip = (hood & tables.FACE_MASK) != tables.FACE_MASK
+    can_move = (ids != 0) & grip & connected_without(adjacency_rows(words), removed)
+    vacated = (words.T >> 24) & open_[None, :]  # [i, j]: i sits next to the target: R7 after i leaves
+    ok = free[None, :] | vacated
+    keep = can_move[:, None] & (ids[:, None] != ids[None, :])
+    return jnp.where(keep, ok, 0)
+
+
+def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int) -> jax.Array:
+    """The legal-action mask of DESIGN "Moves", shape (N, N, 6, n_rolls) bool, equal to
+    ``reconfig.rules.legal_mask``. ``k`` is a body face of j: its world direction is
+    ``FACE_DIRECTION[rot[j], k]``."""
+    world = legal_world(positions, bounds)
+    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d
+    mask = ((world[:, :, None] >> direction[None, :, :]) & 1) != 0
+    return jnp.broadcast_to(mask[..., None], mask.shape + (n_rolls,))
+
+
+def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:
+    """Whether the move ``(i, j, k, r)`` (any valid r) is legal, () bool: the rules for one
+    action, so a step need not build the whole mask."""
+    words = offset_words(positions)
+    open_, free, hood = target_words(positions, bounds, words)
+    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations[j], k]
+    removed = _u32(1) << jnp.asarray(i, jnp.uint32)
+    grip = (hood[i] & tables.FACE_MASK) != tables.FACE_MASK
+    connected = connected_without(adjacency_rows(words), removed)
+    ok = free[j] | ((words[j, i] >> 24) & open_[j])
+    return (i != 0) & (i != j) & grip & connected & (((ok >> direction) & 1) != 0)

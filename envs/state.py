@@ -1,0 +1,140 @@
+"""Array form of tasks and the environment state (pytrees), and their conversion from ``reconfig``.
+
+A task becomes ``TaskArrays``: fixed-shape int32 arrays for N modules and the N goal entries (a
+well-formed goal has one entry per module). Type ids index a type vocabulary (a tuple of names)
+fixed per environment, so tasks with different ``types`` dicts can share one bank.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from envs import tables
+from reconfig.task import Task
+
+
+@struct.dataclass
+class TaskArrays:
+    """One task as arrays (add a leading axis for a bank of tasks).
+
+    positions (N, 3) and rotations (N,): the start configuration; types (N,): type id of each
+    module; faces (N,): functional body face of each module, -1 if none; goal_positions (N, 3),
+    goal_types (N,), goal_facing (N,): the goal entries, facing -1 for "any"; bounds (): R3 bound.
+    """
+
+    positions: jax.Array
+    rotations: jax.Array
+    types: jax.Array
+    faces: jax.Array
+    goal_positions: jax.Array
+    goal_types: jax.Array
+    goal_facing: jax.Array
+    bounds: jax.Array
+
+
+@struct.dataclass
+class EnvState:
+    """The environment state: the task being solved, the current configuration, the step count,
+    the number of unsatisfied goal entries, whether no action is legal, and the key that later resets draw from."""
+
+    task: TaskArrays
+    positions: jax.Array  # (N, 3) int32
+    rotations: jax.Array  # (N,) int32, index into lattice.ROTATIONS
+    steps: jax.Array  # () int32
+    distance: jax.Array  # () int32
+    stuck: jax.Array  # () bool: no legal action in this configuration
+    key: jax.Array
+
+
+def type_vocabulary(tasks: Sequence[Task]) -> tuple[str, ...]:
+    """Type names of all tasks in order of first appearance."""
+    names: dict[str, None] = {}
+    for task in tasks:
+        for name in task.types:
+            names.setdefault(name, None)
+    return tuple(names)
+
+
+def task_arrays(task: Task, type_names: Sequence[str] | None = None) -> TaskArrays:
+    """The array form of ``task``; ``type_names`` (default the task's own) fixes the type ids."""
+    names = list(task.type_names if type_names is None else type_names)
+    missing = [t for t in task.types if t not in names]
+    if missing:
+        raise ValueError(f"task {task.name}: types {missing} are not in the vocabulary {names}")
+    if len(task.goal) != task.n_modules:
+        raise ValueError(f"task {task.name}: {len(task.goal)} goal entries for {task.n_modules} modules")
+    faces = [-1 if task.types[t] is None else task.types[t] for t in task.module_types]
+    return TaskArrays(
+        positions=jnp.asarray(task.positions, jnp.int32),
+        rotations=jnp.asarray(task.rotations, jnp.int32),
+        types=jnp.asarray([names.index(t) for t in task.module_types], jnp.int32),
+        faces=jnp.asarray(faces, jnp.int32),
+        goal_positions=jnp.asarray([g.pos for g in task.goal], jnp.int32).reshape(-1, 3),
+        goal_types=jnp.asarray([names.index(g.type) for g in task.goal], jnp.int32),
+        goal_facing=jnp.asarray([-1 if g.facing is None else g.facing for g in task.goal], jnp.int32),
+        bounds=jnp.asarray(task.bounds, jnp.int32),
+    )
+
+
+def stack(items: Sequence[TaskArrays]) -> TaskArrays:
+    """Stack same-size task arrays along a new leading axis (a bank)."""
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
+
+
+def positions(state: EnvState) -> jax.Array:
+    """Module positions of a single state, (N, 3) int32."""
+    return state.positions
+
+
+def poses(state: EnvState) -> jax.Array:
+    """DESIGN pose 6-vectors of a single state's modules, (N, 6) int32."""
+    return jnp.asarray(tables.POSES)[state.rotations]
+
+
+def facing(task: TaskArrays, rotations: jax.Array) -> jax.Array:
+    """World direction of each module's functional face, (N,), -1 for orientation-free modules."""
+    direction = jnp.take_along_axis(
+        jnp.asarray(tables.FACE_DIRECTION)[rotations], jnp.maximum(task.faces, 0)[:, None], axis=1
+    )[:, 0]
+    return jnp.where(task.faces >= 0, direction, -1)
+
+
+def satisfied(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
+    """Goal entries that hold (DESIGN "Goal"), (N,) bool: a module of the entry's type on its
+    cell, with the required facing if the entry has one."""
+    at = jnp.all(positions[None, :, :] == task.goal_positions[:, None, :], axis=-1)  # (G, N)
+    typed = task.types[None, :] == task.goal_types[:, None]
+    faced = (task.goal_facing[:, None] < 0) | (facing(task, rotations)[None, :] == task.goal_facing[:, None])
+    return jnp.any(at & typed & faced, axis=1)
+
+
+def distance(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
+    """Number of unsatisfied goal entries, () int32."""
+    return jnp.sum(~satisfied(task, positions, rotations)).astype(jnp.int32)
+
+
+
+def decode_action(action: jax.Array, n_modules: int, n_rolls: int):
+    """``(i, j, k, r, in_range)`` of a flat action index (DESIGN "Moves"); out-of-range indices
+    decode to a clipped action with ``in_range`` False."""
+    size = n_modules * n_modules * 6 * n_rolls
+    a = jnp.asarray(action, jnp.int32)
+    in_range = (a >= 0) & (a < size)
+    a = jnp.clip(a, 0, size - 1)
+    r = a % n_rolls
+    a = a // n_rolls
+    k = a % 6
+    a = a // 6
+    return a // n_modules, a % n_modules, k, r, in_range
+
+
+def apply_move(positions: jax.Array, rotations: jax.Array, i, j, k, r):
+    """Configuration after carrying i across body face k of j, rolled r quarter turns (no checks)."""
+    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations[j], k]
+    target = positions[j] + jnp.asarray(tables.NORMALS)[direction]
+    turned = jnp.asarray(tables.ROLL)[direction, r, rotations[i]]
+    return positions.at[i].set(target), rotations.at[i].set(turned)
