@@ -21,20 +21,13 @@ from PIL import Image, ImageDraw, ImageFont
 
 from reconfig import lattice
 from reconfig.motion import Motion
-from reconfig.playback import Frame, Playback
+from reconfig.playback import Frame, Playback, type_colours
 from reconfig.task import Plan, Task
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402  (MUJOCO_GL must be set first)
 
 FORMATS = (".mp4", ".gif", ".png")
-#: Sixteen distinguishable colours (RGB 0..1), assigned to types in the task's type order.
-PALETTE = np.array([
-    [0.90, 0.30, 0.24], [0.20, 0.60, 0.86], [0.18, 0.80, 0.44], [0.95, 0.77, 0.06],
-    [0.61, 0.35, 0.71], [0.90, 0.49, 0.13], [0.10, 0.74, 0.61], [0.93, 0.44, 0.66],
-    [0.56, 0.27, 0.10], [0.58, 0.65, 0.65], [0.33, 0.42, 0.95], [0.70, 0.85, 0.25],
-    [0.99, 0.60, 0.50], [0.40, 0.25, 0.55], [0.00, 0.50, 0.50], [0.85, 0.85, 0.85],
-])
 MODULE_HALF = 0.46
 FACE_PLATE = (0.32, 0.05)  # half width, half thickness of the functional-face plate
 FACE_COLOUR = (0.06, 0.06, 0.08)
@@ -58,11 +51,6 @@ _SCENE_XML = """
   </worldbody>
 </mujoco>
 """
-
-
-def type_colours(task: Task) -> dict[str, np.ndarray]:
-    """RGB colour of each type, in the task's type order."""
-    return {t: PALETTE[n % len(PALETTE)] for n, t in enumerate(task.types)}
 
 
 @dataclasses.dataclass
