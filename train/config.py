@@ -32,6 +32,10 @@ class EnvConfig:
     suite: str = "experiments/suites/train-n8.json"
     max_steps: int = 32
     heldout: str = ""  # suite evaluated at the end of training ("" = none)
+    distance_weight: float = 1.0  # reward terms of envs.EnvParams
+    progress_weight: float = 0.0
+    success_bonus: float = 1.0
+    step_cost: float = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
@@ -207,6 +211,8 @@ def _check_consistent(config: Config) -> None:
         raise ConfigError(
             f"algo.num_minibatches: {a.num_minibatches} does not divide num_envs * num_steps = {a.num_envs * a.num_steps}"
         )
+    if a.name == "sac" and config.network.shared:
+        raise ConfigError("network.shared: SAC keeps its actor and twin critics separate; set it to false")
     if a.name in ("bc", "gail") and config.imitation.kind != "none":
         raise ConfigError(f"imitation.kind: {a.name} is itself imitation; use imitation.kind = \"none\"")
     per_update = a.num_envs * a.num_steps

@@ -1,0 +1,53 @@
+"""Expert (observation, action) pairs for behaviour cloning and GAIL.
+
+The paper's expert is a random walk away from the goal, reversed; suites made by scrambling carry
+it as ``reference_plan``. Each plan is replayed with the NumPy rules (so a bad plan is an error,
+not silent training data) and every (state, action) pair becomes an observation of the JAX env.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs import state as st
+from reconfig import rules
+from reconfig.task import SuiteEntry
+
+
+def pairs_from_plans(entries: Sequence[SuiteEntry]):
+    """Host arrays of every (state, action) of the entries' reference plans: task index (M,),
+    positions (M, N, 3), rotations (M,N), steps (M,), flat actions (M,)."""
+    index, positions, rotations, steps, actions = [], [], [], [], []
+    for t, entry in enumerate(entries):
+        if entry.reference_plan is None:
+            continue
+        task = entry.task
+        state = rules.State.of(task)
+        for s, action in enumerate(entry.reference_plan):
+            index.append(t)
+            positions.append(state.positions)
+            rotations.append(state.rotations)
+            steps.append(s)
+            actions.append(rules.flat_index(task, action))
+            state = rules.apply(task, state, action)
+    if not actions:
+        raise ValueError("no suite entry has a reference plan to imitate")
+    return (np.array(index), np.array(positions), np.array(rotations), np.array(steps), np.array(actions))
+
+
+def dataset(env, entries: Sequence[SuiteEntry]) -> dict:
+    """``{"obs": Observation batch, "action": (M,) int32}`` on the device for ``env``."""
+    index, positions, rotations, steps, actions = pairs_from_plans(entries)
+    bank = st.stack([st.task_arrays(e.task, env.type_names) for e in entries])
+    tasks = jax.tree.map(lambda x: x[index], bank)
+    obs = jax.jit(jax.vmap(env.observation_of))(
+        tasks, jnp.asarray(positions, jnp.int32), jnp.asarray(rotations, jnp.int32), jnp.asarray(steps, jnp.int32)
+    )
+    legal = np.asarray(obs.action_mask)[np.arange(len(actions)), actions]
+    if not legal.all():
+        raise ValueError(f"{int((~legal).sum())} expert actions are illegal in the JAX env's mask")
+    return {"obs": obs, "action": jnp.asarray(actions, jnp.int32)}
