@@ -140,9 +140,11 @@ class Playback:
         st = self.states[s]
         return np.stack([transform(p, lattice.ROTATIONS[q]) for p, q in zip(st.positions, st.rotations)])
 
-    def caption(self, move: int, state: int, phase: str = "") -> str:
+    def caption(self, move: int, state: int, phase: str = "", note: str = "") -> str:
+        """The caption line: move number, module, from, to and distance to goal (``note`` overrides
+        the text between moves)."""
         if move < 0 or move >= self.n_moves:
-            where = "start" if state == 0 else "end"
+            where = note or ("start" if state == 0 else "end" if state == self.n_moves else f"after move {state}")
             return f"{self.task.name}: {where}, {self.n_moves} moves, distance to goal {self.distances[state]}"
         i = self.actions[move][0]
         src = self.states[move].positions[i].tolist()
@@ -186,11 +188,19 @@ class _MotionTrack:
         self.pb = pb
         m = pb.motion
         self.tool = np.stack([self.tool_frame(s) for s in range(m.n_samples)]) if m.n_samples else np.zeros((0, 4, 4))
-        # structure state per sample: advances at each release (or unexecutable) event
+        # structure state per sample: move m is done at the release of its module in its target
+        # cell (a relay puts it down on the way first); a move the arm cannot execute never is
         advance = np.zeros(m.n_samples + 1, dtype=np.int64)
+        self.notes = [""] * m.n_samples
         for ev in m.events:
-            if ev.get("kind") in ("release", "unexecutable") and ev.get("move", -1) >= 0:
-                advance[int(ev["sample"])] = max(advance[int(ev["sample"])], int(ev["move"]) + 1)
+            move, s = int(ev.get("move", -1)), min(int(ev["sample"]), m.n_samples)
+            if ev.get("kind") == "release" and move >= 0:
+                target = pb.states[move + 1].positions[int(ev["module"])].tolist()
+                if ev.get("cell", target) == target:
+                    advance[s] = max(advance[s], move + 1)
+            elif ev.get("kind") == "unexecutable":
+                note = f"move {move + 1} not executable: {ev.get('reason', '')}".rstrip(": ")
+                self.notes[s:] = [note] * (m.n_samples - s)
         self.state = np.maximum.accumulate(advance[:-1]) if m.n_samples else advance[:0]
         # modules off their cells: carried by the tool, or set down between two grasps (relay)
         self.override: list[dict[int, np.ndarray]] = []
@@ -224,4 +234,4 @@ class _MotionTrack:
         arm = (base @ joint_frames(m.q[s]))[:, :3, 3]
         move = int(m.move[s])
         phase = PHASES[int(m.phase[s])]
-        return Frame(tf, state, move, phase, int(m.carried[s]), arm, pb.caption(move, state, phase))
+        return Frame(tf, state, move, phase, int(m.carried[s]), arm, pb.caption(move, state, phase, self.notes[s]))

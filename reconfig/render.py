@@ -179,6 +179,17 @@ class SceneRenderer:
         return np.asarray(Image.alpha_composite(img, layer).convert("RGB"))
 
 
+def check_gl() -> None:
+    """Create and free a tiny offscreen context; raises when this machine cannot render."""
+    model = mujoco.MjModel.from_xml_string(_SCENE_XML.format(w=16, h=16))
+    renderer = mujoco.Renderer(model, 16, 16)
+    try:
+        renderer.update_scene(mujoco.MjData(model))
+        renderer.render()
+    finally:
+        renderer.close()
+
+
 class Progress:
     """A one-line text progress bar on stderr (redrawn in place on a terminal)."""
 
