@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 
 import numpy as np
 
@@ -35,6 +36,7 @@ ROLL_JOINTS = (0, 4)
 BRANCHES = tuple(itertools.product(("front", "back"), ("up", "down")))
 
 _POSE_TOL = 1e-6
+_LIMITS = JOINT_LIMITS.tolist()
 
 
 def rot_z(angle) -> np.ndarray:
@@ -83,7 +85,7 @@ def within_limits(q, tol: float = 1e-9) -> np.ndarray:
 
 def pose_error(a: np.ndarray, b: np.ndarray) -> float:
     """Largest absolute difference between two homogeneous transforms."""
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
+    return float(np.abs(np.subtract(a, b)).max())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,7 +106,23 @@ class IKResult:
 
 
 def _wrap(angle: float) -> float:
-    return float(np.pi - np.mod(np.pi - angle, 2 * np.pi))
+    return math.pi - (math.pi - angle) % (2 * math.pi)
+
+
+def _tool_pose(q) -> np.ndarray:
+    """``forward_kinematics`` of one configuration in closed form (planar chain in J1's plane)."""
+    q1, q2, q3, q4, q5 = (float(x) for x in q)
+    a2, a3, a4 = q2, q2 + q3, q2 + q3 + q4
+    radial = L2 * math.sin(a2) + L3 * math.sin(a3) + L4 * math.sin(a4)
+    height = L1 + L2 * math.cos(a2) + L3 * math.cos(a3) + L4 * math.cos(a4)
+    c1, s1, c4, s4, c5, s5 = math.cos(q1), math.sin(q1), math.cos(a4), math.sin(a4), math.cos(q5), math.sin(q5)
+    # Rz(q1) Ry(a4) Rz(q5)
+    return np.array([
+        [c1 * c4 * c5 - s1 * s5, -c1 * c4 * s5 - s1 * c5, c1 * s4, radial * c1],
+        [s1 * c4 * c5 + c1 * s5, -s1 * c4 * s5 + c1 * c5, s1 * s4, radial * s1],
+        [-s4 * c5, s4 * s5, c4, height],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
 
 
 def inverse_kinematics(target, q1_hint: float = 0.0, plane_tol: float = 1e-7) -> IKResult:
@@ -114,47 +132,49 @@ def inverse_kinematics(target, q1_hint: float = 0.0, plane_tol: float = 1e-7) ->
     z axis (J1 and J5 then turn the same way and only their sum matters).
     """
     target = np.asarray(target, dtype=np.float64)
-    p, rot = target[:3, 3], target[:3, :3]
-    axis = rot[:, 2]
-    wrist = p - L4 * axis
-    horizontal = np.hypot(wrist[0], wrist[1])
+    ax, ay, az = (float(x) for x in target[:3, 2])
+    wx, wy, wz = (float(target[c, 3]) - L4 * a for c, a in zip(range(3), (ax, ay, az)))
+    horizontal = math.hypot(wx, wy)
     if horizontal > 1e-9:
-        q1_front = float(np.arctan2(wrist[1], wrist[0]))
-    elif np.hypot(axis[0], axis[1]) > 1e-9:
-        q1_front = float(np.arctan2(axis[1], axis[0]))
+        q1_front = math.atan2(wy, wx)
+    elif math.hypot(ax, ay) > 1e-9:
+        q1_front = math.atan2(ay, ax)
     else:
         q1_front = float(q1_hint)
-    normal = np.array([-np.sin(q1_front), np.cos(q1_front), 0.0])
-    if abs(normal @ axis) > plane_tol or abs(normal @ wrist) > plane_tol:
+    c, s = math.cos(q1_front), math.sin(q1_front)
+    if abs(c * ay - s * ax) > plane_tol or abs(c * wy - s * wx) > plane_tol:
         return IKResult(np.zeros((0, 5)), (), "orientation: the tool axis is not in the arm's plane")
-    reach = np.hypot(horizontal, wrist[2] - L1)
+    reach = math.hypot(horizontal, wz - L1)
     cos_elbow = (reach**2 - L2**2 - L3**2) / (2 * L2 * L3)
     if abs(cos_elbow) > 1 + 1e-12:
         return IKResult(np.zeros((0, 5)), (), f"out of reach: wrist {reach:.3f} from the shoulder")
-    elbow = float(np.arccos(np.clip(cos_elbow, -1.0, 1.0)))
+    elbow = math.acos(min(1.0, max(-1.0, cos_elbow)))
+    rot = target[:3, :3]
     solutions, branches = [], []
     for shoulder, elbow_name in BRANCHES:
-        q1 = q1_front if shoulder == "front" else q1_front + np.pi
-        radial = np.array([np.cos(q1), np.sin(q1), 0.0])
-        u, v = radial @ wrist, wrist[2] - L1
+        sign = 1.0 if shoulder == "front" else -1.0
+        q1 = q1_front if shoulder == "front" else q1_front + math.pi
+        u, v = sign * (c * wx + s * wy), wz - L1
         q3 = elbow if elbow_name == "up" else -elbow
-        q2 = np.arctan2(u, v) - np.arctan2(L3 * np.sin(q3), L2 + L3 * np.cos(q3))
-        phi = np.arctan2(radial @ axis, axis[2])
+        q2 = math.atan2(u, v) - math.atan2(L3 * math.sin(q3), L2 + L3 * math.cos(q3))
+        phi = math.atan2(sign * (c * ax + s * ay), az)
         q4 = phi - q2 - q3
-        # Rz(q5) = Ry(-phi) Rz(-q1) R
-        m = (rot_y(-phi) @ rot_z(-q1))[:3, :3] @ rot
-        q5 = np.arctan2(m[1, 0], m[0, 0])
+        # Rz(q5) = Ry(-phi) Rz(-q1) R: its first column is (cos q5, sin q5, 0).
+        c1, s1 = sign * c, sign * s
+        x_row0 = math.cos(phi) * (c1 * rot[0, 0] + s1 * rot[1, 0]) - math.sin(phi) * rot[2, 0]
+        x_row1 = -s1 * rot[0, 0] + c1 * rot[1, 0]
+        q5 = math.atan2(x_row1, x_row0)
         q = np.array([_wrap(q1), _wrap(q2), q3, _wrap(q4), _wrap(q5)])
-        if pose_error(forward_kinematics(q), target) > _POSE_TOL:
+        if pose_error(_tool_pose(q), target) > _POSE_TOL:
             continue  # only when the two pitch joints sit in a singular stretch
-        if within_limits(q):
+        if all(lo - 1e-9 <= x <= hi + 1e-9 for x, (lo, hi) in zip(q.tolist(), _LIMITS)):
             solutions.append(q)
             branches.append((shoulder, elbow_name))
     if not solutions:
         return IKResult(np.zeros((0, 5)), (), "joint limits: every branch exceeds a joint limit")
     unique, names = [], []
     for q, b in zip(solutions, branches):
-        if not any(np.allclose(q, u, atol=1e-12) for u in unique):
+        if not any(float(np.max(np.abs(q - u))) < 1e-12 for u in unique):
             unique.append(q)
             names.append(b)
     return IKResult(np.stack(unique), tuple(names), None)
@@ -164,11 +184,14 @@ def shift_rolls(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
     """``q`` with J1 and J5 moved by whole turns to lie nearest ``q_ref`` within the limits."""
     q = np.array(q, dtype=np.float64)
     for j in ROLL_JOINTS:
-        lo, hi = JOINT_LIMITS[j]
-        turns = np.round((q_ref[j] - q[j]) / (2 * np.pi))
-        candidates = q[j] + 2 * np.pi * np.array([turns - 1, turns, turns + 1])
-        candidates = candidates[(candidates >= lo - 1e-12) & (candidates <= hi + 1e-12)]
-        q[j] = candidates[np.argmin(np.abs(candidates - q_ref[j]))]
+        lo, hi = (float(x) for x in JOINT_LIMITS[j])
+        turns = round((float(q_ref[j]) - q[j]) / (2 * math.pi))
+        best = None
+        for n in (turns - 1, turns, turns + 1):
+            cand = q[j] + 2 * math.pi * n
+            if lo - 1e-12 <= cand <= hi + 1e-12 and (best is None or abs(cand - q_ref[j]) < abs(best - q_ref[j])):
+                best = cand
+        q[j] = best
     return q
 
 

@@ -16,6 +16,8 @@ from reconfig import kinematics as kin
 #: Peak speed and acceleration of a rest-to-rest quintic over unit distance and unit time.
 QUINTIC_PEAK_SPEED = 15.0 / 8.0
 QUINTIC_PEAK_ACCEL = 10.0 / np.sqrt(3.0)
+#: A straight line on which some joint turns more than this (rad) runs too near a singularity.
+MAX_LINE_JOINT_TRAVEL = np.pi / 2
 
 
 class SegmentError(ValueError):
@@ -83,20 +85,24 @@ def cartesian_segment(start, end, q_start, dt: float, where: str = "line") -> np
     the branch nearest the previous sample, starting from ``q_start``.
 
     The duration grows until the sampled joint speeds and accelerations are within limits;
-    SegmentError if a sample is unreachable or the branch jumps (a singularity on the line).
+    SegmentError if a sample is unreachable or some joint turns more than
+    ``MAX_LINE_JOINT_TRAVEL`` (the line passes near a singularity or the branch jumps).
     """
     start, end = np.asarray(start, dtype=np.float64), np.asarray(end, dtype=np.float64)
     if kin.pose_error(kin.forward_kinematics(q_start), start) > 1e-6:
         raise SegmentError(f"{where}: q_start is not at the start pose")
-    fine = np.linspace(0.0, 1.0, 65)
+    fine = np.linspace(0.0, 1.0, 129)
     path = _solve_along(_line_poses(start, end, fine), q_start, where)
+    travel = np.abs(np.diff(path, axis=0)).sum(axis=0)
+    if travel.max() > MAX_LINE_JOINT_TRAVEL:
+        raise SegmentError(f"{where}: the line passes near a singularity (a joint turns {travel.max():.2f} rad)")
     dq = np.max(np.abs(np.diff(path, axis=0)), axis=0) * (len(fine) - 1)
-    ddq = np.max(np.abs(np.diff(path, 2, axis=0)), axis=0, initial=0.0) * (len(fine) - 1) ** 2
-    # |q'| sdot + ... : bound speed by |q'| sdot_max and acceleration by |q''| sdot^2 + |q'| sddot.
+    ddq = np.max(np.abs(np.diff(path, 2, axis=0)), axis=0) * (len(fine) - 1) ** 2
+    # q' = dq/ds, q'' = d2q/ds2: speed |q'| sdot, acceleration |q''| sdot^2 + |q'| sddot.
     by_speed = QUINTIC_PEAK_SPEED * dq / kin.MAX_JOINT_SPEED
     by_accel = np.sqrt((ddq * QUINTIC_PEAK_SPEED**2 + dq * QUINTIC_PEAK_ACCEL) / kin.MAX_JOINT_ACCEL)
     duration = float(np.max(np.maximum(by_speed, by_accel)))
-    for _attempt in range(8):
+    for _attempt in range(3):
         n = _steps(duration, dt)
         s, _, _ = quintic([0.0], [1.0], n * dt, dt * np.arange(1, n + 1))
         q = _solve_along(_line_poses(start, end, s[:, 0]), q_start, where)
@@ -106,8 +112,6 @@ def cartesian_segment(start, end, q_start, dt: float, where: str = "line") -> np
         ratio = max(speed, np.sqrt(accel))
         if ratio <= 1.0 + 1e-9:
             return q
-        if speed > 50.0:
-            raise SegmentError(f"{where}: the IK branch jumps on the line (singularity)")
         duration = n * dt * ratio * 1.05
     raise SegmentError(f"{where}: cannot time the line within the joint speed limits")
 
