@@ -1,13 +1,24 @@
 """``python -m reconfig.demo --out out/demo``: the whole pipeline on the paper's 16-module case.
 
-Stages, each timed; a stage that fails prints why and the demo goes on with the next one:
+Stages, each timed and each with a time limit inside one overall budget (default 9 minutes);
+a stage that fails or runs out of time says why and the demo goes on with the next one:
 
-1. ``task``: generate the demo task (``generate.paper_task``), write ``task.json``, show it.
-2. ``plan <planner>``: every planner available; each plan is checked with ``rules.check_plan``
-   and written to ``plan-<planner>.json``; the shortest legal, solving plan becomes ``plan.json``.
+1. ``task``: the demo task (``generate.paper_task``) to ``task.json``, shown as by ``reconfig
+   task show``.
+2. ``plan <planner>``: the reference plan (the paper's reversed scramble walk) and every
+   ``reconfig plan`` planner; each plan is checked with ``rules.check_plan`` and written to
+   ``plan-<planner>.json``; the shortest legal, solving plan becomes ``plan.json``.
+3. ``train policy`` and ``plan policy``: ``reconfig train`` with ``experiments/demo.toml`` on
+   the spot, then ``reconfig plan --planner policy``.
+4. ``handle``: ``reconfig handle`` executes ``plan.json`` with the arm: ``motion.npz``.
+5. ``validate``: ``reconfig validate`` checks the motion in physics (C MuJoCo back end):
+   ``validation.json``.
+6. ``video``, ``frame``, ``viewer``: ``demo.mp4``, ``frame.png`` and ``viewer.html``.
+7. ``figures``: ``experiments/figures.py`` into ``figures/``.
 
-The summary (moves per planner, verdicts, time per stage) is printed as a table and written to
-``summary.json``.
+Commands run as subprocesses of the ``reconfig`` CLI (output in ``logs/``), so that a stage
+that hangs is stopped at its limit. The summary (moves per planner, executable moves,
+validation verdicts, time per stage) is printed and written to ``summary.json``.
 """
 
 from __future__ import annotations
@@ -16,6 +27,9 @@ import argparse
 import contextlib
 import dataclasses
 import io
+import json
+import os
+import subprocess
 import sys
 import time
 import traceback
@@ -25,7 +39,28 @@ from types import SimpleNamespace
 
 from reconfig import generate, rules
 from reconfig.commands import task as task_command
-from reconfig.task import Plan, SuiteEntry, Task, save_plan, save_task, write_json_atomic
+from reconfig.task import (
+    FormatError,
+    Plan,
+    SuiteEntry,
+    Task,
+    load_plan,
+    save_plan,
+    save_task,
+    write_json_atomic,
+)
+
+#: Search planners of ``reconfig plan`` tried by the demo, best guarantee first.
+SEARCH_PLANNERS = ("astar", "wastar", "greedy")
+#: Time limit (s) of each stage; the overall budget cuts them further.
+LIMITS = {"plan": 45, "train": 240, "handle": 90, "validate": 120, "video": 150, "frame": 40,
+          "viewer": 60, "figures": 90}
+#: Seconds kept back for the stages that write the results people look at.
+RESERVE = 60
+
+
+class StageError(RuntimeError):
+    """A stage failed; the message is its one-line reason."""
 
 
 @dataclasses.dataclass
@@ -43,45 +78,78 @@ class PlanResult:
     """One planner's plan and its check under the rules."""
 
     planner: str
-    plan: Plan | None
-    check: rules.PlanCheck | None
+    plan: Plan
+    check: rules.PlanCheck
     seconds: float
-    error: str = ""
 
     @property
     def good(self) -> bool:
-        return self.check is not None and self.check.ok
+        return self.check.ok
 
 
 class Demo:
-    """Runs stages in order, records their outcome, and never lets one failure stop the rest."""
+    """Runs stages in order within a time budget, records their outcome, and never lets one
+    failure stop the rest."""
 
-    def __init__(self, out: Path, log=sys.stdout):
+    def __init__(self, out: Path, budget: float = 540.0, log=sys.stdout):
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "logs").mkdir(exist_ok=True)
         self.log = log
+        self.deadline = time.monotonic() + budget
         self.stages: list[StageResult] = []
         self.plans: list[PlanResult] = []
+        self.facts: dict = {}
 
     def say(self, text: str) -> None:
         print(text, file=self.log, flush=True)
 
-    def stage(self, name: str, fn: Callable[[], str]):
+    def left(self) -> float:
+        return self.deadline - time.monotonic()
+
+    def stage(self, name: str, fn: Callable[[], str]) -> bool:
         """Run ``fn`` (returns a detail line) as stage ``name``; False when it raised."""
         self.say(f"\n== {name}")
         start = time.perf_counter()
         try:
-            detail = fn() or ""
-            ok = True
+            detail, ok = fn() or "", True
+        except StageError as err:
+            detail, ok = str(err), False
         except Exception as err:  # a stage failing must not stop the demo
-            detail = f"{type(err).__name__}: {err}".splitlines()[0]
-            ok = False
-            self.say(f"{name} failed: {detail}")
+            detail, ok = f"{type(err).__name__}: {err}".splitlines()[0], False
             self.say("".join(traceback.format_exception(err, limit=-3)).rstrip())
         seconds = time.perf_counter() - start
         self.stages.append(StageResult(name, ok, seconds, detail))
         self.say(f"-- {name}: {'ok' if ok else 'FAILED'} in {seconds:.1f} s" + (f" ({detail})" if detail else ""))
         return ok
+
+    def run(self, name: str, argv: list[str], limit: float, reserve: float = RESERVE) -> str:
+        """Run a command (``reconfig ...`` when argv starts with a subcommand) with its output in
+        ``logs/<name>.log``; its last output line, or StageError with the reason."""
+        timeout = min(limit, self.left() - reserve)
+        if timeout < min(5, limit):
+            raise StageError(f"skipped: {max(self.left(), 0):.0f} s left of the demo's time budget")
+        cmd = argv if argv[0] == sys.executable else [sys.executable, "-m", "reconfig", *argv]
+        logfile = self.out / "logs" / f"{name.replace(' ', '-')}.log"
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        env.setdefault("MUJOCO_GL", "egl")
+        with open(logfile, "w") as logf:
+            logf.write("$ " + " ".join(cmd) + "\n")
+            logf.flush()
+            proc = subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+            try:
+                code = proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, 9)
+                proc.wait()
+                raise StageError(f"stopped at its time limit of {timeout:.0f} s (log: {logfile})") from None
+        lines = [ln.strip() for ln in logfile.read_text().splitlines()[1:] if ln.strip() and "\r" not in ln]
+        for ln in lines[-6:]:
+            self.say(f"   {ln}")
+        last = lines[-1] if lines else ""
+        if code != 0:
+            raise StageError(f"exit {code}: {last[:200]}")
+        return last[:200]
 
     # -- stages ---------------------------------------------------------------------------
 
@@ -94,17 +162,22 @@ class Demo:
         self.say(buf.getvalue().rstrip())
         return f"{task.name}: {task.n_modules} modules, distance {rules.distance(task, rules.State.of(task))}"
 
-    def add_plan(self, task: Task, planner: str, make: Callable[[], Plan]) -> str:
-        """Plan with ``make``, check the plan, write it; raises when it is not a legal solution."""
-        start = time.perf_counter()
-        plan = make()
-        seconds = time.perf_counter() - start
+    def add_plan(self, task: Task, planner: str, plan: Plan, seconds: float) -> str:
+        """Check ``plan`` under the rules and write it; StageError when it is not a solution."""
         check = rules.check_plan(task, plan.actions)
         save_plan(plan, self.out / f"plan-{planner}.json")
         self.plans.append(PlanResult(planner, plan, check, seconds))
         if not check.ok:
-            raise RuntimeError(f"plan is not a solution: {check.message}")
+            raise StageError(f"plan is not a solution: {check.message}")
         return f"{len(plan.actions)} moves, {check.message}"
+
+    def plan_with_cli(self, task: Task, planner: str, extra: list[str] = (), limit: float | None = None) -> str:
+        path = self.out / f"plan-{planner}.json"
+        path.unlink(missing_ok=True)
+        start = time.perf_counter()
+        self.run(f"plan {planner}", ["plan", str(self.out / "task.json"), "--planner", planner,
+                                     *extra, "--out", str(path)], limit or LIMITS["plan"])
+        return self.add_plan(task, planner, load_plan(path), time.perf_counter() - start)
 
     def best_plan(self) -> PlanResult | None:
         good = [p for p in self.plans if p.good]
@@ -113,56 +186,104 @@ class Demo:
     def write_best(self) -> str:
         best = self.best_plan()
         if best is None:
-            raise RuntimeError("no planner produced a legal, solving plan")
+            raise StageError("no planner produced a legal, solving plan")
         save_plan(best.plan, self.out / "plan.json")
         return f"plan.json from {best.planner}: {len(best.plan.actions)} moves"
+
+    def handle(self) -> str:
+        from reconfig.motion import load_motion
+
+        path = self.out / "motion.npz"
+        path.unlink(missing_ok=True)
+        self.run("handle", ["handle", str(self.out / "task.json"), str(self.out / "plan.json"),
+                            "--out", str(path)], LIMITS["handle"])
+        motion = load_motion(path)
+        executable = sum(bool(r.get("executable")) for r in motion.report)
+        self.facts["executable_moves"] = f"{executable}/{len(motion.report)}"
+        return f"{executable} of {len(motion.report)} moves executable, {motion.duration:.0f} s of arm motion"
+
+    def validate(self) -> str:
+        path = self.out / "validation.json"
+        path.unlink(missing_ok=True)
+        self.run("validate", ["validate", str(self.out / "task.json"), str(self.out / "motion.npz"),
+                              "--backend", "cpu", "--out", str(path)], LIMITS["validate"])
+        verdicts = _verdicts(json.loads(path.read_text()))
+        passed = sum(v["passed"] for v in verdicts)
+        self.facts["validation"] = f"{passed}/{len(verdicts)} passed"
+        failed = [v for v in verdicts if not v["passed"]]
+        reason = f"; first failure: {failed[0].get('reason')}" if failed else ""
+        return f"{passed} of {len(verdicts)} trajectories pass{reason}"
+
+    def visual(self, name: str, target: str, extra: list[str]) -> str:
+        motion = self.out / "motion.npz"
+        with_motion = ["--motion", str(motion)] if motion.exists() else []
+        command = "view" if target.endswith(".html") else "render"
+        self.run(name, [command, str(self.out / "task.json"), str(self.out / "plan.json"), *with_motion,
+                        "--out", str(self.out / target), *extra], LIMITS[name], reserve=10)
+        return f"{target}" + (" (arm motion)" if with_motion else " (moves without the arm: no motion)")
 
     # -- summary ----------------------------------------------------------------------------
 
     def summary(self) -> dict:
+        best = self.best_plan()
         return {
             "stages": [dataclasses.asdict(s) for s in self.stages],
-            "plans": [
-                {
-                    "planner": p.planner,
-                    "moves": None if p.plan is None else len(p.plan.actions),
-                    "legal_and_solved": p.good,
-                    "verdict": p.error or (p.check.message if p.check else ""),
-                    "seconds": p.seconds,
-                }
-                for p in self.plans
-            ],
-            "best": None if self.best_plan() is None else self.best_plan().planner,
+            "plans": [{"planner": p.planner, "moves": len(p.plan.actions), "legal_and_solved": p.good,
+                       "verdict": p.check.message, "seconds": p.seconds} for p in self.plans],
+            "best": None if best is None else best.planner,
+            **self.facts,
         }
 
     def print_summary(self) -> None:
         self.say("\n== summary")
-        self.say(f"{'planner':<16s} {'moves':>5s}  verdict")
+        self.say(f"{'planner':<12s} {'moves':>5s} {'time':>7s}  verdict")
         for p in self.plans:
-            moves = "-" if p.plan is None else str(len(p.plan.actions))
-            self.say(f"{p.planner:<16s} {moves:>5s}  {p.error or p.check.message}")
-        self.say(f"\n{'stage':<24s} {'result':<7s} {'time':>7s}  detail")
+            self.say(f"{p.planner:<12s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  {p.check.message}")
+        for key, label in (("executable_moves", "executable moves"), ("validation", "physics validation")):
+            self.say(f"{label}: {self.facts.get(key, 'not available (see stages)')}")
+        self.say(f"\n{'stage':<16s} {'result':<7s} {'time':>7s}  detail")
         for s in self.stages:
-            self.say(f"{s.name:<24s} {'ok' if s.ok else 'FAILED':<7s} {s.seconds:6.1f}s  {s.detail}")
-        total = sum(s.seconds for s in self.stages)
-        self.say(f"{'total':<24s} {'':<7s} {total:6.1f}s")
+            self.say(f"{s.name:<16s} {'ok' if s.ok else 'FAILED':<7s} {s.seconds:6.1f}s  {s.detail}")
+        self.say(f"{'total':<16s} {'':<7s} {sum(s.seconds for s in self.stages):6.1f}s")
 
 
-def reference_planner(entry: SuiteEntry) -> Plan:
-    """The paper's expert: the reversed scramble walk stored with the task."""
-    return Plan(entry.task.name, "reference", tuple(entry.reference_plan))
+def _verdicts(report) -> list[dict]:
+    """The per-trajectory verdicts of a ``reconfig validate`` report."""
+    items = report.get("verdicts", report.get("trajectories")) if isinstance(report, dict) else report
+    if not isinstance(items, list) or not all(isinstance(v, dict) and "passed" in v for v in items):
+        raise FormatError("validation report: expected a list of verdicts with 'passed'")
+    return items
 
 
-def run_demo(out, entry: SuiteEntry, log=sys.stdout) -> Demo:
-    """Run every stage on ``entry`` into folder ``out``; returns the Demo with its results."""
-    demo = Demo(Path(out), log)
+def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_PLANNERS, policy: bool = True,
+             train_config: str = "experiments/demo.toml", figures: bool = True, video: bool = True,
+             log=sys.stdout) -> Demo:
+    """Run every stage on ``entry`` into folder ``out`` within ``budget`` seconds."""
+    demo = Demo(Path(out), budget, log)
     task = entry.task
     start = time.perf_counter()
-    if not demo.stage("task", lambda: demo.write_task(task)):
-        return demo
-    if entry.reference_plan is not None:
-        demo.stage("plan reference", lambda: demo.add_plan(task, "reference", lambda: reference_planner(entry)))
-    demo.stage("best plan", demo.write_best)
+    if demo.stage("task", lambda: demo.write_task(task)):
+        if entry.reference_plan is not None:
+            plan = Plan(task.name, "reference", tuple(entry.reference_plan))
+            demo.stage("plan reference", lambda: demo.add_plan(task, "reference", plan, 0.0))
+        for name in planners:
+            demo.stage(f"plan {name}", lambda name=name: demo.plan_with_cli(task, name))
+        if policy:
+            ckpt = demo.out / "policy"
+            if demo.stage("train policy", lambda: demo.run("train policy", [
+                    "train", "--config", train_config, "--out", str(ckpt)], LIMITS["train"], reserve=RESERVE + 60)):
+                demo.stage("plan policy", lambda: demo.plan_with_cli(task, "policy", ["--checkpoint", str(ckpt)]))
+        if demo.stage("best plan", demo.write_best):
+            if demo.stage("handle", demo.handle):
+                demo.stage("validate", demo.validate)
+            if video:
+                demo.stage("video", lambda: demo.visual("video", "demo.mp4", ["--max-frames", "400", "--quiet"]))
+            demo.stage("frame", lambda: demo.visual("frame", "frame.png", []))
+            demo.stage("viewer", lambda: demo.visual("viewer", "viewer.html", ["--max-frames", "600"]))
+    if figures:
+        demo.stage("figures", lambda: demo.run("figures", [sys.executable, "-m", "experiments.figures", "--quick",
+                                                          "--out", str(demo.out / "figures")],
+                                               LIMITS["figures"], reserve=5))
     demo.print_summary()
     write_json_atomic(demo.out / "summary.json", {**demo.summary(), "seconds": time.perf_counter() - start})
     demo.say(f"\nwrote {demo.out}/")
@@ -182,8 +303,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--modules", type=int, default=16, help="modules (16: the paper's case; default 16)")
     parser.add_argument("--seed", type=int, default=0, help="task seed (default 0)")
     parser.add_argument("--depth", type=int, default=20, help="scramble depth f (default 20)")
+    parser.add_argument("--budget", type=float, default=540.0, help="overall time budget in s (default 540)")
+    parser.add_argument("--train-config", default="experiments/demo.toml", help="policy config (default %(default)s)")
+    parser.add_argument("--no-policy", action="store_true", help="skip training and the policy planner")
+    parser.add_argument("--no-figures", action="store_true", help="skip the figures")
     args = parser.parse_args(argv)
-    demo = run_demo(args.out, demo_entry(args.modules, args.seed, args.depth))
+    demo = run_demo(args.out, demo_entry(args.modules, args.seed, args.depth), budget=args.budget,
+                    policy=not args.no_policy, train_config=args.train_config, figures=not args.no_figures)
     return 0 if demo.best_plan() is not None else 1
 
 

@@ -8,29 +8,53 @@ from reconfig.demo import main, run_demo
 from reconfig.task import load_plan, load_task
 
 
-def test_demo_tiny_task_writes_checked_plan_and_summary(tmp_path):
-    entry = generate.scrambled_task(3, 5, 3)
+def _tiny():
+    return generate.scrambled_task(3, 5, 3)
+
+
+def test_demo_tiny_task_end_to_end(tmp_path):
+    entry = _tiny()
     log = io.StringIO()
-    demo = run_demo(tmp_path, entry, log=log)
+    demo = run_demo(tmp_path, entry, planners=(), policy=False, figures=False, video=False, log=log)
     task = load_task(tmp_path / "task.json")
     plan = load_plan(tmp_path / "plan.json")
     assert task.name == entry.task.name
     assert rules.check_plan(task, plan.actions).ok
+    stages = {s.name: s for s in demo.stages}
+    for name in ("task", "plan reference", "best plan", "frame", "viewer"):
+        assert stages[name].ok, (name, stages[name].detail)
+    assert (tmp_path / "frame.png").stat().st_size > 1000
+    assert (tmp_path / "viewer.html").stat().st_size > 100_000
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["best"] == demo.best_plan().planner
-    assert {s["name"] for s in summary["stages"]} >= {"task", "plan reference", "best plan"}
+    assert summary["best"] == "reference" and summary["plans"][0]["moves"] == len(plan.actions)
+    assert [s["name"] for s in summary["stages"]] == [s.name for s in demo.stages]
     assert "== summary" in log.getvalue()
 
 
 def test_demo_failed_stage_is_reported_and_demo_goes_on(tmp_path):
-    entry = generate.scrambled_task(3, 5, 3)
+    entry = _tiny()
     bad = type(entry)(entry.task, entry.scramble_depth, entry.reference_plan[:-1] + ((0, 1, 0, 0),))
-    demo = run_demo(tmp_path, bad, log=io.StringIO())
+    demo = run_demo(tmp_path, bad, planners=(), policy=False, figures=False, video=False, log=io.StringIO())
     by_name = {s.name: s for s in demo.stages}
     assert not by_name["plan reference"].ok and "breaks R1" in by_name["plan reference"].detail
-    assert not by_name["best plan"].ok
+    assert not by_name["best plan"].ok and "no planner" in by_name["best plan"].detail
     assert (tmp_path / "summary.json").exists()
 
 
+def test_demo_stage_time_limit_and_budget(tmp_path):
+    import sys
+
+    from reconfig.demo import Demo
+
+    demo = Demo(tmp_path, budget=30, log=io.StringIO())
+    assert not demo.stage("sleep", lambda: demo.run("sleep", [sys.executable, "-c", "import time; time.sleep(30)"],
+                                                    limit=2, reserve=0))
+    assert "time limit of 2 s" in demo.stages[-1].detail and demo.stages[-1].seconds < 10
+    demo.deadline = 0
+    assert not demo.stage("late", lambda: demo.run("late", [sys.executable, "-c", "pass"], limit=10))
+    assert demo.stages[-1].detail.startswith("skipped")
+
+
 def test_demo_main_exit_status(tmp_path):
-    assert main(["--out", str(tmp_path), "--modules", "5", "--depth", "3"]) == 0
+    assert main(["--out", str(tmp_path), "--modules", "5", "--depth", "3", "--no-policy", "--no-figures",
+                 "--budget", "5"]) == 0
