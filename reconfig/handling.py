@@ -520,7 +520,7 @@ def _relay_actions(task: Task, before: rules.State, action, carry_cells) -> list
 
 
 def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int,
-                max_relays: int = 1) -> tuple[ArmState, rules.State, MoveReport]:
+                max_relays: int = 2) -> tuple[ArmState, rules.State, MoveReport]:
     """Record the motion of one move (direct or relayed); HandlingError carries the reason."""
     action = tuple(int(x) for x in action)
     report = MoveReport(move, action, True)
@@ -576,7 +576,7 @@ def initial_arm(state: rules.State) -> ArmState:
     return ArmState(face, foothold_frame(surf, face), np.zeros(5))
 
 
-def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 1, progress=None) -> Motion:
+def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None) -> Motion:
     """Turn a legal plan into a Motion. Moves run in order until the first one the arm cannot
     execute; that one is reported with its reason and the rest as not attempted."""
     check = rules.check_plan(task, actions)
