@@ -42,18 +42,19 @@ def adjacency_rows(words: jax.Array) -> jax.Array:
 
 def connected_without(rows: jax.Array, removed: jax.Array) -> jax.Array:
     """R5 for each bit set ``removed`` (any leading shape, uint32, module 0 never in it): whether
-    the modules outside it stay face-connected. Breadth-first from module 0, N-2 rounds."""
+    the modules outside it stay face-connected. Breadth-first from module 0, N-2 rounds of
+    elementwise bit operations (unrolled off the CPU, where compile time matters more)."""
     n = rows.shape[0]
-    everyone = _u32((1 << n) - 1) if n < 32 else _u32(0xFFFFFFFF)
-    allowed = everyone & ~removed
-    bits = _u32(1) << jnp.arange(n, dtype=jnp.uint32)
+    allowed = _u32(0xFFFFFFFF >> (32 - n)) & ~removed
 
     def grow(_, reached):
-        hit = (reached[..., None] & bits) != 0
-        spread = lax.reduce(jnp.where(hit, rows, _u32(0)), _u32(0), lax.bitwise_or, (reached.ndim,))
+        spread = jnp.zeros_like(reached)
+        for m in range(n):
+            spread = spread | jnp.where(((reached >> m) & 1) != 0, rows[m], _u32(0))
         return (reached | spread) & allowed
 
-    reached = lax.fori_loop(0, max(n - 2, 0), grow, jnp.broadcast_to(_u32(1), removed.shape), unroll=True)
+    start = jnp.broadcast_to(_u32(1), removed.shape)
+    reached = lax.fori_loop(0, max(n - 2, 0), grow, start, unroll=jax.default_backend() != "cpu")
     return reached == allowed
 
 
