@@ -1,0 +1,105 @@
+"""Arm kinematics: FK against MuJoCo's own kinematics of the physics model, IK branches, limits."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from reconfig import kinematics as kin
+from reconfig.mjmodel import arm_spec
+
+
+def random_q(rng, n):
+    lo, hi = kin.JOINT_LIMITS[:, 0], kin.JOINT_LIMITS[:, 1]
+    return rng.uniform(lo, hi, size=(n, 5))
+
+
+def test_fk_matches_mujoco_at_random_angles():
+    model = arm_spec().compile()
+    data = mujoco.MjData(model)
+    site = model.site("tool").id
+    joints = [model.joint(f"j{k + 1}").qposadr[0] for k in range(5)]
+    for q in random_q(np.random.default_rng(0), 200):
+        data.qpos[:] = 0
+        data.qpos[joints] = q
+        mujoco.mj_kinematics(model, data)
+        pose = kin.forward_kinematics(q)
+        np.testing.assert_allclose(pose[:3, 3], data.site_xpos[site], atol=1e-9)
+        np.testing.assert_allclose(pose[:3, :3], data.site_xmat[site].reshape(3, 3), atol=1e-9)
+
+
+def test_fk_zero_stands_straight_out():
+    expected = np.eye(4)
+    expected[2, 3] = kin.REACH
+    np.testing.assert_allclose(kin.forward_kinematics(np.zeros(5)), expected, atol=1e-15)
+
+
+def test_fk_batched_equals_single():
+    qs = random_q(np.random.default_rng(1), 12).reshape(3, 4, 5)
+    batch = kin.forward_kinematics(qs)
+    for idx in np.ndindex(3, 4):
+        np.testing.assert_allclose(batch[idx], kin.forward_kinematics(qs[idx]), atol=1e-14)
+
+
+def test_ik_then_fk_returns_the_pose_on_every_branch():
+    rng = np.random.default_rng(2)
+    seen = set()
+    for q in random_q(rng, 400):
+        pose = kin.forward_kinematics(q)
+        result = kin.inverse_kinematics(pose, q1_hint=q[0])
+        assert result.reachable
+        assert len(result.solutions) == len(result.branches) <= 4
+        for sol, branch in zip(result.solutions, result.branches):
+            assert kin.pose_error(kin.forward_kinematics(sol), pose) < 1e-9
+            assert kin.within_limits(sol)
+            seen.add(branch)
+        # the configuration that made the pose is one of the branches (up to whole roll turns)
+        assert any(np.allclose(kin.shift_rolls(s, q), q, atol=1e-7) for s in result.solutions)
+    assert seen == set(kin.BRANCHES)
+
+
+def test_generic_pose_has_four_distinct_branches():
+    q = np.array([0.4, 0.3, 0.9, -0.5, 0.2])
+    result = kin.inverse_kinematics(kin.forward_kinematics(q))
+    assert result.branches == kin.BRANCHES
+    assert len({tuple(np.round(s, 9)) for s in result.solutions}) == 4
+
+
+def test_nearest_solution_picks_the_branch_and_turns_of_the_previous_configuration():
+    rng = np.random.default_rng(3)
+    for q in random_q(rng, 100):
+        sol, reason = kin.nearest_solution(kin.forward_kinematics(q), q + rng.normal(0, 1e-3, 5))
+        assert reason is None
+        np.testing.assert_allclose(sol, q, atol=1e-7)
+
+
+def test_unreachable_position_is_reported():
+    pose = np.eye(4)
+    pose[:3, 3] = [0.0, 0.0, 7.0]
+    result = kin.inverse_kinematics(pose)
+    assert not result.reachable and result.reason.startswith("out of reach")
+    assert kin.nearest_solution(pose, np.zeros(5)) == (None, result.reason)
+
+
+def test_orientation_outside_the_arm_plane_is_reported():
+    # wrist in the x-z plane, tool axis along y: a 5-DOF arm cannot tilt out of its plane
+    pose = np.eye(4)
+    pose[:3, :3] = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    pose[:3, 3] = [2.0, 0.0, 2.0]
+    result = kin.inverse_kinematics(pose)
+    assert not result.reachable and result.reason.startswith("orientation")
+
+
+def test_poses_needing_an_elbow_beyond_its_limit_are_unreachable():
+    q = np.array([0.2, 0.1, 2.9, 0.3, 0.0])  # |q3| > 150 deg on every branch
+    assert not kin.within_limits(q)
+    result = kin.inverse_kinematics(kin.forward_kinematics(q))
+    assert not result.reachable and result.reason.startswith("joint limits")
+
+
+@pytest.mark.parametrize("j", range(5))
+def test_within_limits_per_joint(j):
+    q = np.zeros(5)
+    q[j] = kin.JOINT_LIMITS[j, 1] + 1e-3
+    assert not kin.within_limits(q)
+    q[j] = kin.JOINT_LIMITS[j, 1]
+    assert kin.within_limits(q)
