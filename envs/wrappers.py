@@ -25,7 +25,8 @@ class AutoReset(struct.PyTreeNode):
     env: Env
 
     def reset(self, key: jax.Array):
-        return self.env.reset(key)
+        state, ts = self.env.reset(key)
+        return state, ts.replace(extras={**ts.extras, "final_observation": ts.observation})
 
     def observe(self, state):
         return self.env.observe(state)
@@ -58,7 +59,9 @@ class EpisodeStats(struct.PyTreeNode):
 
     def reset(self, key: jax.Array):
         state, ts = self.env.reset(key)
-        return StatsState(state, jnp.float32(0.0), jnp.int32(0)), ts
+        no = jnp.bool_(False)
+        episode = {"done": no, "return": jnp.float32(0.0), "length": jnp.int32(0), "solved": no}
+        return StatsState(state, jnp.float32(0.0), jnp.int32(0)), ts.replace(extras={**ts.extras, "episode": episode})
 
     def step(self, state: StatsState, action: jax.Array):
         inner, ts = self.env.step(state.inner, action)
@@ -68,10 +71,10 @@ class EpisodeStats(struct.PyTreeNode):
         episode = {
             "done": done,
             "return": jnp.where(done, ret, 0.0),
-            "length": jnp.where(done, length, 0),
+            "length": jnp.where(done, length, 0).astype(jnp.int32),
             "solved": done & ts.extras["solved"],
         }
-        new = StatsState(inner, jnp.where(done, 0.0, ret), jnp.where(done, 0, length))
+        new = StatsState(inner, jnp.where(done, 0.0, ret).astype(jnp.float32), jnp.where(done, 0, length).astype(jnp.int32))
         return new, ts.replace(extras={**ts.extras, "episode": episode})
 
 

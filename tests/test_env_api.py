@@ -1,0 +1,197 @@
+"""The environment API: traces, rollouts, vmap, auto-reset, episode ends, observations."""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+import networkx as nx
+import numpy as np
+import pytest
+
+import envs
+from envs import wrappers
+from reconfig import generate, rules
+from reconfig.task import save_suite, save_task
+
+N = 6
+
+
+@pytest.fixture(scope="module")
+def entries():
+    return generate.make_suite("scramble", N, 6, seed=3, depth=4, bounds=3)
+
+
+def _valid_configuration(positions, bounds: int) -> bool:
+    """Distinct, in-bounds, face-connected cells (networkx as an independent oracle)."""
+    cells = [tuple(int(x) for x in p) for p in np.asarray(positions)]
+    graph = nx.Graph()
+    graph.add_nodes_from(cells)
+    graph.add_edges_from((a, b) for a in cells for b in cells if sum(abs(x - y) for x, y in zip(a, b)) == 1)
+    return len(set(cells)) == len(cells) and max(max(abs(c) for c in cell) for cell in cells) <= bounds and (
+        nx.is_connected(graph)
+    )
+
+
+def test_jitted_step_traces_once(entries):
+    env = envs.from_suite(entries)
+    chex.clear_trace_counter()
+    step = jax.jit(chex.assert_max_traces(env.step, n=1))
+    state, ts = env.reset(jax.random.key(0))
+    for t in range(5):
+        action = envs.random_legal_action(jax.random.key(t), ts.observation.action_mask)
+        state, ts = step(state, action)
+    state, ts = step(state, jnp.int32(-3))  # an out-of-range action takes the same trace
+    assert bool(ts.extras["illegal"])
+
+
+def _stats_rollout(env, key, batch, steps):
+    runner = wrappers.EpisodeStats(wrappers.AutoReset(env))
+    states, ts = wrappers.batch_reset(runner, key, batch)
+
+    def body(carry, step_key):
+        states, ts = carry
+        u = jax.random.uniform(step_key, (batch,))
+        actions = jax.vmap(wrappers.pick_legal)(u, ts.observation.action_mask)
+        states, ts = wrappers.step_many(runner, states, actions)
+        out = (ts.reward, ts.extras["illegal"], ts.extras["episode"], states.inner.positions,
+               ts.observation.module_features, ts.observation.matrix, ts.discount, ts.truncated)
+        return (states, ts), out
+
+    _, outs = jax.lax.scan(body, (states, ts), jax.random.split(key, steps))
+    return outs
+
+
+def test_random_legal_rollouts_run_to_the_end(entries):
+    env = envs.from_suite(entries, params=envs.EnvParams(max_steps=15))
+    rollout = jax.jit(_stats_rollout, static_argnums=(2, 3))
+    reward, illegal, episode, positions, features, matrix, discount, truncated = rollout(env, jax.random.key(1), 4, 40)
+    for x in (reward, features, matrix):
+        assert np.all(np.isfinite(np.asarray(x)))
+    assert not np.any(np.asarray(illegal))
+    done = np.asarray(episode["done"])
+    assert done.sum() >= 8  # every env finished at least two episodes
+    lengths = np.asarray(episode["length"])[done]
+    assert lengths.min() >= 1 and lengths.max() <= 15
+    assert np.all(np.asarray(discount)[np.asarray(truncated)] == 1.0)
+    for p in np.asarray(positions).reshape(-1, N, 3)[::7]:
+        assert _valid_configuration(p, 3)
+
+
+def test_vmap_over_64_envs_equals_single_runs(entries):
+    env = envs.from_suite(entries)
+
+    def run(key):
+        state, ts = env.reset(key)
+
+        def body(carry, u):
+            state, ts = carry
+            state, ts = env.step(state, wrappers.pick_legal(u, ts.observation.action_mask))
+            return (state, ts), (ts.reward, state.positions, state.rotations, ts.observation.action_mask)
+
+        return jax.lax.scan(body, (state, ts), jax.random.uniform(key, (8,)))[1]
+
+    keys = jax.random.split(jax.random.key(2), 64)
+    batched = jax.jit(jax.vmap(run))(keys)
+    single = jax.jit(run)
+    for b in range(64):
+        one = single(keys[b])
+        for x, y in zip(batched, one):
+            np.testing.assert_array_equal(np.asarray(x[b]), np.asarray(y))
+
+
+def test_auto_reset_draws_new_tasks_and_never_an_illegal_state(entries):
+    env = envs.from_suite(entries, params=envs.EnvParams(max_steps=2))
+    auto = wrappers.AutoReset(env)
+
+    @jax.jit
+    def run(key):
+        state, ts = auto.reset(key)
+
+        def body(state, a_key):
+            action = envs.random_legal_action(a_key, auto.observe(state).action_mask)
+            state, ts = auto.step(state, action)
+            return state, (state.task.goal_positions, state.positions, ts.last(), state.steps)
+
+        return jax.lax.scan(body, state, jax.random.split(key, 30))[1]
+
+    goals, positions, last, steps = (np.asarray(x) for x in run(jax.random.key(4)))
+    assert np.all(steps[last] == 0)  # the state after an end is a fresh episode
+    drawn = {goals[t].tobytes() for t in range(len(goals)) if last[t]}
+    assert len(drawn) >= 3
+    starts = {e.task.positions.astype(np.int32).tobytes() for e in entries}
+    assert all(positions[t].tobytes() in starts for t in range(len(last)) if last[t])
+    assert all(_valid_configuration(p, 3) for p in positions)
+
+
+def test_termination_truncation_and_illegal_no_op():
+    entry = generate.scrambled_task(11, N, 1, bounds=3)
+    task = entry.task
+    env = envs.from_task(task, params=envs.EnvParams(max_steps=2))
+    step = jax.jit(env.step)
+    state, ts = env.reset(jax.random.key(0))
+    assert int(state.distance) == rules.distance(task, rules.State.of(task)) > 0
+    solve = rules.flat_index(task, entry.reference_plan[0])
+    done_state, ts = step(state, jnp.int32(solve))
+    assert bool(ts.terminated) and not bool(ts.truncated) and float(ts.discount) == 0.0
+    assert bool(ts.extras["solved"]) and float(ts.reward) == pytest.approx(1.0 - 0.01)
+    illegal = int(np.flatnonzero(~np.asarray(ts.observation.action_mask))[0])
+    s1, ts1 = step(state, jnp.int32(illegal))
+    s2, ts2 = step(s1, jnp.int32(env.num_actions))  # out of range
+    for s, t in ((s1, ts1), (s2, ts2)):
+        assert bool(t.extras["illegal"]) and float(t.reward) < -1.0
+        np.testing.assert_array_equal(np.asarray(envs.positions(s)), task.positions)
+        np.testing.assert_array_equal(np.asarray(envs.poses(s)), task.poses())
+    assert not bool(ts1.last())
+    assert bool(ts2.truncated) and not bool(ts2.terminated) and float(ts2.discount) == 1.0
+
+
+def test_observation_carries_goal_and_matches_observation_of(entries, tmp_path):
+    task = entries[0].task
+    save_task(task, tmp_path / "task.json")
+    env = envs.from_task(tmp_path / "task.json")
+    _, ts = env.reset(jax.random.key(0))
+    obs = ts.observation
+    arrays = envs.task_arrays(task, env.type_names)
+    again = env.observation_of(arrays, arrays.positions, arrays.rotations)
+    jax.tree.map(np.testing.assert_array_equal, obs, again)
+    np.testing.assert_array_equal(np.asarray(obs.goal_positions), [g.pos for g in task.goal])
+    np.testing.assert_array_equal(np.asarray(obs.matrix[:, 10:13]), [g.pos for g in task.goal])
+    np.testing.assert_array_equal(np.asarray(obs.matrix[:, 3:9]), task.poses())
+    t = env.n_types
+    assert obs.action_mask.shape == (N * N * 6,) and obs.action_mask.dtype == jnp.bool_
+    assert obs.module_features.shape == (N, 3 + 24 + 7 + t + 2)
+    assert obs.goal_features.shape == (N, 3 + 7 + t + 1)
+    ref = rules.legal_mask(task, rules.State.of(task))
+    np.testing.assert_array_equal(np.asarray(obs.action_mask).reshape(env.action_shape), ref)
+    want = [rules.entry_satisfied(task, rules.State.of(task), g) for g in range(N)]
+    np.testing.assert_array_equal(np.asarray(obs.satisfied), want)
+
+
+def test_suite_file_with_rolls(tmp_path):
+    suite = generate.make_suite("scramble", 4, 3, seed=0, depth=3, roll_actions=True, bounds=3)
+    save_suite("rolls", suite, tmp_path / "suite.json")
+    env = envs.from_suite(tmp_path / "suite.json")
+    assert env.action_shape == (4, 4, 6, 4) and env.num_actions == 4 * 4 * 6 * 4
+    state, ts = env.reset(jax.random.key(5))
+    ref_task = next(e.task for e in suite if np.array_equal(e.task.positions, np.asarray(state.positions)))
+    ref = rules.legal_mask(ref_task, rules.State.of(ref_task))
+    np.testing.assert_array_equal(np.asarray(ts.observation.action_mask).reshape(env.action_shape), ref)
+
+
+def test_arm_mask_is_anded_and_a_full_block_ends_the_episode(entries):
+    task = entries[1].task
+
+    def no_module_one(task_arrays, positions, rotations):
+        return (jnp.arange(N * N * 6) // (N * 6)) != 1
+
+    env = envs.from_task(task, arm_mask_fn=no_module_one)
+    _, ts = env.reset(jax.random.key(0))
+    ref = rules.legal_mask(task, rules.State.of(task)).reshape(-1)
+    np.testing.assert_array_equal(np.asarray(ts.observation.action_mask), ref & np.asarray(no_module_one(0, 0, 0)))
+
+    blocked = envs.from_task(task, arm_mask_fn=lambda *_: jnp.zeros(N * N * 6, bool))
+    state, ts = blocked.reset(jax.random.key(0))
+    assert not np.any(np.asarray(ts.observation.action_mask)) and bool(ts.extras["dead_end"])
+    _, ts = blocked.step(state, jnp.int32(int(np.flatnonzero(ref)[0])))  # legal by the rules: executed
+    assert not bool(ts.extras["illegal"]) and bool(ts.terminated) and bool(ts.extras["dead_end"])
