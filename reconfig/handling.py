@@ -229,7 +229,8 @@ def walk(arm: ArmState, surf: surface.SurfaceMap, goal: int, rec: Recorder, move
         rec.add(traj.joint_segment(arm.q, pre_q, rec.dt), "walk", arm, -1, move)
         rec.add(latch, "walk", arm, -1, move)
         rec.event("walk", move, -1, **{"from": arm.face, "to": path[at]})
-        rec.hold(dataclasses.replace(arm, q=latch[-1]), "walk", -1, move)
+        rec.hold(dataclasses.replace(arm, q=latch[-1]), "walk", -1, move)  # the free end latches
+        rec.hold(swapped, "walk", -1, move)  # the old base unlatches: the ends have swapped
         rec.add(lift, "walk", swapped, -1, move)
         arm = dataclasses.replace(swapped, q=lift[-1])
         steps += 1

@@ -1,0 +1,184 @@
+"""Executing plans with the walking arm: every move executed or reported, limits, physics of
+grasp and release, walking frames, relays, the CLI."""
+
+import numpy as np
+import pytest
+
+from reconfig import generate, handling, surface
+from reconfig import kinematics as kin
+from reconfig.cli import main
+from reconfig.motion import PHASES, load_motion, save_motion
+from reconfig.task import Plan, parse_task, save_plan, save_task
+
+DT = 0.05
+
+
+@pytest.fixture(scope="module")
+def executed():
+    out = []
+    for seed in (0, 1, 2):
+        entry = generate.scrambled_task(seed, 8, 4)
+        out.append((entry, handling.execute_plan(entry.task, entry.reference_plan, dt=DT)))
+    return out
+
+
+def tool_world(motion, s):
+    return motion.foothold_frames[motion.foothold[s]] @ kin.forward_kinematics(motion.q[s])
+
+
+def test_every_move_is_executed_or_reported_with_a_reason(executed):
+    for entry, motion in executed:
+        assert [r["move"] for r in motion.report] == list(range(len(entry.reference_plan)))
+        for r in motion.report:
+            assert r["executable"] or r["reason"]
+            if r["executable"]:
+                assert r["footholds"] and r["duration"] > 0 and r["path_length"] > 0
+    # these small tasks are all executable
+    assert all(r["executable"] for _e, m in executed for r in m.report)
+
+
+def test_no_joint_limit_and_no_speed_limit_is_exceeded(executed):
+    for _entry, motion in executed:
+        assert kin.within_limits(motion.q).all()
+        same_base = motion.foothold[1:] == motion.foothold[:-1]
+        speed = np.abs(np.diff(motion.q, axis=0))[same_base] / motion.dt
+        assert np.all(speed <= kin.MAX_JOINT_SPEED + 1e-6)
+
+
+def test_walking_swaps_ends_where_the_tool_latched(executed):
+    swaps = 0
+    for _entry, motion in executed:
+        for s in np.flatnonzero(motion.foothold[1:] != motion.foothold[:-1]):
+            before, after = s, s + 1
+            np.testing.assert_allclose(motion.q[after], motion.q[before][::-1], atol=1e-12)
+            new_base = motion.foothold_frames[motion.foothold[after]]
+            np.testing.assert_allclose(tool_world(motion, before), new_base @ kin.rot_x_pi(), atol=1e-6)
+            swaps += 1
+    assert swaps > 0
+
+
+def test_carried_module_leaves_its_cell_and_lands_in_the_target(executed):
+    for _entry, motion in executed:
+        grasps = [e for e in motion.events if e["kind"] == "grasp"]
+        releases = [e for e in motion.events if e["kind"] == "release"]
+        assert len(grasps) == len(releases) >= len(motion.report)
+        for g, r in zip(grasps, releases):
+            move, i = g["move"], g["module"]
+            assert r["module"] == i and r["move"] == move
+            s_grasp, s_release = g["sample"], r["sample"]
+            assert np.all(motion.carried[s_grasp:s_release] == i)
+            assert motion.carried[s_release] == -1
+            start = handling.module_pose(motion.positions[move][i], motion.rotations[move][i])
+            if g is not grasps[0] and grasps[grasps.index(g) - 1]["move"] == move:
+                prev = releases[grasps.index(g) - 1]  # regrasp after a relay
+                start = handling.module_pose(prev["cell"], motion.rotations[move][i])
+            grip = np.linalg.inv(tool_world(motion, s_grasp)) @ start
+            placed = tool_world(motion, s_release - 1) @ grip
+            np.testing.assert_allclose(placed[:3, 3], r["cell"], atol=1e-6)
+        for r in motion.report:
+            last = [e for e in releases if e["move"] == r["move"]][-1]
+            assert last["cell"] == motion.positions[r["move"] + 1][r["action"][0]].tolist()
+
+
+def test_carried_module_never_enters_the_structure(executed):
+    # independent of the separating-axis test: points inside the carried cube stay out of every
+    # other module's cell (allowing the 1e-3 of contact)
+    grid = np.stack(np.meshgrid(*[np.linspace(-0.45, 0.45, 4)] * 3), -1).reshape(-1, 3)
+    for _entry, motion in executed:
+        grasps = [e for e in motion.events if e["kind"] == "grasp"]
+        first_grasp = {}
+        for e in grasps:
+            first_grasp.setdefault(e["move"], e["sample"])
+        for s in np.flatnonzero(motion.carried >= 0)[::3]:
+            move, i = motion.move[s], motion.carried[s]
+            g = max(e["sample"] for e in grasps if e["sample"] <= s)
+            if g != first_grasp[move]:
+                continue  # after a relay the module starts from its relay cell
+            start = handling.module_pose(motion.positions[move][i], motion.rotations[move][i])
+            pose = tool_world(motion, s) @ np.linalg.inv(tool_world(motion, g)) @ start
+            points = grid @ pose[:3, :3].T + pose[:3, 3]
+            others = np.delete(motion.positions[move], i, axis=0)
+            inside = np.max(np.abs(points[:, None, :] - others[None, :, :]), axis=2) < 0.5 - 1e-3
+            assert not inside.any(), f"sample {s}: module {i} overlaps the structure"
+
+
+def test_motion_round_trips_and_phases_are_valid(executed, tmp_path):
+    _entry, motion = executed[0]
+    save_motion(motion, tmp_path / "m.npz")
+    back = load_motion(tmp_path / "m.npz")
+    for name in ("q", "foothold", "footholds", "foothold_frames", "carried", "move", "phase", "positions"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(motion, name))
+    assert back.events == motion.events and back.report == motion.report
+    assert set(np.unique(motion.phase)) <= set(range(len(PHASES)))
+    assert {"walk", "approach", "grasp", "retreat", "carry", "dock", "release"} <= {PHASES[p] for p in motion.phase}
+
+
+def line_task(n=10):
+    data = {
+        "format": "reconfig-task/1", "name": f"line-{n}", "bounds": 12,
+        "types": {"core": None, "structure": None},
+        "modules": [{"type": "core" if m == 0 else "structure", "pos": [m, 0, 0]} for m in range(n)],
+        "goal": [{"type": "core", "pos": [0, 0, 0]}]
+        + [{"type": "structure", "pos": [m, 0, 0]} for m in range(1, n - 1)]
+        + [{"type": "structure", "pos": [-1, 0, 0]}],
+    }
+    return parse_task(data), (n - 1, 0, 2, 0)
+
+
+def test_far_move_needs_a_relay_and_is_reported_without_one():
+    task, move = line_task()
+    direct = handling.execute_plan(task, [move], dt=DT, max_relays=0)
+    report = direct.report[0]
+    assert not report["executable"] and report["reason"].startswith("no single foothold")
+    assert [e["kind"] for e in direct.events] == ["unexecutable"]
+    relayed = handling.execute_plan(task, [move], dt=DT)
+    report = relayed.report[0]
+    assert report["executable"] and report["relays"] >= 1 and report["walking_steps"] > 0
+    assert "relay" in [e["kind"] for e in relayed.events]
+    assert kin.within_limits(relayed.q).all()
+
+
+def test_moves_after_an_unexecutable_one_are_reported_not_attempted():
+    task, move = line_task()
+    motion = handling.execute_plan(task, [move, (8, 7, 4, 0)], dt=DT, max_relays=0)
+    assert not motion.report[0]["executable"]
+    assert motion.report[1]["reason"].startswith("not attempted")
+
+
+def test_walk_reaches_the_far_end_of_a_line():
+    task, _ = line_task(8)
+    surf = surface.build_surface_map(task.positions, task.rotations)
+    arm = handling.initial_arm(handling.rules.State.of(task))
+    goal = surface.face_id(7, 4)
+    rec = handling.Recorder(DT)
+    arm, steps = handling.walk(arm, surf, goal, rec, 0)
+    assert arm.face == goal and steps >= 2
+    np.testing.assert_allclose(arm.frame, handling.foothold_frame(surf, goal))
+    assert len([e for e in rec.events if e["kind"] == "walk"]) == steps
+
+
+def test_module_hits_separating_axis_cases():
+    cells = np.array([[1.0, 0.0, 0.0]])
+    pose = np.eye(4)
+    assert not handling.module_hits(pose[None], cells)  # touching face to face
+    pose[:3, 3] = [0.5, 0, 0]
+    assert handling.module_hits(pose[None], cells)
+    turned = np.eye(4)
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    turned[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    turned[:3, 3] = [-0.1, 0, 0]
+    assert handling.module_hits(turned[None], cells)  # corner of the turned cube pokes in
+    turned[:3, 3] = [-0.25, 0, 0]
+    assert not handling.module_hits(turned[None], cells)
+
+
+def test_handle_cli_writes_motion_and_reports_each_move(tmp_path, capsys):
+    entry = generate.scrambled_task(3, 6, 2)
+    save_task(entry.task, tmp_path / "t.json")
+    save_plan(Plan(entry.task.name, "reference", entry.reference_plan), tmp_path / "p.json")
+    assert main(["handle", str(tmp_path / "t.json"), str(tmp_path / "p.json"), "--out", str(tmp_path / "m.npz")]) == 0
+    out = capsys.readouterr().out
+    assert out.count("move ") == len(entry.reference_plan) and "moves executable" in out
+    assert load_motion(tmp_path / "m.npz").task == entry.task.name
+    assert main(["handle", str(tmp_path / "t.json"), str(tmp_path / "p.json"), "--out", str(tmp_path / "x.npz"),
+                 "--dt", "0"]) == 2
