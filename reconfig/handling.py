@@ -420,7 +420,7 @@ class MoveReport:
 def _candidate_footholds(before: rules.State, surf: surface.SurfaceMap, arm: ArmState, t: Transfer):
     keep = set(t.keep_clear)
     reach_points = [t.poses[n][:3, 3] for n in ("grasp", "dock", "p1", "p2")]
-    dist = _graph_distances(surf, arm.face)
+    dist = surface.hop_distances(surf, arm.face)
     out = []
     for f in surf.nodes:
         m, _ = surface.split_face_id(f)
@@ -430,19 +430,6 @@ def _candidate_footholds(before: rules.State, surf: surface.SurfaceMap, arm: Arm
             continue
         out.append(f)
     return sorted(out, key=lambda f: (dist[f], f))
-
-
-def _graph_distances(surf: surface.SurfaceMap, start: int) -> dict[int, int]:
-    dist, frontier = {start: 0}, [start]
-    while frontier:
-        nxt = []
-        for f in frontier:
-            for nb in surf.neighbours(f):
-                if nb not in dist:
-                    dist[nb] = dist[f] + 1
-                    nxt.append(nb)
-        frontier = nxt
-    return dist
 
 
 def _transfer(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport):

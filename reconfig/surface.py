@@ -150,6 +150,20 @@ def shortest_path(surface: SurfaceMap, start: int, goal: int, heuristic: bool = 
     return None
 
 
+def hop_distances(surface_map: SurfaceMap, start: int) -> dict[int, int]:
+    """Number of edges from ``start`` to every face reachable from it (breadth-first)."""
+    dist, frontier = {start: 0}, [start]
+    while frontier:
+        nxt = []
+        for f in frontier:
+            for nb in surface_map.neighbours(f):
+                if nb not in dist:
+                    dist[nb] = dist[f] + 1
+                    nxt.append(nb)
+        frontier = nxt
+    return dist
+
+
 def path_cells(surface: SurfaceMap, path: list[int]) -> list[tuple[int, int, int]]:
     """Free cells a module carried one cell off the surface visits along a face path: the
     cells across each face, with the corner cell of each convex edge, without repeats."""
