@@ -1,6 +1,7 @@
 """Orbax checkpoints of a training run, so that a killed run resumes exactly.
 
-A run directory holds ``config.json`` (the validated config) and ``checkpoints/<chunk>/`` with two
+A run directory holds ``config.json`` (the validated config), ``spec.json`` (N, the roll axis
+and the type vocabulary of the training env, which fixes the meaning of type ids) and ``checkpoints/<chunk>/`` with two
 items: ``state``, the whole vmapped runner state (parameters, optimiser and env states, keys,
 counters), restored against its abstract tree; and ``policy``, the actor parameters of seed 0 and
 the env shape, readable without any template (``load_policy``), for planning and evaluation.
@@ -35,6 +36,18 @@ def load_config(run_dir: str | Path) -> Config:
     if not path.is_file():
         raise FormatError(f"{run_dir}: not a training run directory (no config.json)")
     return from_dict(json.loads(path.read_text()))
+
+
+def save_spec(run_dir: str | Path, n_modules: int, n_rolls: int, type_names) -> None:
+    write_json_atomic(Path(run_dir) / "spec.json",
+                      {"n_modules": n_modules, "n_rolls": n_rolls, "type_names": list(type_names)})
+
+
+def load_spec(run_dir: str | Path) -> dict[str, Any]:
+    path = Path(run_dir) / "spec.json"
+    if not path.is_file():
+        raise FormatError(f"{run_dir}: not a training run directory (no spec.json)")
+    return json.loads(path.read_text())
 
 
 class Checkpointer:

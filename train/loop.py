@@ -27,7 +27,7 @@ from envs.env import Env, EnvParams, from_suite
 from reconfig.task import load_suite
 from train import a2c, bc, gail, ppo, sac
 from train import expert as expert_data
-from train.checkpoint import Checkpointer, save_config
+from train.checkpoint import Checkpointer, save_config, save_spec
 from train.config import Config, ConfigError, replace
 from train.logging import RunLogger
 from train.networks import EnvSpec, make_actor_critic, make_discriminator, make_q_network
@@ -364,6 +364,7 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
     init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None, None)))
     chunk = jax.jit(jax.vmap(trainer.chunk, in_axes=(0, None, None)))
     save_config(out, config)
+    save_spec(out, trainer.env.n_modules, trainer.env.n_rolls, trainer.env.type_names)
     ckpt = Checkpointer(out)
     start = (ckpt.latest() or 0) if resume else 0
     if start:
