@@ -16,6 +16,7 @@ from reconfig import lattice
 
 NORMALS = lattice.FACE_NORMALS.astype(np.int32)
 FACE_DIRECTION = lattice.FACE_DIRECTION.astype(np.int32)  # (24, 6): world direction of body face
+OPPOSITE = lattice.OPPOSITE_FACE.astype(np.int32)
 ROLL = lattice.ROLL.astype(np.int32)  # (6, 4, 24)
 POSES = lattice.POSES.astype(np.int32)  # (24, 6)
 #: ``BODY_FACE[q, d]``: body face of a module with rotation q that points along world direction d.

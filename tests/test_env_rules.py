@@ -67,7 +67,7 @@ def test_mask_and_step_equal_reference(n, roll):
     actions = jnp.asarray([r[3] for r in records], jnp.int32)
     mask, new_pos, new_poses, extras = _batched_step(env)(batch_task, positions, rotations, actions)
     mask = np.asarray(mask)
-    for b, (t, state, ref_mask, flat, rule, nxt, dist) in enumerate(records):
+    for b, (t, _state, ref_mask, _flat, rule, nxt, dist) in enumerate(records):
         assert np.array_equal(mask[b].reshape(ref_mask.shape), ref_mask), f"mask differs: {tasks[t].name} state {b}"
         assert bool(extras["illegal"][b]) == (rule is not None), (b, rule)
         assert np.array_equal(np.asarray(new_pos[b]), nxt.positions), b
