@@ -98,7 +98,6 @@ class Playback:
         #: satisfied[s][g]: goal entry g holds in state s
         self.satisfied = [[rules.entry_satisfied(task, s, g) for g in range(len(task.goal))] for s in states]
         self.distances = [len(sat) - sum(sat) for sat in self.satisfied]
-        self.bounds_lo, self.bounds_hi = self._extent()
         if motion is None:
             self._index = [(-1, 0.0)] * hold + [
                 (m, f / frames_per_move) for m in range(len(self.actions)) for f in range(frames_per_move)
@@ -126,15 +125,12 @@ class Playback:
     def n_moves(self) -> int:
         return len(self.actions)
 
-    def _extent(self):
-        cells = np.concatenate([s.positions for s in self.states] + [np.array([g.pos for g in self.task.goal])])
-        lo, hi = cells.min(axis=0) - 0.5, cells.max(axis=0) + 0.5
-        if self.motion is not None and len(self.motion.foothold_frames):
-            # the arm reaches at most its length from any foothold
-            feet = self.motion.foothold_frames[:, :3, 3]
-            lo = np.minimum(lo, feet.min(axis=0) - 1.0)
-            hi = np.maximum(hi, feet.max(axis=0) + 1.0)
-        return lo, hi
+    def extent(self, margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """Corners of the box around every structure state and goal cell, plus ``margin``; a
+        carried module and the arm may swing out of it."""
+        goal = np.array([g.pos for g in self.task.goal], dtype=float)
+        cells = np.concatenate([goal, *(s.positions.astype(float) for s in self.states)])
+        return cells.min(axis=0) - 0.5 - margin, cells.max(axis=0) + 0.5 + margin
 
     def state_transforms(self, s: int) -> np.ndarray:
         st = self.states[s]

@@ -65,12 +65,12 @@ class Camera:
     """A free camera that keeps the whole process's extent in view while orbiting slowly."""
 
     def __init__(self, playback: Playback, aspect: float, fovy: float = 40.0, orbit_deg: float = 60.0):
-        lo, hi = playback.bounds_lo, playback.bounds_hi
+        lo, hi = playback.extent()
         self.lookat = (lo + hi) / 2.0
         radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1.0)
         half = np.radians(fovy) / 2.0
         half_h = np.arctan(np.tan(half) * min(aspect, 1.0))  # horizontal half angle if narrower
-        self.distance = 0.95 * radius / np.sin(min(half, half_h))
+        self.distance = 0.85 * radius / np.sin(min(half, half_h))  # a sphere bound is loose for a box
         self.orbit = orbit_deg
 
     def at(self, k: int, n: int) -> mujoco.MjvCamera:

@@ -59,7 +59,7 @@ def scene_data(playback: Playback, fps: float = 20.0) -> dict:
         "modules": [names.index(t) for t in task.module_types],
         "goal": [{"type": names.index(e.type), "pos": list(e.pos), "facing": e.facing} for e in task.goal],
         "satisfied": [[int(x) for x in sat] for sat in playback.satisfied],
-        "extent": [playback.bounds_lo.tolist(), playback.bounds_hi.tolist()],
+        "extent": [x.tolist() for x in playback.extent()],
         "arm_points": 0 if not frames or frames[0]["a"] is None else len(frames[0]["a"]) // 3,
         "moves": moves,
         "frames": frames,

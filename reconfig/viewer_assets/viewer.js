@@ -215,7 +215,9 @@
   }
 
   resize();
-  setFrame(0);
+  // viewer.html#frame=K opens at frame K
+  const start = /frame=(\d+)/.exec(window.location.hash);
+  setFrame(start ? Number(start[1]) : 0);
   requestAnimationFrame(animate);
   window.reconfigViewer = { setFrame, countMeshes, frames: data.frames.length, ready: true,
                             frame: () => current, renderedFrames: () => renderer.info.render.frame };
