@@ -1,0 +1,37 @@
+"""``reconfig train --config FILE [--set key=value ...]``: train a policy (train.loop.run)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("train", help="train a policy from a TOML experiment config")
+    parser.add_argument("--config", "-c", required=True, help="experiment config (TOML), e.g. experiments/demo.toml")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key, TOML syntax (repeatable): --set algo.lr_actor=3e-4")
+    parser.add_argument("--out", default=None, help="run directory (default: train.out of the config)")
+    parser.add_argument("--fresh", action="store_true", help="start over instead of resuming the latest checkpoint")
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from reconfig.task import load_suite, write_json_atomic
+    from train import config as train_config
+    from train.evaluate import evaluate, summary
+    from train.loop import run as train_run
+    from train.policy_planner import policy_env
+
+    config = train_config.load(args.config, args.overrides)
+    out = Path(args.out or config.train.out)
+    train_run(config, out=out, resume=not args.fresh)
+    if config.env.heldout:
+        _name, entries = load_suite(config.env.heldout)
+        env, logits, params = policy_env([e.task for e in entries], out)
+        result = summary(evaluate(env, logits, params, entries),
+                         [len(e.reference_plan) if e.reference_plan else None for e in entries])
+        write_json_atomic(out / "heldout.json", {"suite": config.env.heldout, **result})
+        print(f"held-out {config.env.heldout}: success {100 * result['success_rate']:.1f}% of {result['tasks']}, "
+              f"mean moves {result['mean_moves']:.2f}")
+    print(f"run directory: {out}")
+    return 0
