@@ -8,11 +8,13 @@ a stage that fails or runs out of time says why and the demo goes on with the ne
 2. ``plan <planner>``: the reference plan (the paper's reversed scramble walk) and every
    ``reconfig plan`` planner; each plan is checked with ``rules.check_plan`` and written to
    ``plan-<planner>.json``; the shortest legal, solving plan becomes ``plan.json``.
-3. ``train policy`` and ``plan policy``: ``reconfig train`` with ``experiments/demo.toml`` on
-   the spot, then ``reconfig plan --planner policy``.
-4. ``handle``: ``reconfig handle`` executes ``plan.json`` with the arm: ``motion.npz``.
-5. ``validate``: ``reconfig validate`` checks the motion in physics (C MuJoCo back end):
+3. ``handle``: ``reconfig handle`` executes ``plan.json`` with the arm: ``motion.npz``.
+4. ``validate``: ``reconfig validate`` checks the motion in physics (C MuJoCo back end):
    ``validation.json``.
+5. ``train policy`` and ``plan policy``: ``reconfig train`` with ``experiments/demo.toml`` on
+   the spot (an 8-module policy over the catalogue types: 16 modules of 16 functions are out of
+   its vocabulary and too slow to train here), then ``reconfig plan --planner policy`` on the
+   8-module variant task in ``policy/``, next to its reference and A* plans.
 6. ``video``, ``frame``, ``viewer``: ``demo.mp4``, ``frame.png`` and ``viewer.html``.
 7. ``figures``: ``experiments/figures.py`` into ``figures/``.
 
@@ -81,6 +83,7 @@ class PlanResult:
     plan: Plan
     check: rules.PlanCheck
     seconds: float
+    folder: Path
 
     @property
     def good(self) -> bool:
@@ -153,8 +156,9 @@ class Demo:
 
     # -- stages ---------------------------------------------------------------------------
 
-    def write_task(self, task: Task) -> str:
-        path = self.out / "task.json"
+    def write_task(self, task: Task, folder: Path | None = None) -> str:
+        path = (folder or self.out) / "task.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
         save_task(task, path)
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
@@ -162,25 +166,29 @@ class Demo:
         self.say(buf.getvalue().rstrip())
         return f"{task.name}: {task.n_modules} modules, distance {rules.distance(task, rules.State.of(task))}"
 
-    def add_plan(self, task: Task, planner: str, plan: Plan, seconds: float) -> str:
-        """Check ``plan`` under the rules and write it; StageError when it is not a solution."""
+    def add_plan(self, task: Task, planner: str, plan: Plan, seconds: float, folder: Path | None = None) -> str:
+        """Check ``plan`` under the rules and write it to ``folder`` (default the output folder);
+        StageError when it is not a solution."""
+        folder = folder or self.out
         check = rules.check_plan(task, plan.actions)
-        save_plan(plan, self.out / f"plan-{planner}.json")
-        self.plans.append(PlanResult(planner, plan, check, seconds))
+        save_plan(plan, folder / f"plan-{planner}.json")
+        self.plans.append(PlanResult(planner, plan, check, seconds, folder))
         if not check.ok:
             raise StageError(f"plan is not a solution: {check.message}")
         return f"{len(plan.actions)} moves, {check.message}"
 
-    def plan_with_cli(self, task: Task, planner: str, extra: list[str] = (), limit: float | None = None) -> str:
-        path = self.out / f"plan-{planner}.json"
+    def plan_with_cli(self, task: Task, planner: str, extra: list[str] = (), folder: Path | None = None) -> str:
+        folder = folder or self.out
+        path = folder / f"plan-{planner}.json"
         path.unlink(missing_ok=True)
         start = time.perf_counter()
-        self.run(f"plan {planner}", ["plan", str(self.out / "task.json"), "--planner", planner,
-                                     *extra, "--out", str(path)], limit or LIMITS["plan"])
-        return self.add_plan(task, planner, load_plan(path), time.perf_counter() - start)
+        self.run(f"plan {planner} {folder.name}", ["plan", str(folder / "task.json"), "--planner", planner,
+                                                   *extra, "--out", str(path)], LIMITS["plan"])
+        return self.add_plan(task, planner, load_plan(path), time.perf_counter() - start, folder)
 
     def best_plan(self) -> PlanResult | None:
-        good = [p for p in self.plans if p.good]
+        """The shortest legal, solving plan of the demo task."""
+        good = [p for p in self.plans if p.good and p.folder == self.out]
         return min(good, key=lambda p: len(p.plan.actions)) if good else None
 
     def write_best(self) -> str:
@@ -228,17 +236,19 @@ class Demo:
         best = self.best_plan()
         return {
             "stages": [dataclasses.asdict(s) for s in self.stages],
-            "plans": [{"planner": p.planner, "moves": len(p.plan.actions), "legal_and_solved": p.good,
-                       "verdict": p.check.message, "seconds": p.seconds} for p in self.plans],
+            "plans": [{"task": p.plan.task, "planner": p.planner, "moves": len(p.plan.actions),
+                       "legal_and_solved": p.good, "verdict": p.check.message, "seconds": p.seconds}
+                      for p in self.plans],
             "best": None if best is None else best.planner,
             **self.facts,
         }
 
     def print_summary(self) -> None:
         self.say("\n== summary")
-        self.say(f"{'planner':<12s} {'moves':>5s} {'time':>7s}  verdict")
+        self.say(f"{'task':<20s} {'planner':<10s} {'moves':>5s} {'time':>7s}  verdict")
         for p in self.plans:
-            self.say(f"{p.planner:<12s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  {p.check.message}")
+            self.say(f"{p.plan.task:<20s} {p.planner:<10s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  "
+                     f"{p.check.message}")
         for key, label in (("executable_moves", "executable moves"), ("validation", "physics validation")):
             self.say(f"{label}: {self.facts.get(key, 'not available (see stages)')}")
         self.say(f"\n{'stage':<16s} {'result':<7s} {'time':>7s}  detail")
@@ -255,39 +265,54 @@ def _verdicts(report) -> list[dict]:
     return items
 
 
-def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_PLANNERS, policy: bool = True,
-             train_config: str = "experiments/demo.toml", figures: bool = True, video: bool = True,
-             log=sys.stdout) -> Demo:
-    """Run every stage on ``entry`` into folder ``out`` within ``budget`` seconds."""
+def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_PLANNERS,
+             policy_entry: SuiteEntry | None = None, train_config: str = "experiments/demo.toml",
+             figures: bool = True, video: bool = True, log=sys.stdout) -> Demo:
+    """Run every stage on ``entry`` into folder ``out`` within ``budget`` seconds.
+
+    With ``policy_entry`` a policy is trained with ``train_config`` and plans that task (the
+    policy knows the types and sizes it was trained on), next to its reference and A* plans.
+    """
     demo = Demo(Path(out), budget, log)
     task = entry.task
     start = time.perf_counter()
     if demo.stage("task", lambda: demo.write_task(task)):
-        if entry.reference_plan is not None:
-            plan = Plan(task.name, "reference", tuple(entry.reference_plan))
-            demo.stage("plan reference", lambda: demo.add_plan(task, "reference", plan, 0.0))
-        for name in planners:
-            demo.stage(f"plan {name}", lambda name=name: demo.plan_with_cli(task, name))
-        if policy:
-            ckpt = demo.out / "policy"
-            if demo.stage("train policy", lambda: demo.run("train policy", [
-                    "train", "--config", train_config, "--out", str(ckpt)], LIMITS["train"], reserve=RESERVE + 60)):
-                demo.stage("plan policy", lambda: demo.plan_with_cli(task, "policy", ["--checkpoint", str(ckpt)]))
+        _plan_all(demo, entry, planners, demo.out)
         if demo.stage("best plan", demo.write_best):
             if demo.stage("handle", demo.handle):
                 demo.stage("validate", demo.validate)
-            if video:
-                demo.stage("video", lambda: demo.visual("video", "demo.mp4", ["--max-frames", "400", "--quiet"]))
-            demo.stage("frame", lambda: demo.visual("frame", "frame.png", []))
-            demo.stage("viewer", lambda: demo.visual("viewer", "viewer.html", ["--max-frames", "600"]))
+    if policy_entry is not None:
+        folder = demo.out / "policy"
+        ckpt = folder / "run"
+        if demo.stage("policy task", lambda: demo.write_task(policy_entry.task, folder)):
+            _plan_all(demo, policy_entry, planners[:1], folder)
+            if demo.stage("train policy", lambda: demo.run("train policy", [
+                    "train", "--config", train_config, "--out", str(ckpt)], LIMITS["train"], reserve=RESERVE + 60)):
+                demo.stage("plan policy", lambda: demo.plan_with_cli(
+                    policy_entry.task, "policy", ["--checkpoint", str(ckpt)], folder))
+    if demo.best_plan() is not None:
+        if video:
+            demo.stage("video", lambda: demo.visual("video", "demo.mp4", ["--max-frames", "400", "--quiet"]))
+        demo.stage("frame", lambda: demo.visual("frame", "frame.png", []))
+        demo.stage("viewer", lambda: demo.visual("viewer", "viewer.html", ["--max-frames", "600"]))
     if figures:
-        demo.stage("figures", lambda: demo.run("figures", [sys.executable, "-m", "experiments.figures", "--quick",
-                                                          "--out", str(demo.out / "figures")],
-                                               LIMITS["figures"], reserve=5))
+        demo.stage("figures", lambda: demo.run("figures", [
+            sys.executable, "-m", "experiments.figures", "--quick", "--scripts-only", "--out", str(demo.out / "figures")],
+            LIMITS["figures"], reserve=5))
     demo.print_summary()
     write_json_atomic(demo.out / "summary.json", {**demo.summary(), "seconds": time.perf_counter() - start})
     demo.say(f"\nwrote {demo.out}/")
     return demo
+
+
+def _plan_all(demo: Demo, entry: SuiteEntry, planners, folder: Path) -> None:
+    task = entry.task
+    suffix = "" if folder == demo.out else f" ({folder.name})"
+    if entry.reference_plan is not None:
+        plan = Plan(task.name, "reference", tuple(entry.reference_plan))
+        demo.stage(f"plan reference{suffix}", lambda: demo.add_plan(task, "reference", plan, 0.0, folder))
+    for name in planners:
+        demo.stage(f"plan {name}{suffix}", lambda name=name: demo.plan_with_cli(task, name, folder=folder))
 
 
 def demo_entry(modules: int, seed: int, depth: int) -> SuiteEntry:
@@ -295,6 +320,12 @@ def demo_entry(modules: int, seed: int, depth: int) -> SuiteEntry:
     if modules == 16:
         return generate.paper_task(seed, depth)
     return generate.scrambled_task(seed, modules, depth)
+
+
+def policy_demo_entry(seed: int) -> SuiteEntry:
+    """The 8-module variant the demo policy plans: a held-out scramble of ``experiments/demo.toml``'s
+    size and types (``heldout-n8``'s generator; its first task for seed 0)."""
+    return generate.scrambled_task(10_000 + seed, 8, 8)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -309,7 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
     args = parser.parse_args(argv)
     demo = run_demo(args.out, demo_entry(args.modules, args.seed, args.depth), budget=args.budget,
-                    policy=not args.no_policy, train_config=args.train_config, figures=not args.no_figures)
+                    policy_entry=None if args.no_policy else policy_demo_entry(args.seed),
+                    train_config=args.train_config, figures=not args.no_figures)
     return 0 if demo.best_plan() is not None else 1
 
 

@@ -15,7 +15,7 @@ def _tiny():
 def test_demo_tiny_task_end_to_end(tmp_path):
     entry = _tiny()
     log = io.StringIO()
-    demo = run_demo(tmp_path, entry, planners=(), policy=False, figures=False, video=False, log=log)
+    demo = run_demo(tmp_path, entry, planners=(), figures=False, video=False, log=log)
     task = load_task(tmp_path / "task.json")
     plan = load_plan(tmp_path / "plan.json")
     assert task.name == entry.task.name
@@ -34,7 +34,7 @@ def test_demo_tiny_task_end_to_end(tmp_path):
 def test_demo_failed_stage_is_reported_and_demo_goes_on(tmp_path):
     entry = _tiny()
     bad = type(entry)(entry.task, entry.scramble_depth, entry.reference_plan[:-1] + ((0, 1, 0, 0),))
-    demo = run_demo(tmp_path, bad, planners=(), policy=False, figures=False, video=False, log=io.StringIO())
+    demo = run_demo(tmp_path, bad, planners=(), figures=False, video=False, log=io.StringIO())
     by_name = {s.name: s for s in demo.stages}
     assert not by_name["plan reference"].ok and "breaks R1" in by_name["plan reference"].detail
     assert not by_name["best plan"].ok and "no planner" in by_name["best plan"].detail
