@@ -2,20 +2,25 @@
 
 The same compiled model serves C MuJoCo and MJX; what differs between trajectories is data:
 
-- the arm base is a mocap body placed at the foothold's base frame (DESIGN "The assembly arm"):
-  J1 roll about base z, L1 = 1.0, J2..J4 pitch about y, L2 = L3 = 1.5, L4 = 1.0, J5 roll, the
-  ``tool`` site at the tool interface centre (z out of the tool);
-- ``n_slots`` structure modules are mocap unit boxes; a slot not in use is parked far away;
-- the carried module is a free ``payload`` body, welded to the tool (its face centre on the
-  tool interface, its centre 0.5 along tool z) while the weld equality is active.
+- the world frame of the model is the base frame of the current foothold (DESIGN "The assembly
+  arm"): the arm is rooted there, J1 roll about base z, L1 = 1.0, J2..J4 pitch about y,
+  L2 = L3 = 1.5, L4 = 1.0, J5 roll, the ``tool`` site at the tool interface centre (z out of
+  the tool). MJX applies mocap poses after the kinematic tree, so a mocap body cannot carry
+  the arm; instead the structure is placed relative to the foothold (without gravity the
+  physics is the same in any frame);
+- ``n_slots`` structure modules are mocap unit boxes (position and orientation in the base
+  frame); a slot not in use is parked far away;
+- the carried module is a free ``payload`` body whose frame is the grasped face's centre (the
+  box centre 0.5 along its z), welded to the tool frame with no offset while the weld equality
+  is active (zero anchors, so C MuJoCo and MJX read the weld alike).
 
 Each joint has a position servo (``kp``) and a velocity servo (``kv``, driven by the reference
 velocity) whose sum is clamped by the joint's torque limit (``actfrcrange``). Gravity is zero.
 
 Collisions are probed with envelope geoms: each arm link that can reach the structure (L2, L3,
 L4) and the payload carry a copy inflated by ``ENVELOPE``; envelopes collide with structure
-boxes only (contype/conaffinity) and their contacts are soft (impedance 1e-4), so they hardly
-push. A contact sensor per envelope reports its deepest contact: clearance is
+boxes only (contype/conaffinity) and their contacts are probes (impedance 1e-4, direct
+stiffness 1e-6: forces near 1e-5 N), so a colliding path is measured as commanded. A contact sensor per envelope reports its deepest contact: clearance is
 ``ENVELOPE + dist`` and the true geometry penetrates by ``-(ENVELOPE + dist)`` when positive.
 MJX reports no distance for separated boxes; the inflation gives clearances below ENVELOPE.
 """
@@ -56,7 +61,9 @@ MAX_GEOM_PAIRS = 8
 MAX_CONTACT_POINTS = 16
 #: Where unused structure slots and the idle payload wait: far from any lattice cell.
 PARK_DISTANCE = 1000.0
+#: Probe contacts: least impedance and direct zero-ish stiffness and damping (forces ~1e-5 N).
 _SOFT_SOLIMP = (1e-4, 1e-4, 0.001, 0.5, 2.0)
+_SOFT_SOLREF = (-1e-6, -1e-6)
 
 #: Colours of module types (RGBA); other types get a colour from ``type_colour``'s hash.
 TYPE_COLOURS = {
@@ -81,13 +88,13 @@ def type_colour(name: str) -> tuple[float, float, float, float]:
     return (0.3 + 0.6 * (h % 7) / 6, 0.3 + 0.6 * (h % 5) / 4, 0.3 + 0.6 * (h % 3) / 2, 1.0)
 
 
-def _capsule(body, name: str, length: float, radius: float, *, group: int, rgba, probe: bool, mass: float):
-    """A capsule along body z from 0 to ``length``, its end caps inside that span."""
+def _capsule(body, name: str, length: float, inflate: float, *, group: int, rgba, probe: bool, mass: float):
+    """A link capsule along body z whose ``ARM_RADIUS`` core spans 0..``length``, inflated by ``inflate``."""
     geom = body.add_geom(
         name=name,
         type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        fromto=[0, 0, radius, 0, 0, length - radius],
-        size=[radius, 0, 0],
+        fromto=[0, 0, ARM_RADIUS, 0, 0, length - ARM_RADIUS],
+        size=[ARM_RADIUS + inflate, 0, 0],
         group=group,
         rgba=rgba,
         mass=mass,
@@ -102,16 +109,21 @@ def _collision_role(geom, probe: bool) -> None:
     geom.conaffinity = 0
     geom.condim = 1
     if probe:
-        geom.solimp = _SOFT_SOLIMP
+        _soften(geom)
+
+
+def _soften(geom) -> None:
+    geom.solimp = _SOFT_SOLIMP
+    geom.solref = _SOFT_SOLREF
 
 
 def add_arm(spec: mujoco.MjSpec):
-    """Add the arm to ``spec``: mocap ``base`` body, five hinged links, ``tool`` body and site.
+    """Add the arm to ``spec``: ``base`` body at the origin, five hinged links, ``tool`` body and site.
 
     The chain follows DESIGN exactly; visual capsules are ``ARM_RADIUS`` thick and carry the
     link mass. Returns the tool body.
     """
-    base = spec.worldbody.add_body(name="base", mocap=True)
+    base = spec.worldbody.add_body(name="base")
     base.add_geom(
         name="base_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.3, 0.02, 0],
         pos=[0, 0, 0.02], rgba=_ARM_RGBA, group=VISUAL_GROUP, mass=1.0,
@@ -124,10 +136,10 @@ def add_arm(spec: mujoco.MjSpec):
         body = parent.add_body(name=ARM_BODIES[k + 1], pos=[0, 0, offset])
         _add_joint(body, k, axis)
         name = ARM_BODIES[k + 1]
-        _capsule(body, f"{name}_visual", LINKS[k], ARM_RADIUS, group=VISUAL_GROUP, rgba=_ARM_RGBA, probe=False, mass=LINK_MASS)
+        _capsule(body, f"{name}_visual", LINKS[k], 0.0, group=VISUAL_GROUP, rgba=_ARM_RGBA, probe=False, mass=LINK_MASS)
         if name in PROBED_LINKS:
             _capsule(
-                body, f"{name}_envelope", LINKS[k], ARM_RADIUS + ENVELOPE,
+                body, f"{name}_envelope", LINKS[k], ENVELOPE,
                 group=ENVELOPE_GROUP, rgba=_ENVELOPE_RGBA, probe=True, mass=0.0,
             )
         parent = body
@@ -166,7 +178,7 @@ def _set_options(spec: mujoco.MjSpec) -> None:
 
 
 def arm_spec() -> mujoco.MjSpec:
-    """The arm alone (base mocap at the world origin, servos on every joint), zero gravity."""
+    """The arm alone (base frame = world frame, servos on every joint), zero gravity."""
     spec = mujoco.MjSpec()
     spec.modelname = "reconfig_arm"
     _set_options(spec)
@@ -201,16 +213,16 @@ def structure_spec(n_slots: int) -> mujoco.MjSpec:
             rgba=TYPE_COLOURS["structure"], group=VISUAL_GROUP,
         )
         geom.contype, geom.conaffinity, geom.condim = 0, 1, 1
-        geom.solimp = _SOFT_SOLIMP
+        _soften(geom)
     payload = spec.worldbody.add_body(name="payload", pos=park_position(n_slots))
     payload.add_freejoint(name="payload")
     visual = payload.add_geom(
-        name="payload_visual", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5],
+        name="payload_visual", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5], pos=[0, 0, 0.5],
         rgba=TYPE_COLOURS["structure"], group=VISUAL_GROUP, mass=MODULE_MASS,
     )
     _collision_role(visual, probe=False)
     envelope = payload.add_geom(
-        name="payload_envelope", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5 + ENVELOPE] * 3,
+        name="payload_envelope", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5 + ENVELOPE] * 3, pos=[0, 0, 0.5],
         rgba=_ENVELOPE_RGBA, group=ENVELOPE_GROUP, mass=0.0,
     )
     _collision_role(envelope, probe=True)
@@ -220,7 +232,7 @@ def structure_spec(n_slots: int) -> mujoco.MjSpec:
         objtype=mujoco.mjtObj.mjOBJ_BODY,
         name1="tool",
         name2="payload",
-        data=[0, 0, 0, 0, 0, 0.5, 1, 0, 0, 0, 1, 0],
+        data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0],
         active=False,
     )
     _add_servos(spec)
@@ -253,7 +265,6 @@ class Layout:
     """Addresses in a compiled structure model that trajectories fill in as data."""
 
     n_slots: int
-    base_mocap: int
     slot_mocap: np.ndarray  # (n_slots,)
     slot_geoms: np.ndarray  # (n_slots,)
     arm_qpos: np.ndarray  # (5,)
@@ -277,7 +288,6 @@ def layout(model: mujoco.MjModel) -> Layout:
     payload_joint = model.joint("payload")
     return Layout(
         n_slots=n_slots,
-        base_mocap=int(model.body_mocapid[bid("base")]),
         slot_mocap=np.array([model.body_mocapid[bid(f"slot{m}")] for m in range(n_slots)]),
         slot_geoms=np.array([model.geom(f"slot{m}").id for m in range(n_slots)]),
         arm_qpos=np.array([model.jnt_qposadr[model.joint(j).id] for j in JOINT_NAMES]),

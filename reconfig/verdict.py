@@ -1,0 +1,129 @@
+"""Pass or fail of a simulated arm trajectory, shared by the C MuJoCo and MJX back ends.
+
+Per simulated step both back ends produce the same per-step metrics (``step_metrics``, written
+for NumPy or ``jax.numpy`` as ``xp``); ``reduce_metrics`` folds them over time, and
+``verdicts`` turns the folded numbers into a ``Verdict`` per trajectory with the first reason
+it fails, checked in this order: joint limit, torque limit, collision, tracking.
+
+Intended contacts (tool on a face at grasp, the carried module face to face with its new or
+old neighbours at dock and pick) sit at zero nominal distance, so only penetrations deeper
+than ``PENETRATION_TOL`` count as collisions. Clearance is the smallest distance between arm
+or carried module and structure over the samples where it counts (the carry transit),
+measured up to ``ENVELOPE`` (a value of ENVELOPE means "at least ENVELOPE").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from reconfig import mjmodel
+from reconfig.kinematics import JOINT_LIMITS
+
+#: Largest joint tracking error (rad) a passing trajectory may show.
+TRACKING_TOL = 0.02
+#: Joint angles (simulated or commanded) may exceed their limits by this much (rad).
+JOINT_TOL = 1e-3
+#: Servo torque demand may reach this fraction of the joint torque limit.
+TORQUE_TOL = 1.0
+#: Deepest tolerated overlap of arm or carried module with the structure (module edges).
+PENETRATION_TOL = 0.02
+#: The two back ends agree within these absolute differences (tested).
+AGREEMENT = {"max_error": 2e-3, "rms_error": 1e-3, "torque_ratio": 0.02, "penetration": 5e-3, "clearance": 5e-3}
+
+STEP_METRICS = ("error", "sq_error", "joint_excess", "torque_ratio", "penetration", "clearance")
+
+
+def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata) -> dict:
+    """Metrics of one step (any leading shape): joint arrays (..., 5), contact sensors (..., 2G).
+
+    ``qpos_prev``/``qvel_prev`` is the state the servos saw when they applied ``q_ref``/``qd_ref``;
+    ``sensordata`` holds (found, dist) of each envelope's deepest contact.
+    """
+    lo, hi = xp.asarray(JOINT_LIMITS[:, 0]), xp.asarray(JOINT_LIMITS[:, 1])
+    error = xp.abs(qpos - q_ref)
+    beyond = xp.maximum(xp.maximum(lo - qpos, qpos - hi), xp.maximum(lo - q_ref, q_ref - hi))
+    demand = mjmodel.KP * (q_ref - qpos_prev) + mjmodel.KV * (qd_ref - qvel_prev)
+    found = sensordata[..., 0::2] > 0
+    dist = sensordata[..., 1::2]
+    gap = xp.where(found, mjmodel.ENVELOPE + dist, mjmodel.ENVELOPE)
+    return {
+        "error": xp.max(error, axis=-1),
+        "sq_error": xp.sum(error**2, axis=-1),
+        "joint_excess": xp.maximum(xp.max(beyond, axis=-1), 0.0),
+        "torque_ratio": xp.max(xp.abs(demand) / xp.asarray(mjmodel.TORQUE_LIMITS), axis=-1),
+        "penetration": xp.maximum(-xp.min(gap, axis=-1), 0.0),
+        "clearance": xp.maximum(xp.min(gap, axis=-1), 0.0),
+    }
+
+
+def _failing(xp, m: dict):
+    return (
+        (m["joint_excess"] > JOINT_TOL)
+        | (m["torque_ratio"] > TORQUE_TOL)
+        | (m["penetration"] > PENETRATION_TOL)
+        | (m["error"] > TRACKING_TOL)
+    )
+
+
+def reduce_metrics(xp, m: dict, valid, clearance_mask) -> dict:
+    """Fold per-step metrics (B, T) over time; ``valid`` masks padding, ``clearance_mask`` the
+    samples whose clearance counts. Returns arrays (B,)."""
+    valid = valid.astype(bool)
+    zero = xp.zeros_like(m["error"])
+    count = xp.maximum(xp.sum(valid, axis=-1), 1)
+    fail = _failing(xp, m) & valid
+    t = xp.arange(m["error"].shape[-1])
+    first = xp.min(xp.where(fail, t, m["error"].shape[-1]), axis=-1)
+    return {
+        "max_error": xp.max(xp.where(valid, m["error"], zero), axis=-1),
+        "rms_error": xp.sqrt(xp.sum(xp.where(valid, m["sq_error"], zero), axis=-1) / (5 * count)),
+        "joint_excess": xp.max(xp.where(valid, m["joint_excess"], zero), axis=-1),
+        "torque_ratio": xp.max(xp.where(valid, m["torque_ratio"], zero), axis=-1),
+        "penetration": xp.max(xp.where(valid, m["penetration"], zero), axis=-1),
+        "clearance": xp.min(xp.where(valid & clearance_mask.astype(bool), m["clearance"], mjmodel.ENVELOPE), axis=-1),
+        "first_failure": xp.where(first < m["error"].shape[-1], first, -1),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """Outcome of one trajectory; ``reason`` is None when it passes, ``first_failure`` the first
+    failing sample (-1 if none). Angles in rad, lengths in module edges."""
+
+    passed: bool
+    reason: str | None
+    max_error: float
+    rms_error: float
+    joint_excess: float
+    torque_ratio: float
+    penetration: float
+    clearance: float
+    first_failure: int
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _reason(r: dict) -> str | None:
+    if r["joint_excess"] > JOINT_TOL:
+        return f"joint limit: exceeded by {r['joint_excess']:.3f} rad"
+    if r["torque_ratio"] > TORQUE_TOL:
+        return f"torque limit: servo demand {r['torque_ratio']:.2f} x the limit"
+    if r["penetration"] > PENETRATION_TOL:
+        return f"collision: penetrates the structure by {r['penetration']:.3f}"
+    if r["max_error"] > TRACKING_TOL:
+        return f"tracking: error {r['max_error']:.3f} rad above {TRACKING_TOL} rad"
+    return None
+
+
+def verdicts(reduced: dict) -> list[Verdict]:
+    """One ``Verdict`` per trajectory from ``reduce_metrics`` output (NumPy or JAX arrays)."""
+    arrays = {k: np.asarray(v) for k, v in reduced.items()}
+    out = []
+    for b in range(arrays["max_error"].shape[0]):
+        r = {k: (int(v[b]) if k == "first_failure" else float(v[b])) for k, v in arrays.items()}
+        reason = _reason(r)
+        out.append(Verdict(passed=reason is None, reason=reason, **r))
+    return out
