@@ -98,30 +98,27 @@ def swap_ends(q: np.ndarray) -> np.ndarray:
 # Collision of the carried module
 
 
-def _cube_axes(rot: np.ndarray) -> np.ndarray:
-    eye = np.eye(3)
-    crosses = np.cross(eye[:, None, :], rot.T[None, :, :]).reshape(9, 3)
-    axes = np.vstack([eye, rot.T, crosses])
-    norms = np.linalg.norm(axes, axis=1)
-    return axes[norms > 1e-9] / norms[norms > 1e-9, None]
-
-
 def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     """Whether a unit cube at any of ``poses`` (S, 4, 4) overlaps any unit cube at ``cells``
-    (K, 3) deeper than ``CONTACT_TOLERANCE`` (separating-axis test)."""
-    if len(cells) == 0:
+    (K, 3) deeper than ``CONTACT_TOLERANCE`` (separating-axis test on the 15 axes)."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if len(cells) == 0 or len(poses) == 0:
         return False
-    for pose in poses:
-        delta = cells - pose[:3, 3]
-        near = np.max(np.abs(delta), axis=1) < 1.0 + np.sqrt(3) / 2
-        if not near.any():
-            continue
-        axes = _cube_axes(pose[:3, :3])
-        radii = 0.5 * (np.abs(axes).sum(1) + np.abs(axes @ pose[:3, :3]).sum(1))
-        proj = np.abs(delta[near] @ axes.T)
-        if np.any(np.all(proj < radii - CONTACT_TOLERANCE, axis=1)):
-            return True
-    return False
+    rot = poses[:, :3, :3]
+    delta = np.asarray(cells, dtype=np.float64)[None] - poses[:, None, :3, 3]  # (S, K, 3)
+    near = np.max(np.abs(delta), axis=2) < 1.0 + np.sqrt(3) / 2
+    if not near.any():
+        return False
+    world = np.broadcast_to(np.eye(3), rot.shape)
+    body = np.swapaxes(rot, 1, 2)  # rows: the cube's axes in the world
+    crosses = np.cross(world[:, :, None, :], body[:, None, :, :]).reshape(-1, 9, 3)
+    axes = np.concatenate([world, body, crosses], axis=1)  # (S, 15, 3)
+    norms = np.linalg.norm(axes, axis=2, keepdims=True)
+    axes = np.where(norms > 1e-9, axes / np.maximum(norms, 1e-12), [1.0, 0.0, 0.0])  # parallel pairs: repeat x
+    radii = 0.5 * (np.abs(axes).sum(2) + np.abs(axes @ rot).sum(2))  # (S, 15)
+    proj = np.abs(np.einsum("skd,sad->ska", delta, axes))  # (S, K, 15)
+    overlap = np.all(proj < radii[:, None, :] - CONTACT_TOLERANCE, axis=2) & near
+    return bool(overlap.any())
 
 
 def _carry_clear(base: np.ndarray, grip: np.ndarray, q0, q1, cells: np.ndarray) -> bool:

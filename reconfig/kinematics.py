@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 
 import numpy as np
 
@@ -36,7 +35,6 @@ ROLL_JOINTS = (0, 4)
 BRANCHES = tuple(itertools.product(("front", "back"), ("up", "down")))
 
 _POSE_TOL = 1e-6
-_LIMITS = JOINT_LIMITS.tolist()
 
 
 def rot_z(angle) -> np.ndarray:
@@ -105,102 +103,107 @@ class IKResult:
         return self.reason is None
 
 
-def _wrap(angle: float) -> float:
-    return math.pi - (math.pi - angle) % (2 * math.pi)
+def _wrap(angle):
+    return np.pi - np.mod(np.pi - angle, 2 * np.pi)
 
 
-def _tool_pose(q) -> np.ndarray:
-    """``forward_kinematics`` of one configuration in closed form (planar chain in J1's plane)."""
-    q1, q2, q3, q4, q5 = (float(x) for x in q)
-    a2, a3, a4 = q2, q2 + q3, q2 + q3 + q4
-    radial = L2 * math.sin(a2) + L3 * math.sin(a3) + L4 * math.sin(a4)
-    height = L1 + L2 * math.cos(a2) + L3 * math.cos(a3) + L4 * math.cos(a4)
-    c1, s1, c4, s4, c5, s5 = math.cos(q1), math.sin(q1), math.cos(a4), math.sin(a4), math.cos(q5), math.sin(q5)
-    # Rz(q1) Ry(a4) Rz(q5)
-    return np.array([
-        [c1 * c4 * c5 - s1 * s5, -c1 * c4 * s5 - s1 * c5, c1 * s4, radial * c1],
-        [s1 * c4 * c5 + c1 * s5, -s1 * c4 * s5 + c1 * c5, s1 * s4, radial * s1],
-        [-s4 * c5, s4 * s5, c4, height],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+REASONS = (
+    None,
+    "orientation: the tool axis is not in the arm's plane",
+    "out of reach: the wrist is too far from or too near the shoulder",
+    "joint limits: every branch exceeds a joint limit",
+)
+
+
+def inverse_kinematics_batch(targets, q1_hint=0.0, plane_tol: float = 1e-7):
+    """Closed-form inverse for tool poses (M, 4, 4): all branches at once.
+
+    Returns ``solutions`` (M, 4, 5) in ``BRANCHES`` order (roll angles in (-pi, pi]),
+    ``valid`` (M, 4) (the branch reproduces the pose and respects the limits) and ``reason``
+    (M,) indices into ``REASONS`` (0 when some branch is valid). ``q1_hint`` (scalar or (M,))
+    fixes J1 where wrist and tool axis both lie on the base z axis (then only q1 + q5 matters).
+    """
+    targets = np.asarray(targets, dtype=np.float64)
+    m = targets.shape[0]
+    axis, rot = targets[:, :3, 2], targets[:, :3, :3]
+    wrist = targets[:, :3, 3] - L4 * axis
+    horizontal = np.hypot(wrist[:, 0], wrist[:, 1])
+    q1_front = np.where(
+        horizontal > 1e-9,
+        np.arctan2(wrist[:, 1], wrist[:, 0]),
+        np.where(np.hypot(axis[:, 0], axis[:, 1]) > 1e-9, np.arctan2(axis[:, 1], axis[:, 0]), q1_hint),
+    )
+    c, s = np.cos(q1_front), np.sin(q1_front)
+    in_plane = (np.abs(c * axis[:, 1] - s * axis[:, 0]) <= plane_tol) & (np.abs(c * wrist[:, 1] - s * wrist[:, 0]) <= plane_tol)
+    v = wrist[:, 2] - L1
+    cos_elbow = (horizontal**2 + v**2 - L2**2 - L3**2) / (2 * L2 * L3)
+    in_reach = np.abs(cos_elbow) <= 1 + 1e-12
+    elbow = np.arccos(np.clip(cos_elbow, -1.0, 1.0))
+    solutions = np.empty((m, 4, 5))
+    for b, (shoulder, elbow_name) in enumerate(BRANCHES):
+        sign = 1.0 if shoulder == "front" else -1.0
+        c1, s1 = sign * c, sign * s
+        u = c1 * wrist[:, 0] + s1 * wrist[:, 1]
+        q3 = elbow if elbow_name == "up" else -elbow
+        q2 = np.arctan2(u, v) - np.arctan2(L3 * np.sin(q3), L2 + L3 * np.cos(q3))
+        phi = np.arctan2(c1 * axis[:, 0] + s1 * axis[:, 1], axis[:, 2])
+        # Rz(q5) = Ry(-phi) Rz(-q1) R: its first column is (cos q5, sin q5, 0).
+        x0 = np.cos(phi) * (c1 * rot[:, 0, 0] + s1 * rot[:, 1, 0]) - np.sin(phi) * rot[:, 2, 0]
+        x1 = -s1 * rot[:, 0, 0] + c1 * rot[:, 1, 0]
+        q = np.stack([q1_front + (0.0 if sign > 0 else np.pi), q2, q3, phi - q2 - q3, np.arctan2(x1, x0)], axis=-1)
+        q[:, [0, 1, 3, 4]] = _wrap(q[:, [0, 1, 3, 4]])
+        solutions[:, b] = q
+    # A branch must reproduce the pose: it fails only in a singular stretch of the pitch joints.
+    error = np.abs(forward_kinematics(solutions) - targets[:, None]).max(axis=(2, 3))
+    valid = (in_plane & in_reach)[:, None] & (error <= _POSE_TOL) & within_limits(solutions)
+    reason = np.where(~in_plane, 1, np.where(~in_reach, 2, np.where(valid.any(axis=1), 0, 3)))
+    return solutions, valid, reason
 
 
 def inverse_kinematics(target, q1_hint: float = 0.0, plane_tol: float = 1e-7) -> IKResult:
-    """Closed-form inverse of ``forward_kinematics`` for a tool pose (4, 4) in the base frame.
-
-    ``q1_hint`` fixes J1 in the degenerate case where wrist and tool axis both lie on the base
-    z axis (J1 and J5 then turn the same way and only their sum matters).
-    """
-    target = np.asarray(target, dtype=np.float64)
-    ax, ay, az = (float(x) for x in target[:3, 2])
-    wx, wy, wz = (float(target[c, 3]) - L4 * a for c, a in zip(range(3), (ax, ay, az)))
-    horizontal = math.hypot(wx, wy)
-    if horizontal > 1e-9:
-        q1_front = math.atan2(wy, wx)
-    elif math.hypot(ax, ay) > 1e-9:
-        q1_front = math.atan2(ay, ax)
-    else:
-        q1_front = float(q1_hint)
-    c, s = math.cos(q1_front), math.sin(q1_front)
-    if abs(c * ay - s * ax) > plane_tol or abs(c * wy - s * wx) > plane_tol:
-        return IKResult(np.zeros((0, 5)), (), "orientation: the tool axis is not in the arm's plane")
-    reach = math.hypot(horizontal, wz - L1)
-    cos_elbow = (reach**2 - L2**2 - L3**2) / (2 * L2 * L3)
-    if abs(cos_elbow) > 1 + 1e-12:
-        return IKResult(np.zeros((0, 5)), (), f"out of reach: wrist {reach:.3f} from the shoulder")
-    elbow = math.acos(min(1.0, max(-1.0, cos_elbow)))
-    rot = target[:3, :3]
-    solutions, branches = [], []
-    for shoulder, elbow_name in BRANCHES:
-        sign = 1.0 if shoulder == "front" else -1.0
-        q1 = q1_front if shoulder == "front" else q1_front + math.pi
-        u, v = sign * (c * wx + s * wy), wz - L1
-        q3 = elbow if elbow_name == "up" else -elbow
-        q2 = math.atan2(u, v) - math.atan2(L3 * math.sin(q3), L2 + L3 * math.cos(q3))
-        phi = math.atan2(sign * (c * ax + s * ay), az)
-        q4 = phi - q2 - q3
-        # Rz(q5) = Ry(-phi) Rz(-q1) R: its first column is (cos q5, sin q5, 0).
-        c1, s1 = sign * c, sign * s
-        x_row0 = math.cos(phi) * (c1 * rot[0, 0] + s1 * rot[1, 0]) - math.sin(phi) * rot[2, 0]
-        x_row1 = -s1 * rot[0, 0] + c1 * rot[1, 0]
-        q5 = math.atan2(x_row1, x_row0)
-        q = np.array([_wrap(q1), _wrap(q2), q3, _wrap(q4), _wrap(q5)])
-        if pose_error(_tool_pose(q), target) > _POSE_TOL:
-            continue  # only when the two pitch joints sit in a singular stretch
-        if all(lo - 1e-9 <= x <= hi + 1e-9 for x, (lo, hi) in zip(q.tolist(), _LIMITS)):
-            solutions.append(q)
-            branches.append((shoulder, elbow_name))
-    if not solutions:
-        return IKResult(np.zeros((0, 5)), (), "joint limits: every branch exceeds a joint limit")
+    """Closed-form inverse of ``forward_kinematics`` for one tool pose (4, 4) in the base frame:
+    the distinct valid branches of ``inverse_kinematics_batch``."""
+    solutions, valid, reason = inverse_kinematics_batch(np.asarray(target)[None], q1_hint, plane_tol)
+    if reason[0]:
+        return IKResult(np.zeros((0, 5)), (), REASONS[reason[0]])
     unique, names = [], []
-    for q, b in zip(solutions, branches):
+    for q, b in zip(solutions[0][valid[0]], np.array(BRANCHES)[valid[0]]):
         if not any(float(np.max(np.abs(q - u))) < 1e-12 for u in unique):
             unique.append(q)
-            names.append(b)
+            names.append(tuple(str(x) for x in b))
     return IKResult(np.stack(unique), tuple(names), None)
 
 
-def shift_rolls(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-    """``q`` with J1 and J5 moved by whole turns to lie nearest ``q_ref`` within the limits."""
+def solve_path(targets, q_start) -> tuple[np.ndarray | None, str | None, int]:
+    """Joint angles (M, 5) along tool poses (M, 4, 4), each on the branch (and whole roll
+    turns) nearest the previous sample, starting from ``q_start``.
+
+    Returns ``(q, None, M)`` or ``(None, reason, m)`` for the first sample ``m`` with no branch.
+    """
+    q_prev = np.asarray(q_start, dtype=np.float64)
+    solutions, valid, reason = inverse_kinematics_batch(targets, q1_hint=float(q_prev[0]))
+    out = np.empty((len(solutions), 5))
+    for m in range(len(solutions)):
+        if reason[m]:
+            return None, REASONS[reason[m]], m
+        shifted = shift_rolls(solutions[m][valid[m]], q_prev)
+        out[m] = q_prev = shifted[np.argmin(np.abs(shifted - q_prev).max(axis=1))]
+    return out, None, len(solutions)
+
+
+def shift_rolls(q, q_ref) -> np.ndarray:
+    """``q`` (..., 5) with J1 and J5 moved by whole turns to lie nearest ``q_ref`` (5,) within
+    the limits."""
     q = np.array(q, dtype=np.float64)
-    for j in ROLL_JOINTS:
-        lo, hi = (float(x) for x in JOINT_LIMITS[j])
-        turns = round((float(q_ref[j]) - q[j]) / (2 * math.pi))
-        best = None
-        for n in (turns - 1, turns, turns + 1):
-            cand = q[j] + 2 * math.pi * n
-            if lo - 1e-12 <= cand <= hi + 1e-12 and (best is None or abs(cand - q_ref[j]) < abs(best - q_ref[j])):
-                best = cand
-        q[j] = best
+    q_ref = np.asarray(q_ref, dtype=np.float64)
+    roll = list(ROLL_JOINTS)
+    lo, hi = JOINT_LIMITS[roll, 0], JOINT_LIMITS[roll, 1]
+    shifted = q[..., roll] + 2 * np.pi * np.round((q_ref[roll] - q[..., roll]) / (2 * np.pi))
+    q[..., roll] = np.where(shifted > hi, shifted - 2 * np.pi, np.where(shifted < lo, shifted + 2 * np.pi, shifted))
     return q
 
 
 def nearest_solution(target, q_ref) -> tuple[np.ndarray | None, str | None]:
     """The branch of the inverse nearest ``q_ref`` (max joint difference), or (None, reason)."""
-    q_ref = np.asarray(q_ref, dtype=np.float64)
-    result = inverse_kinematics(target, q1_hint=float(q_ref[0]))
-    if not result.reachable:
-        return None, result.reason
-    shifted = [shift_rolls(q, q_ref) for q in result.solutions]
-    best = min(shifted, key=lambda q: float(np.max(np.abs(q - q_ref))))
-    return best, None
+    q, reason, _m = solve_path(np.asarray(target)[None], q_ref)
+    return (None, reason) if q is None else (q[0], None)

@@ -69,14 +69,10 @@ def _line_poses(start: np.ndarray, end: np.ndarray, s: np.ndarray) -> np.ndarray
 
 
 def _solve_along(poses: np.ndarray, q_start: np.ndarray, where: str) -> np.ndarray:
-    out = np.empty((len(poses), 5))
-    q = np.asarray(q_start, dtype=np.float64)
-    for m, pose in enumerate(poses):
-        q_next, reason = kin.nearest_solution(pose, q)
-        if q_next is None:
-            raise SegmentError(f"{where}: {reason} at {m}/{len(poses) - 1} of the line")
-        out[m] = q = q_next
-    return out
+    q, reason, m = kin.solve_path(poses, q_start)
+    if q is None:
+        raise SegmentError(f"{where}: {reason} at {m}/{len(poses) - 1} of the line")
+    return q
 
 
 def cartesian_segment(start, end, q_start, dt: float, where: str = "line") -> np.ndarray:
