@@ -429,8 +429,10 @@ def _candidate_footholds(before: rules.State, surf: surface.SurfaceMap, arm: Arm
     return sorted(out, key=lambda f: (dist[f], f))
 
 
-def _transfer(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport):
-    """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first."""
+def _transfer(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
+              release_phase: str = "release"):
+    """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first;
+    the release is recorded as ``release_phase`` (``relay`` when the module is only put down)."""
     i, j, k, _r = action
     after = rules.apply(task, before, action)
     axis = rules.docking_direction(before, j, k)
@@ -471,8 +473,8 @@ def _transfer(task: Task, before: rules.State, action, arm: ArmState, rec: Recor
                 rec.add(seg, "carry", arm, i, move)
             rec.add(dock, "dock", arm, i, move)
             rec.event("release", move, i, cell=[int(x) for x in after.positions[i]])
-            rec.hold(dataclasses.replace(arm, q=dock[-1]), "release", -1, move)
-            rec.add(lift, "release", arm, -1, move)
+            rec.hold(dataclasses.replace(arm, q=dock[-1]), release_phase, -1, move)
+            rec.add(lift, release_phase, arm, -1, move)
             return dataclasses.replace(arm, q=lift[-1]), after
     tried = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) or "no candidate foothold in reach"
     raise HandlingError(f"no single foothold reaches grasp and dock ({tried})")
@@ -522,7 +524,7 @@ def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Rec
         for relay in _relay_actions(task, before, action, _carry_waypoints(surf_without, before, i, j, k)):
             try:
                 saved = dataclasses.replace(report, footholds=list(report.footholds))
-                arm1, mid = _transfer(task, before, relay, arm, rec, move, report)
+                arm1, mid = _transfer(task, before, relay, arm, rec, move, report, "relay")
                 if rules.broken_rule(task, mid, action) is not None:
                     raise HandlingError("the move is not legal after the relay")
                 rec.event("relay", move, i, cell=[int(x) for x in mid.positions[i]])

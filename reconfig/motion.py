@@ -1,22 +1,42 @@
 """The motion file: a whole plan as a timed joint trajectory of the walking arm, with events.
 
-Written by ``reconfig handle``, read by physics validation and rendering. Stored as NPZ
+Written by ``reconfig handle`` (``reconfig.handling.execute_plan``), read by physics
+validation and rendering; docs/motion.md explains the handling procedure. Stored as NPZ
 (``numpy.savez_compressed``, written atomically); every array is indexed by sample ``s`` at a
 fixed time step ``dt``:
 
 - ``q`` (T, 5) float64: joint angles J1..J5 in radians, measured from the arm end that is the
-  current base (after a walking step swaps the ends, angles refer to the new base).
+  current base; always within ``kinematics.JOINT_LIMITS``, and within ``MAX_JOINT_SPEED``
+  between consecutive samples on the same foothold.
 - ``foothold`` (T,) int32: index into ``footholds`` of the face the base end is latched to.
 - ``footholds`` (F, 2) int32: ``(module, body face)`` of each foothold; ``foothold_frames``
-  (F, 4, 4) float64: world transform of the base frame there (DESIGN "The assembly arm").
-- ``carried`` (T,) int32: module held by the tool, or -1.
-- ``move`` (T,) int32: plan step this sample belongs to, or -1 (between moves).
-- ``phase`` (T,) int8: one of ``PHASES`` (index).
+  (F, 4, 4) float64: world transform of the base frame there (DESIGN "The assembly arm"):
+  origin at the face centre, z its outward normal, x the first of world +x, +y, +z
+  perpendicular to it. World tool pose: ``foothold_frames[foothold[s]] @ FK(q[s])``.
+- Walking: the free end latches on the new face (samples still on the old foothold), then the
+  ends swap: from the next sample on, ``foothold`` is the new face and ``q`` is reversed
+  (``q_new = q_old[::-1]``), the same physical pose seen from the other end (the new base frame
+  is the old tool frame turned half a turn about its x axis).
+- ``carried`` (T,) int32: module held by the tool, or -1; it is the module from its grasp
+  event's sample up to (not including) its release event's sample. Its pose is rigid in the
+  tool frame meanwhile.
+- ``move`` (T,) int32: plan step this sample belongs to, or -1 (before the first, after the last).
+- ``phase`` (T,) int8: index into ``PHASES``: ``walk``, ``approach`` (to the grasp face),
+  ``grasp`` (latching), ``retreat`` (pulling the module straight out), ``carry``, ``dock``
+  (pushing it straight in), ``release`` (unlatching and lifting off), ``relay`` (the same as
+  release where the module is only put down on the way), ``idle`` (first and last sample).
 - ``positions`` (M+1, N, 3) int64, ``rotations`` (M+1, N) int64: the structure before each of
   the M moves and after the last; the carried module's cell is the one it left until release.
 - ``events``: JSON list of ``{"sample", "kind", "move", "module", ...}`` with kind in
-  ``EVENT_KINDS``; ``report``: JSON list, one object per move (footholds, path length,
-  duration, executable, reason).
+  ``EVENT_KINDS``; ``sample`` is the first sample after the event. ``walk`` adds ``from`` and
+  ``to`` (surface-map face ids ``C*6+l``; module -1); ``grasp`` adds ``face`` (the grasped
+  face id); ``release`` and ``relay`` add ``cell`` (where the module was put down: the target
+  cell, or a relay cell followed by a ``relay`` event); ``unexecutable`` adds ``reason``.
+- ``report``: JSON list, one object per plan move: ``move``, ``action``, ``executable``,
+  ``reason`` (null, or why the arm cannot do it, or "not attempted" after such a move),
+  ``footholds`` (face ids the arm carried from), ``walking_steps``, ``relays``,
+  ``path_length`` (tool travel in the world, module edges), ``duration`` (s) and
+  ``planning_time`` (s of computation).
 """
 
 from __future__ import annotations

@@ -135,6 +135,7 @@ def test_far_move_needs_a_relay_and_is_reported_without_one():
     report = relayed.report[0]
     assert report["executable"] and report["relays"] >= 1 and report["walking_steps"] > 0
     assert "relay" in [e["kind"] for e in relayed.events]
+    assert "relay" in {PHASES[p] for p in relayed.phase}
     assert kin.within_limits(relayed.q).all()
 
 
