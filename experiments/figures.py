@@ -83,12 +83,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.figures", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
     parser.add_argument("--quick", action="store_true", help="pass --quick to the scripts that offer it")
+    parser.add_argument("--scripts-only", action="store_true",
+                        help="only the fig*.py scripts, not reconfiguration.png and viewer.png")
     parser.add_argument("--timeout", type=float, default=600, help="seconds per figure script (default 600)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(s.stem, lambda s=s: run_script(s, out, args.quick, args.timeout)) for s in figure_scripts()]
-    jobs.append(("reconfiguration and viewer", lambda: demo_figures(out)))
+    if not args.scripts_only:
+        jobs.append(("reconfiguration and viewer", lambda: demo_figures(out)))
     failed = 0
     for name, job in jobs:
         start = time.perf_counter()
@@ -99,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
             failed += 1
         print(f"{name:<28s} {'ok' if ok else 'FAILED':<7s} {time.perf_counter() - start:6.1f}s  {detail}", flush=True)
     print(f"{len(jobs) - failed} of {len(jobs)} figure jobs made into {out}/")
+    if not jobs:
+        print("no figure scripts found")
+        return 1
     return 1 if failed else 0
 
 

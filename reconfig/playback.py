@@ -183,7 +183,8 @@ class _MotionTrack:
     def __init__(self, pb: Playback):
         self.pb = pb
         m = pb.motion
-        self.tool = np.stack([self.tool_frame(s) for s in range(m.n_samples)]) if m.n_samples else np.zeros((0, 4, 4))
+        #: tool[s]: world transform of the tool interface at sample s
+        self.tool = m.foothold_frames[m.foothold] @ kinematics.forward_kinematics(m.q)
         # structure state per sample: move m is done at the release of its module in its target
         # cell (a relay puts it down on the way first); a move the arm cannot execute never is
         advance = np.zeros(m.n_samples + 1, dtype=np.int64)
@@ -215,10 +216,6 @@ class _MotionTrack:
             if c >= 0:
                 pose[c] = self.tool[s] @ offset
             self.override.append(pose)
-
-    def tool_frame(self, s: int) -> np.ndarray:
-        m = self.pb.motion
-        return m.foothold_frames[m.foothold[s]] @ kinematics.forward_kinematics(m.q[s])
 
     def frame(self, s: int) -> Frame:
         pb, m = self.pb, self.pb.motion
