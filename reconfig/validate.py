@@ -145,8 +145,10 @@ def trajectories_from_motion(motion: Motion) -> list[Trajectory]:
     carry_phase = np.isin(motion.phase, [PHASES.index(p) for p in CLEARANCE_PHASES])
     out = []
     for start, stop in zip(cuts[:-1], cuts[1:]):
-        # a stretch starts where the previous one ended so that no step is lost
-        first = max(start - 1, 0)
+        # a stretch starts where the previous one ended so that no step is lost, unless the
+        # base changed there (a walking swap measures the angles from the other end)
+        same_base = start > 0 and motion.foothold[start - 1] == motion.foothold[start]
+        first = start - 1 if same_base else start
         q = resample(motion.q[first:stop], motion.dt, mjmodel.TIMESTEP)
         mask = resample(carry_phase[first:stop, None].astype(float), motion.dt, mjmodel.TIMESTEP)[:, 0] > 0.5
         carried = int(motion.carried[start])
@@ -177,3 +179,25 @@ def validate(batch: Batch, backend: str = "cpu", **options) -> list[Verdict]:
 
         return validate_mjx.validate(batch, **options)
     raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+
+
+def move_reports(trajectories: list[Trajectory], results: list[Verdict]) -> list[dict]:
+    """Per plan move (label ``move`` >= 0): passed, the first failing stretch's reason and
+    sample range, and the worst numbers over its stretches."""
+    moves: dict[int, dict] = {}
+    for t, v in zip(trajectories, results):
+        move = t.label.get("move", -1)
+        if move < 0:
+            continue
+        r = moves.setdefault(move, {
+            "move": move, "passed": True, "reason": None, "samples": None, "stretches": 0,
+            "max_error": 0.0, "rms_error": 0.0, "torque_ratio": 0.0, "penetration": 0.0,
+            "clearance": mjmodel.ENVELOPE,
+        })
+        r["stretches"] += 1
+        for key in ("max_error", "rms_error", "torque_ratio", "penetration"):
+            r[key] = max(r[key], getattr(v, key))
+        r["clearance"] = min(r["clearance"], v.clearance)
+        if not v.passed and r["passed"]:
+            r.update(passed=False, reason=v.reason, samples=[t.label.get("start"), t.label.get("stop")])
+    return [moves[m] for m in sorted(moves)]

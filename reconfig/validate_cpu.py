@@ -24,6 +24,7 @@ _CONTROL_SPEC = int(
     | mujoco.mjtState.mjSTATE_MOCAP_QUAT.value
 )
 _PHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+_TIMED = ("q_ref", "qd_ref", "valid", "clearance_mask")
 
 
 class Simulator:
@@ -78,16 +79,26 @@ class Simulator:
         prev_qd = np.concatenate([states0[:, None, self._qvel0 + arm], qvel[:, :-1]], axis=1)
         return verdict.step_metrics(np, qpos, qvel, batch.q_ref, batch.qd_ref, prev_q, prev_qd, sensors)
 
-    def reduce(self, batch: Batch, chunk: int = 256) -> dict:
-        """Folded metrics (B,) of the whole batch, simulated ``chunk`` trajectories at a time."""
+    def reduce(self, batch: Batch, chunk: int = 64) -> dict:
+        """Folded metrics (B,) of the whole batch, simulated ``chunk`` trajectories at a time,
+        trajectories of similar length together, each chunk cut to its longest."""
+        lengths = batch.valid.sum(axis=1)
+        order = np.argsort(lengths, kind="stable")
         parts = []
         for start in range(0, batch.size, chunk):
-            part = batch.take(slice(start, start + chunk))
+            index = order[start : start + chunk]
+            part = batch.take(index)
+            steps = max(int(lengths[index].max()), 1)
+            part = Batch(**{
+                name: (value[:, :steps] if value.ndim >= 2 and value.shape[1] == batch.n_steps and name in _TIMED else value)
+                for name, value in vars(part).items()
+            })
             metrics = self.step_metrics(part)
             parts.append(verdict.reduce_metrics(np, metrics, part.valid, part.clearance_mask))
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return {k: v[np.argsort(order)] for k, v in merged.items()}
 
 
-def validate(batch: Batch, nthread: int | None = None, chunk: int = 256) -> list[verdict.Verdict]:
+def validate(batch: Batch, nthread: int | None = None, chunk: int = 64) -> list[verdict.Verdict]:
     """Verdicts of every trajectory of ``batch`` simulated with C MuJoCo."""
     return verdict.verdicts(Simulator(batch.n_slots, nthread).reduce(batch, chunk))

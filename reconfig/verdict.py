@@ -7,9 +7,13 @@ it fails, checked in this order: joint limit, torque limit, collision, tracking.
 
 Intended contacts (tool on a face at grasp, the carried module face to face with its new or
 old neighbours at dock and pick) sit at zero nominal distance, so only penetrations deeper
-than ``PENETRATION_TOL`` count as collisions. Clearance is the smallest distance between arm
-or carried module and structure over the samples where it counts (the carry transit),
-measured up to ``ENVELOPE`` (a value of ENVELOPE means "at least ENVELOPE").
+than ``PENETRATION_TOL`` count as collisions (arm links and carried module alike). Clearance
+is the smallest distance between the arm's links and the structure over the samples where it
+counts (the carry transit), measured up to ``ENVELOPE`` (ENVELOPE means "at least that"); the
+carried module is left out of it since it slides face to face along its neighbours by design.
+The carried module's envelope is a box grown by ENVELOPE, not a rounded box, so its depth is
+exact against a face and over-read by up to ENVELOPE * (sqrt(3) - 1) at its edges and corners
+(conservative); capsule envelopes are exact.
 """
 
 from __future__ import annotations
@@ -32,7 +36,9 @@ PENETRATION_TOL = 0.02
 #: The two back ends agree within these absolute differences (tested).
 AGREEMENT = {"max_error": 2e-3, "rms_error": 1e-3, "torque_ratio": 0.02, "penetration": 5e-3, "clearance": 5e-3}
 
-STEP_METRICS = ("error", "sq_error", "joint_excess", "torque_ratio", "penetration", "clearance")
+STEP_METRICS = ("error", "sq_error", "joint_excess", "torque_ratio", "penetration", "deepest", "clearance")
+#: What each contact sensor probes, in sensor order (``Verdict.collider`` indexes it).
+COLLIDERS = (*mjmodel.PROBED_LINKS, "carried module")
 
 
 def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata) -> dict:
@@ -48,13 +54,15 @@ def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata
     found = sensordata[..., 0::2] > 0
     dist = sensordata[..., 1::2]
     gap = xp.where(found, mjmodel.ENVELOPE + dist, mjmodel.ENVELOPE)
+    arm_gap = gap[..., : len(mjmodel.PROBED_LINKS)]
     return {
         "error": xp.max(error, axis=-1),
         "sq_error": xp.sum(error**2, axis=-1),
         "joint_excess": xp.maximum(xp.max(beyond, axis=-1), 0.0),
         "torque_ratio": xp.max(xp.abs(demand) / xp.asarray(mjmodel.TORQUE_LIMITS), axis=-1),
         "penetration": xp.maximum(-xp.min(gap, axis=-1), 0.0),
-        "clearance": xp.maximum(xp.min(gap, axis=-1), 0.0),
+        "deepest": xp.argmin(gap, axis=-1),
+        "clearance": xp.maximum(xp.min(arm_gap, axis=-1), 0.0),
     }
 
 
@@ -76,12 +84,15 @@ def reduce_metrics(xp, m: dict, valid, clearance_mask) -> dict:
     fail = _failing(xp, m) & valid
     t = xp.arange(m["error"].shape[-1])
     first = xp.min(xp.where(fail, t, m["error"].shape[-1]), axis=-1)
+    penetration = xp.where(valid, m["penetration"], zero)
+    worst = xp.argmax(penetration, axis=-1)
     return {
         "max_error": xp.max(xp.where(valid, m["error"], zero), axis=-1),
         "rms_error": xp.sqrt(xp.sum(xp.where(valid, m["sq_error"], zero), axis=-1) / (5 * count)),
         "joint_excess": xp.max(xp.where(valid, m["joint_excess"], zero), axis=-1),
         "torque_ratio": xp.max(xp.where(valid, m["torque_ratio"], zero), axis=-1),
-        "penetration": xp.max(xp.where(valid, m["penetration"], zero), axis=-1),
+        "penetration": xp.max(penetration, axis=-1),
+        "collider": xp.take_along_axis(m["deepest"], worst[..., None], axis=-1)[..., 0],
         "clearance": xp.min(xp.where(valid & clearance_mask.astype(bool), m["clearance"], mjmodel.ENVELOPE), axis=-1),
         "first_failure": xp.where(first < m["error"].shape[-1], first, -1),
     }
@@ -90,7 +101,8 @@ def reduce_metrics(xp, m: dict, valid, clearance_mask) -> dict:
 @dataclasses.dataclass(frozen=True)
 class Verdict:
     """Outcome of one trajectory; ``reason`` is None when it passes, ``first_failure`` the first
-    failing sample (-1 if none). Angles in rad, lengths in module edges."""
+    failing sample (-1 if none), ``collider`` indexes ``COLLIDERS`` (the part that penetrates
+    deepest). Angles in rad, lengths in module edges."""
 
     passed: bool
     reason: str | None
@@ -100,6 +112,7 @@ class Verdict:
     torque_ratio: float
     penetration: float
     clearance: float
+    collider: int
     first_failure: int
 
     def to_dict(self) -> dict:
@@ -112,7 +125,7 @@ def _reason(r: dict) -> str | None:
     if r["torque_ratio"] > TORQUE_TOL:
         return f"torque limit: servo demand {r['torque_ratio']:.2f} x the limit"
     if r["penetration"] > PENETRATION_TOL:
-        return f"collision: penetrates the structure by {r['penetration']:.3f}"
+        return f"collision: {COLLIDERS[r['collider']]} penetrates the structure by {r['penetration']:.3f}"
     if r["max_error"] > TRACKING_TOL:
         return f"tracking: error {r['max_error']:.3f} rad above {TRACKING_TOL} rad"
     return None
@@ -123,7 +136,7 @@ def verdicts(reduced: dict) -> list[Verdict]:
     arrays = {k: np.asarray(v) for k, v in reduced.items()}
     out = []
     for b in range(arrays["max_error"].shape[0]):
-        r = {k: (int(v[b]) if k == "first_failure" else float(v[b])) for k, v in arrays.items()}
+        r = {k: (int(v[b]) if k in ("first_failure", "collider") else float(v[b])) for k, v in arrays.items()}
         reason = _reason(r)
         out.append(Verdict(passed=reason is None, reason=reason, **r))
     return out

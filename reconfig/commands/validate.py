@@ -1,0 +1,115 @@
+"""``reconfig validate TASK PLAN|MOTION [--backend cpu|mjx]``: simulate the arm executing a plan
+(or a motion file from ``reconfig handle``) and report, per move, whether it passes physics
+validation; ``reconfig validate --suite SUITE`` does the same for every reference plan of a
+suite in one batch (docs/physics.md)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from reconfig import handling, rules, verdict
+from reconfig import validate as val
+from reconfig.motion import load_motion
+from reconfig.task import load_plan, load_suite, load_task, write_json_atomic
+
+REPORT_FORMAT = "reconfig-validation/1"
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("validate", help="check in physics simulation that the arm can execute a plan")
+    parser.add_argument("task", nargs="?", help="task file (reconfig-task/1)")
+    parser.add_argument("input", nargs="?", help="plan file (reconfig-plan/1) or motion file (.npz, reconfig-motion/1)")
+    parser.add_argument("--suite", help="validate every reference plan of this suite (reconfig-suite/1) instead")
+    parser.add_argument("--backend", choices=val.BACKENDS, default="cpu",
+                        help="cpu: C MuJoCo rollout on all cores (default); mjx: MJX on the JAX device")
+    parser.add_argument("--dt", type=float, default=0.05, help="sample step when a plan is turned into motion (s)")
+    parser.add_argument("--limit", type=int, help="with --suite: only the first LIMIT entries")
+    parser.add_argument("--json", help="also write the report here (reconfig-validation/1)")
+    parser.set_defaults(run=run)
+
+
+def _motion_of(task, path: str, dt: float):
+    from reconfig.cli import InputError
+
+    if Path(path).suffix == ".npz":
+        return load_motion(path)
+    plan = load_plan(path)
+    check = rules.check_plan(task, plan.actions)
+    if check.bad_step is not None:
+        raise InputError(f"{path}: {check.message}")
+    return handling.execute_plan(task, plan.actions, dt=dt)
+
+
+def _task_report(name: str, motion, trajectories, results) -> dict:
+    physics = {r["move"]: r for r in val.move_reports(trajectories, results)}
+    moves = []
+    for r in motion.report:
+        entry = {"move": r["move"], "action": r.get("action"), "executable": bool(r["executable"])}
+        if not r["executable"]:
+            entry.update(passed=False, reason=f"not executable by the arm: {r['reason']}")
+        else:
+            entry.update(physics.get(r["move"], {"passed": True, "reason": None}))
+        moves.append(entry)
+    return {"task": name, "passed": all(m["passed"] for m in moves), "moves": moves}
+
+
+def _line(m: dict) -> str:
+    head = f"move {m['move']:3d} {m.get('action')}"
+    if not m["passed"]:
+        where = f" (samples {m['samples'][0]}..{m['samples'][1]})" if m.get("samples") else ""
+        return f"{head}: FAIL {m['reason']}{where}"
+    if "max_error" not in m:
+        return f"{head}: pass (no arm motion)"
+    return (f"{head}: pass  error max {m['max_error']:.4f} rad rms {m['rms_error']:.4f}, "
+            f"torque {m['torque_ratio']:.2f} x limit, penetration {m['penetration']:.3f}, "
+            f"arm clearance {m['clearance']:.3f}")
+
+
+def run(args) -> int:
+    from reconfig.cli import InputError
+
+    if not args.dt > 0:
+        raise InputError(f"--dt: must be positive, got {args.dt}")
+    if args.suite:
+        if args.task or args.input:
+            raise InputError("give either TASK and PLAN|MOTION or --suite, not both")
+        _, entries = load_suite(args.suite)
+        entries = entries[: args.limit] if args.limit is not None else entries
+        jobs = []
+        for n, e in enumerate(entries):
+            motion = handling.execute_plan(e.task, e.reference_plan, dt=args.dt)
+            jobs.append((e.task.name, motion))
+            print(f"[{n + 1}/{len(entries)}] {e.task.name}: {motion.n_samples} samples", flush=True)
+    else:
+        if not (args.task and args.input):
+            raise InputError("TASK and PLAN|MOTION are required (or --suite)")
+        task = load_task(args.task)
+        jobs = [(task.name, _motion_of(task, args.input, args.dt))]
+    per_job = [val.trajectories_from_motion(m) for _, m in jobs]
+    flat = [t for ts in per_job for t in ts]
+    results = []
+    if flat:
+        start = time.perf_counter()
+        batch = val.make_batch(flat)
+        results = val.validate(batch, args.backend)
+        elapsed = time.perf_counter() - start
+        print(f"simulated {batch.size} stretches x {batch.n_steps} steps on {args.backend} in {elapsed:.1f} s")
+    reports, k = [], 0
+    for (name, motion), ts in zip(jobs, per_job):
+        reports.append(_task_report(name, motion, ts, results[k : k + len(ts)]))
+        k += len(ts)
+    for r in reports:
+        print(f"{r['task']}: {'PASS' if r['passed'] else 'FAIL'}")
+        for m in r["moves"]:
+            print("  " + _line(m))
+    if args.json:
+        write_json_atomic(args.json, {
+            "format": REPORT_FORMAT, "backend": args.backend,
+            "tolerances": {"tracking_rad": verdict.TRACKING_TOL, "joint_rad": verdict.JOINT_TOL,
+                           "torque_ratio": verdict.TORQUE_TOL, "penetration": verdict.PENETRATION_TOL},
+            "tasks": reports,
+        })
+    passed = sum(r["passed"] for r in reports)
+    print(f"{passed}/{len(reports)} tasks pass physics validation")
+    return 0 if passed == len(reports) else 1

@@ -1,0 +1,133 @@
+"""Physics validation on C MuJoCo: trajectories made from joint waypoints must pass or fail for
+the right reason; motions are cut into stretches; the model follows DESIGN."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from reconfig import generate, handling, mjmodel, verdict
+from reconfig import kinematics as kin
+from reconfig import trajectory as traj
+from reconfig import validate as val
+
+# A column of modules beside the foothold (the +z face of module 0 at the origin).
+CELLS = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [1, 0, 2]])
+BASE = np.eye(4)
+BASE[2, 3] = 0.5
+ZERO = np.zeros(5)
+
+
+def quintic(q0, q1):
+    """Rest-to-rest quintic sampled at the simulation step, timed by the arm's limits."""
+    n = int(np.ceil(traj.quintic_duration(q0, q1) / mjmodel.TIMESTEP))
+    return traj.quintic(q0, q1, n * mjmodel.TIMESTEP, mjmodel.TIMESTEP * np.arange(n + 1))[0]
+
+
+def run(trajectories):
+    return val.validate(val.make_batch(trajectories), "cpu")
+
+
+def test_arm_model_follows_design_kinematics():
+    model = mjmodel.structure_model(2)
+    lay = mjmodel.layout(model)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    for q in rng.uniform(-2.5, 2.5, (5, 5)):
+        data.qpos[lay.arm_qpos] = q
+        mujoco.mj_kinematics(model, data)
+        want = kin.forward_kinematics(q)
+        np.testing.assert_allclose(data.site_xpos[lay.tool_site], want[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(data.site_xmat[lay.tool_site].reshape(3, 3), want[:3, :3], atol=1e-9)
+    np.testing.assert_allclose(model.jnt_range[lay.arm_qpos], kin.JOINT_LIMITS)
+    np.testing.assert_allclose(model.opt.gravity, 0.0)
+
+
+def test_smooth_reaching_move_passes():
+    (v,) = run([val.Trajectory(quintic(ZERO, np.array([0.5, -1.2, -0.6, -0.3, 0.4])), BASE, CELLS, False)])
+    assert v.passed, v.reason
+    assert 0 < v.max_error < verdict.TRACKING_TOL
+    assert v.penetration == 0.0 and v.clearance == pytest.approx(mjmodel.ENVELOPE)
+
+
+def test_swing_into_the_structure_fails_as_collision():
+    (v,) = run([val.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), BASE, CELLS, False)])
+    assert not v.passed
+    assert v.reason.startswith("collision: link2")
+    assert v.penetration > 0.2 and v.clearance == 0.0
+    assert v.first_failure > 0  # it starts clear
+
+
+def test_same_swing_without_the_column_passes():
+    (v,) = run([val.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), BASE, CELLS[:2], False)])
+    assert v.passed, v.reason
+
+
+def test_commanding_past_a_joint_limit_fails():
+    q = quintic(ZERO, np.array([kin.JOINT_LIMITS[0, 1] + 0.2, 0, 0, 0, 0]))
+    (v,) = run([val.Trajectory(q, BASE, CELLS, False)])
+    assert not v.passed and v.reason.startswith("joint limit")
+    assert v.joint_excess == pytest.approx(0.2, abs=2e-3)
+
+
+def test_too_fast_carry_exceeds_the_torque_limit():
+    start, end = np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3])
+    slow = quintic(start, end)
+    fast = traj.quintic(start, end, 0.3, mjmodel.TIMESTEP * np.arange(31))[0]
+    ok, bad = run([val.Trajectory(slow, BASE, CELLS, True), val.Trajectory(fast, BASE, CELLS, True)])
+    assert ok.passed, ok.reason
+    assert not bad.passed and bad.reason.startswith("torque limit")
+
+
+def test_carried_module_is_held_at_the_tool():
+    sim = __import__("reconfig.validate_cpu", fromlist=["Simulator"]).Simulator(len(CELLS), nthread=1)
+    q = quintic(np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3]))
+    batch = val.make_batch([val.Trajectory(q, BASE, CELLS, True)])
+    _, state, _ = sim.simulate(batch)
+    payload = state[0, -1, 1 + sim.layout.payload_qpos : 1 + sim.layout.payload_qpos + 3]
+    tool = kin.forward_kinematics(state[0, -1, 1 + sim.layout.arm_qpos])
+    np.testing.assert_allclose(payload, tool[:3, 3], atol=2e-3)
+
+
+def test_carried_module_face_to_face_passes_but_rolled_into_its_neighbour_fails():
+    # arm straight up from module 0, a column of modules along x = 1 beside the held module:
+    # face to face (the intended contact at dock and pick) it passes; rolled 45 deg its
+    # corners cut 0.207 into the column while the links stay clear
+    column = np.array([[0, 0, 0]] + [[1, 0, z] for z in range(8)])
+    square = np.zeros((20, 5))
+    rolled = np.tile([0, 0, 0, 0, np.pi / 4], (20, 1))
+    ok, bad = run([val.Trajectory(square, BASE, column, True), val.Trajectory(rolled, BASE, column, True)])
+    assert ok.passed, ok.reason
+    assert ok.penetration < verdict.PENETRATION_TOL
+    assert not bad.passed and bad.reason.startswith("collision: carried module")
+    # a box envelope is a bigger box, not a rounded one: at an edge it over-reads the depth
+    # by ENVELOPE * (sqrt(2) - 1) (conservative), on a face it is exact
+    true_depth = np.sqrt(0.5) - 0.5
+    assert bad.penetration == pytest.approx(true_depth + mjmodel.ENVELOPE * (np.sqrt(2) - 1), abs=5e-3)
+
+
+def test_structure_is_placed_in_the_base_frame():
+    # the same physical situation seen from a foothold on the -x face of module 0
+    frame = np.array([[0, 0, -1, -0.5], [0, 1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1]], dtype=float)
+    rot = frame[:3, :3]
+    cells = np.array([[0, 0, 0], [0, 0, 1], [-1, 0, 1], [-2, 0, 1]])  # column beside it along -x
+    # in that base frame the column sits at base x = +1 (world z = 1)
+    assert np.allclose(rot.T @ (np.array([-1.0, 0, 1]) - frame[:3, 3]), [1, 0, 0.5])
+    hit, = run([val.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), frame, cells, False)])
+    assert not hit.passed and "collision" in hit.reason
+
+
+def test_motion_is_cut_at_walks_grasps_and_moves():
+    entry = generate.scrambled_task(0, 6, 3)
+    motion = handling.execute_plan(entry.task, entry.reference_plan, dt=0.05)
+    stretches = val.trajectories_from_motion(motion)
+    assert sum(t.label["stop"] - t.label["start"] for t in stretches) == motion.n_samples
+    for t in stretches:
+        span = slice(t.label["start"], t.label["stop"])
+        assert len(set(motion.foothold[span])) == 1 and len(set(motion.carried[span])) == 1
+        assert t.carried == (t.label["carried"] >= 0)
+        assert len(t.cells) == motion.positions.shape[1] - t.carried
+    results = val.validate(val.make_batch(stretches), "cpu")
+    reports = val.move_reports(stretches, results)
+    assert [r["move"] for r in reports] == list(range(len(entry.reference_plan)))
+    assert all(r["passed"] for r in reports), reports
+    assert all(r["max_error"] < verdict.TRACKING_TOL for r in reports)
