@@ -3,6 +3,7 @@ and random legal actions for benchmarks and env checks."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import jax
@@ -90,10 +91,20 @@ def step_many(env, states, actions: jax.Array):
 
 def pick_legal(u: jax.Array, mask: jax.Array) -> jax.Array:
     """The legal action of rank ``floor(u * count)`` in a flat mask, for ``u`` in [0, 1):
-    uniform over legal actions when ``u`` is uniform. Index 0 if none is legal."""
-    count = jnp.sum(mask, dtype=jnp.int32)
+    uniform over legal actions when ``u`` is uniform. Index 0 if none is legal. Two levels of
+    about sqrt(A) entries each, so that no prefix sum runs over the whole mask."""
+    size = mask.shape[-1]
+    width = math.isqrt(size - 1) + 1
+    rows = -(-size // width)
+    grid = jnp.pad(mask, (0, rows * width - size)).reshape(rows, width)
+    per_row = jnp.sum(grid, axis=1, dtype=jnp.int32)
+    ends = jnp.cumsum(per_row)
+    count = ends[-1]
     rank = jnp.minimum((u * count).astype(jnp.int32), jnp.maximum(count - 1, 0))
-    return jnp.argmax(jnp.cumsum(mask, dtype=jnp.int32) > rank).astype(jnp.int32)
+    row = jnp.argmax(ends > rank)
+    within = rank - (ends[row] - per_row[row])
+    column = jnp.argmax(jnp.cumsum(grid[row], dtype=jnp.int32) > within)
+    return (row * width + column).astype(jnp.int32)
 
 
 def random_legal_action(key: jax.Array, mask: jax.Array) -> jax.Array:

@@ -37,10 +37,10 @@ def test_jitted_step_traces_once(entries):
     env = envs.from_suite(entries)
     chex.clear_trace_counter()
     step = jax.jit(chex.assert_max_traces(env.step, n=1))
-    state, ts = env.reset(jax.random.key(0))
+    state, ts = jax.jit(env.reset)(jax.random.key(0))
+    pick = jax.jit(envs.random_legal_action)
     for t in range(5):
-        action = envs.random_legal_action(jax.random.key(t), ts.observation.action_mask)
-        state, ts = step(state, action)
+        state, ts = step(state, pick(jax.random.key(t), ts.observation.action_mask))
     state, ts = step(state, jnp.int32(-3))  # an out-of-range action takes the same trace
     assert bool(ts.extras["illegal"])
 
@@ -129,7 +129,7 @@ def test_termination_truncation_and_illegal_no_op():
     task = entry.task
     env = envs.from_task(task, params=envs.EnvParams(max_steps=2))
     step = jax.jit(env.step)
-    state, ts = env.reset(jax.random.key(0))
+    state, ts = jax.jit(env.reset)(jax.random.key(0))
     assert int(state.distance) == rules.distance(task, rules.State.of(task)) > 0
     solve = rules.flat_index(task, entry.reference_plan[0])
     done_state, ts = step(state, jnp.int32(solve))
@@ -150,10 +150,10 @@ def test_observation_carries_goal_and_matches_observation_of(entries, tmp_path):
     task = entries[0].task
     save_task(task, tmp_path / "task.json")
     env = envs.from_task(tmp_path / "task.json")
-    _, ts = env.reset(jax.random.key(0))
+    _, ts = jax.jit(env.reset)(jax.random.key(0))
     obs = ts.observation
     arrays = envs.task_arrays(task, env.type_names)
-    again = env.observation_of(arrays, arrays.positions, arrays.rotations)
+    again = jax.jit(env.observation_of)(arrays, arrays.positions, arrays.rotations)
     jax.tree.map(np.testing.assert_array_equal, obs, again)
     np.testing.assert_array_equal(np.asarray(obs.goal_positions), [g.pos for g in task.goal])
     np.testing.assert_array_equal(np.asarray(obs.matrix[:, 10:13]), [g.pos for g in task.goal])
@@ -173,7 +173,7 @@ def test_suite_file_with_rolls(tmp_path):
     save_suite("rolls", suite, tmp_path / "suite.json")
     env = envs.from_suite(tmp_path / "suite.json")
     assert env.action_shape == (4, 4, 6, 4) and env.num_actions == 4 * 4 * 6 * 4
-    state, ts = env.reset(jax.random.key(5))
+    state, ts = jax.jit(env.reset)(jax.random.key(5))
     ref_task = next(e.task for e in suite if np.array_equal(e.task.positions, np.asarray(state.positions)))
     ref = rules.legal_mask(ref_task, rules.State.of(ref_task))
     np.testing.assert_array_equal(np.asarray(ts.observation.action_mask).reshape(env.action_shape), ref)
@@ -186,12 +186,25 @@ def test_arm_mask_is_anded_and_a_full_block_ends_the_episode(entries):
         return (jnp.arange(N * N * 6) // (N * 6)) != 1
 
     env = envs.from_task(task, arm_mask_fn=no_module_one)
-    _, ts = env.reset(jax.random.key(0))
+    _, ts = jax.jit(env.reset)(jax.random.key(0))
     ref = rules.legal_mask(task, rules.State.of(task)).reshape(-1)
     np.testing.assert_array_equal(np.asarray(ts.observation.action_mask), ref & np.asarray(no_module_one(0, 0, 0)))
 
     blocked = envs.from_task(task, arm_mask_fn=lambda *_: jnp.zeros(N * N * 6, bool))
-    state, ts = blocked.reset(jax.random.key(0))
+    state, ts = jax.jit(blocked.reset)(jax.random.key(0))
     assert not np.any(np.asarray(ts.observation.action_mask)) and bool(ts.extras["dead_end"])
-    _, ts = blocked.step(state, jnp.int32(int(np.flatnonzero(ref)[0])))  # legal by the rules: executed
+    _, ts = jax.jit(blocked.step)(state, jnp.int32(int(np.flatnonzero(ref)[0])))  # legal by the rules: executed
     assert not bool(ts.extras["illegal"]) and bool(ts.terminated) and bool(ts.extras["dead_end"])
+
+
+def test_pick_legal_takes_the_legal_action_of_the_drawn_rank():
+    rng = np.random.default_rng(0)
+    pick = jax.jit(jax.vmap(wrappers.pick_legal))
+    for size in (5, 384, 1536):
+        masks = rng.random((32, size)) < rng.choice([0.0, 0.02, 0.5, 1.0], size=(32, 1))
+        u = rng.random(32).astype(np.float32)
+        got = np.asarray(pick(jnp.asarray(u), jnp.asarray(masks)))
+        for b in range(32):
+            legal = np.flatnonzero(masks[b])
+            want = legal[min(int(u[b] * len(legal)), len(legal) - 1)] if len(legal) else 0
+            assert got[b] == want
