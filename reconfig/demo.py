@@ -11,12 +11,13 @@ a stage that fails or runs out of time says why and the demo goes on with the ne
 3. ``handle``: ``reconfig handle`` executes ``plan.json`` with the arm: ``motion.npz``.
 4. ``validate``: ``reconfig validate`` checks the motion in physics (C MuJoCo back end):
    ``validation.json``.
-5. ``train policy`` and ``plan policy``: ``reconfig train`` with ``experiments/demo.toml`` on
+5. ``video``, ``frame``, ``viewer``: ``demo.mp4``, ``frame.png`` and ``viewer.html``.
+6. ``train policy`` and ``plan policy``: ``reconfig train`` with ``experiments/demo.toml`` on
    the spot (an 8-module policy over the catalogue types: 16 modules of 16 functions are out of
    its vocabulary and too slow to train here), then ``reconfig plan --planner policy`` on the
    8-module variant task in ``policy/``, next to its reference and A* plans.
-6. ``video``, ``frame``, ``viewer``: ``demo.mp4``, ``frame.png`` and ``viewer.html``.
-7. ``figures``: ``experiments/figures.py`` into ``figures/``.
+7. ``figures``: the other issues' figure scripts (``experiments/figures.py --quick
+   --scripts-only``) into ``figures/``.
 
 Commands run as subprocesses of the ``reconfig`` CLI (output in ``logs/``), so that a stage
 that hangs is stopped at its limit. The summary (moves per planner, executable moves,
@@ -55,10 +56,10 @@ from reconfig.task import (
 #: Search planners of ``reconfig plan`` tried by the demo, best guarantee first.
 SEARCH_PLANNERS = ("astar", "wastar", "greedy")
 #: Time limit (s) of each stage; the overall budget cuts them further.
-LIMITS = {"plan": 45, "train": 240, "handle": 90, "validate": 120, "video": 150, "frame": 40,
+LIMITS = {"plan": 45, "train": 330, "handle": 90, "validate": 120, "video": 150, "frame": 40,
           "viewer": 60, "figures": 90}
-#: Seconds kept back for the stages that write the results people look at.
-RESERVE = 60
+#: Seconds of the budget a stage leaves to the stages after it, unless it says otherwise.
+RESERVE = 20
 
 
 class StageError(RuntimeError):
@@ -126,9 +127,10 @@ class Demo:
         self.say(f"-- {name}: {'ok' if ok else 'FAILED'} in {seconds:.1f} s" + (f" ({detail})" if detail else ""))
         return ok
 
-    def run(self, name: str, argv: list[str], limit: float, reserve: float = RESERVE) -> str:
+    def run(self, name: str, argv: list[str], limit: float, reserve: float = RESERVE, ok_codes=(0,)) -> str:
         """Run a command (``reconfig ...`` when argv starts with a subcommand) with its output in
-        ``logs/<name>.log``; its last output line, or StageError with the reason."""
+        ``logs/<name>.log``; its last output line, or StageError with the reason (an exit status
+        not in ``ok_codes``, the time limit, or too little of the budget left)."""
         timeout = min(limit, self.left() - reserve)
         if timeout < min(5, limit):
             raise StageError(f"skipped: {max(self.left(), 0):.0f} s left of the demo's time budget")
@@ -150,7 +152,7 @@ class Demo:
         for ln in lines[-6:]:
             self.say(f"   {ln}")
         last = lines[-1] if lines else ""
-        if code != 0:
+        if code not in ok_codes:
             raise StageError(f"exit {code}: {last[:200]}")
         return last[:200]
 
@@ -203,8 +205,9 @@ class Demo:
 
         path = self.out / "motion.npz"
         path.unlink(missing_ok=True)
+        # exit 1: the motion is written but some move is not executable
         self.run("handle", ["handle", str(self.out / "task.json"), str(self.out / "plan.json"),
-                            "--out", str(path)], LIMITS["handle"])
+                            "--out", str(path)], LIMITS["handle"], ok_codes=(0, 1))
         motion = load_motion(path)
         executable = sum(bool(r.get("executable")) for r in motion.report)
         self.facts["executable_moves"] = f"{executable}/{len(motion.report)}"
@@ -213,14 +216,15 @@ class Demo:
     def validate(self) -> str:
         path = self.out / "validation.json"
         path.unlink(missing_ok=True)
+        # exit 1: the report is written but some move fails
         self.run("validate", ["validate", str(self.out / "task.json"), str(self.out / "motion.npz"),
-                              "--backend", "cpu", "--out", str(path)], LIMITS["validate"])
-        verdicts = _verdicts(json.loads(path.read_text()))
-        passed = sum(v["passed"] for v in verdicts)
-        self.facts["validation"] = f"{passed}/{len(verdicts)} passed"
-        failed = [v for v in verdicts if not v["passed"]]
-        reason = f"; first failure: {failed[0].get('reason')}" if failed else ""
-        return f"{passed} of {len(verdicts)} trajectories pass{reason}"
+                              "--backend", "cpu", "--json", str(path)], LIMITS["validate"], ok_codes=(0, 1))
+        moves = _validated_moves(json.loads(path.read_text()))
+        passed = sum(bool(m["passed"]) for m in moves)
+        self.facts["validation"] = f"{passed}/{len(moves)} moves pass"
+        failed = [m for m in moves if not m["passed"]]
+        reason = f"; first failure: move {failed[0]['move']}: {failed[0].get('reason')}" if failed else ""
+        return f"{passed} of {len(moves)} moves pass physics validation{reason}"
 
     def visual(self, name: str, target: str, extra: list[str]) -> str:
         motion = self.out / "motion.npz"
@@ -257,12 +261,15 @@ class Demo:
         self.say(f"{'total':<16s} {'':<7s} {sum(s.seconds for s in self.stages):6.1f}s")
 
 
-def _verdicts(report) -> list[dict]:
-    """The per-trajectory verdicts of a ``reconfig validate`` report."""
-    items = report.get("verdicts", report.get("trajectories")) if isinstance(report, dict) else report
-    if not isinstance(items, list) or not all(isinstance(v, dict) and "passed" in v for v in items):
-        raise FormatError("validation report: expected a list of verdicts with 'passed'")
-    return items
+def _validated_moves(report) -> list[dict]:
+    """The per-move verdicts of the one task of a ``reconfig-validation/1`` report."""
+    try:
+        moves = report["tasks"][0]["moves"]
+        if all("passed" in m and "move" in m for m in moves):
+            return moves
+    except (KeyError, IndexError, TypeError):
+        pass
+    raise FormatError("validation report: expected tasks[0].moves with 'move' and 'passed'")
 
 
 def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_PLANNERS,
@@ -281,20 +288,20 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
         if demo.stage("best plan", demo.write_best):
             if demo.stage("handle", demo.handle):
                 demo.stage("validate", demo.validate)
+    if demo.best_plan() is not None:
+        if video:
+            demo.stage("video", lambda: demo.visual("video", "demo.mp4", ["--max-frames", "400", "--quiet"]))
+        demo.stage("frame", lambda: demo.visual("frame", "frame.png", []))
+        demo.stage("viewer", lambda: demo.visual("viewer", "viewer.html", ["--max-frames", "600"]))
     if policy_entry is not None:
         folder = demo.out / "policy"
         ckpt = folder / "run"
         if demo.stage("policy task", lambda: demo.write_task(policy_entry.task, folder)):
             _plan_all(demo, policy_entry, planners[:1], folder)
             if demo.stage("train policy", lambda: demo.run("train policy", [
-                    "train", "--config", train_config, "--out", str(ckpt)], LIMITS["train"], reserve=RESERVE + 60)):
+                    "train", "--config", train_config, "--out", str(ckpt)], LIMITS["train"], reserve=40)):
                 demo.stage("plan policy", lambda: demo.plan_with_cli(
                     policy_entry.task, "policy", ["--checkpoint", str(ckpt)], folder))
-    if demo.best_plan() is not None:
-        if video:
-            demo.stage("video", lambda: demo.visual("video", "demo.mp4", ["--max-frames", "400", "--quiet"]))
-        demo.stage("frame", lambda: demo.visual("frame", "frame.png", []))
-        demo.stage("viewer", lambda: demo.visual("viewer", "viewer.html", ["--max-frames", "600"]))
     if figures:
         demo.stage("figures", lambda: demo.run("figures", [
             sys.executable, "-m", "experiments.figures", "--quick", "--scripts-only", "--out", str(demo.out / "figures")],
