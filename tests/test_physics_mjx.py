@@ -1,0 +1,50 @@
+"""MJX and C MuJoCo give the same verdicts and numbers within ``verdict.AGREEMENT`` on the same
+batch. MJX compiles slowly on a CPU: one tiny batch (4 trajectories of 5 steps), one compile."""
+
+import numpy as np
+import pytest
+
+from reconfig import mjmodel, verdict
+from reconfig import validate as val
+
+CELLS = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [1, 0, 2]])
+BASE = np.eye(4)
+BASE[2, 3] = 0.5
+
+
+def edge_pose(distance: float) -> np.ndarray:
+    """Joint angles that pass link L2's axis ``distance`` from the upper edge of cell (1, 0, 2),
+    link L3 standing straight up above the cell."""
+    a = np.arccos(distance / np.hypot(0.5, 1.0)) - np.arctan2(1.0, 0.5)
+    return np.array([0.0, a, -a, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def both():
+    steps = 5
+    cases = [
+        (np.array([0.5, -1.2, -0.6, -0.3, 0.4]), False),  # in free space
+        (edge_pose(mjmodel.ARM_RADIUS - 0.05), False),  # 0.05 into the edge
+        (edge_pose(mjmodel.ARM_RADIUS + 0.05), False),  # 0.05 clear of it
+        (np.array([0.0, -0.6, -0.6, -0.3, 0.0]), True),  # holding a module
+    ]
+    trajectories = [val.Trajectory(np.tile(q, (steps, 1)), BASE, CELLS, held) for q, held in cases]
+    batch = val.make_batch(trajectories)
+    return val.validate(batch, "cpu"), val.validate(batch, "mjx")
+
+
+def test_expected_verdicts(both):
+    cpu, _ = both
+    assert [v.passed for v in cpu] == [True, False, True, True]
+    assert cpu[1].reason.startswith("collision: link2")
+    assert cpu[1].penetration == pytest.approx(0.05, abs=2e-3)
+    assert cpu[2].clearance == pytest.approx(0.05, abs=2e-3)
+
+
+def test_backends_agree(both):
+    cpu, mjx = both
+    for a, b in zip(cpu, mjx):
+        assert a.passed == b.passed
+        assert (a.reason or "").split(":")[0] == (b.reason or "").split(":")[0]
+        for key, tol in verdict.AGREEMENT.items():
+            assert getattr(a, key) == pytest.approx(getattr(b, key), abs=tol), key
