@@ -58,3 +58,23 @@ def test_demo_stage_time_limit_and_budget(tmp_path):
 def test_demo_main_exit_status(tmp_path):
     assert main(["--out", str(tmp_path), "--modules", "5", "--depth", "3", "--no-policy", "--no-figures",
                  "--budget", "5"]) == 0
+
+
+def test_figures_runner_reports_each_script(tmp_path):
+    import pytest
+
+    from experiments.figures import figure_scripts, run_script
+
+    good = tmp_path / "fig1.py"
+    good.write_text("import argparse, pathlib\np = argparse.ArgumentParser(); p.add_argument('--out')\n"
+                    "p.add_argument('--quick', action='store_true')\na = p.parse_args()\n"
+                    "pathlib.Path(a.out).write_bytes(b'png' if a.quick else b'slow')\nprint('wrote', a.out)\n")
+    bad = tmp_path / "fig2.py"
+    bad.write_text("raise SystemExit('no data for this figure')\n")
+    out = tmp_path / "figs"
+    out.mkdir()
+    assert run_script(good, out, quick=True, timeout=60) == f"wrote {out / 'fig1.png'}"
+    assert (out / "fig1.png").read_bytes() == b"png"
+    with pytest.raises(RuntimeError, match="exit 1: no data for this figure"):
+        run_script(bad, out, quick=False, timeout=60)
+    assert all(p.name.startswith("fig") and p.suffix == ".py" for p in figure_scripts())
