@@ -158,3 +158,19 @@ def test_html_page_escapes_script_end_in_data():
     data["task"] = "evil</script><script>alert(1)</script>"
     page = html_page(data)
     assert page.count("</script>") == 3  # data, three.js, viewer: the task name cannot close a tag
+
+
+def test_viewer_with_arm_motion_in_chromium(page, tmp_path):
+    from reconfig import handling
+
+    entry = generate.scrambled_task(3, 5, 2)
+    plan = Plan(entry.task.name, "reference", entry.reference_plan)
+    motion = handling.execute_plan(entry.task, plan.actions)
+    out = write_viewer(entry.task, plan, tmp_path / "arm.html", motion, max_frames=60)
+    page.errors.clear()
+    page.call("Page.navigate", session=True, url=out.as_uri() + "#frame=30")
+    page.wait_for("window.reconfigViewer && window.reconfigViewer.ready && window.reconfigViewer.renderedFrames() > 2")
+    assert page.errors == []
+    assert page.evaluate("reconfigViewer.frame()") == 30
+    assert page.evaluate("reconfigViewer.countMeshes('module')") == entry.task.n_modules
+    assert page.evaluate("reconfigViewer.countMeshes('arm')") == 4 + 5  # links between 5 joint points
