@@ -14,7 +14,9 @@ free end on the farthest face of the path within reach, then swapping base and t
 Checked here: every sample within the joint limits and the speed and acceleration limits;
 every pose solved by the closed-form IK; the carried module, sampled every ``CARRY_STEP`` of
 joint travel, never overlaps a module of the structure (separating-axis test, touching is
-fine). Not checked here: the arm's links against the structure (the physics validator does).
+fine); the links L2..L4, capsules of radius ``mjmodel.ARM_RADIUS`` as in the physics model,
+never enter the structure deeper than ``verdict.PENETRATION_TOL``. A free-arm joint move that
+would hit goes by way of the arm standing straight up from its base.
 """
 
 from __future__ import annotations
@@ -27,8 +29,10 @@ import numpy as np
 from reconfig import kinematics as kin
 from reconfig import lattice, rules, surface
 from reconfig import trajectory as traj
+from reconfig.mjmodel import ARM_RADIUS
 from reconfig.motion import PHASES, Motion
 from reconfig.task import Task
+from reconfig.verdict import PENETRATION_TOL
 
 #: Distance (module edges) the tool approaches and lifts off a face before and after latching.
 LATCH_CLEARANCE = 0.3
@@ -121,10 +125,59 @@ def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     return bool(overlap.any())
 
 
+def arm_hits(base: np.ndarray, q: np.ndarray, cells: np.ndarray, spacing: float = 0.05) -> bool:
+    """Whether links L2..L4 (capsules of radius ``ARM_RADIUS`` spanning each link, as in the
+    physics model) enter any unit cube at ``cells`` deeper than ``PENETRATION_TOL`` at any of
+    the joint configurations ``q`` (S, 5) of an arm based at ``base``; points every ``spacing``."""
+    if len(cells) == 0 or len(q) == 0:
+        return False
+    joints = kin.joint_positions(np.atleast_2d(q)) @ base[:3, :3].T + base[:3, 3]  # (S, 5, 3)
+    points = []
+    for k in (1, 2, 3):
+        a, b = joints[:, k], joints[:, k + 1]
+        length = float(kin.LINKS[k])
+        u = (ARM_RADIUS + np.linspace(0.0, 1.0, int(np.ceil(length / spacing)) + 1) * (length - 2 * ARM_RADIUS)) / length
+        points.append(a[:, None] + u[None, :, None] * (b - a)[:, None])
+    points = np.concatenate(points, axis=1).reshape(-1, 3)
+    cells = np.asarray(cells, dtype=np.float64)
+    for chunk in range(0, len(points), 4096):
+        gap = np.maximum(np.abs(points[chunk:chunk + 4096, None] - cells[None]) - 0.5, 0.0)
+        if np.any(np.linalg.norm(gap, axis=2) < ARM_RADIUS - PENETRATION_TOL):
+            return True
+    return False
+
+
+def _interpolate(q0, q1) -> np.ndarray:
+    q0, q1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
+    n = max(2, int(np.ceil(np.max(np.abs(q1 - q0)) / CARRY_STEP)) + 1)
+    return q0 + np.linspace(0.0, 1.0, n)[:, None] * (q1 - q0)
+
+
 def _carry_clear(base: np.ndarray, grip: np.ndarray, q0, q1, cells: np.ndarray) -> bool:
-    n = max(2, int(np.ceil(np.max(np.abs(np.asarray(q1) - q0)) / CARRY_STEP)) + 1)
-    qs = q0 + np.linspace(0.0, 1.0, n)[:, None] * (np.asarray(q1) - q0)
-    return not module_hits(base @ kin.forward_kinematics(qs) @ grip, cells)
+    qs = _interpolate(q0, q1)
+    return not module_hits(base @ kin.forward_kinematics(qs) @ grip, cells) and not arm_hits(base, qs, cells)
+
+
+def free_move(base: np.ndarray, q0, q1, cells: np.ndarray, dt: float) -> np.ndarray:
+    """Samples of the empty arm from ``q0`` to ``q1``: one quintic if its links stay out of the
+    structure, else up to standing straight (pitch joints at zero), turn, and down; or
+    HandlingError."""
+    q0, q1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
+    if not arm_hits(base, _interpolate(q0, q1), cells):
+        return traj.joint_segment(q0, q1, dt)
+    up0, up1 = q0 * [1, 0, 0, 0, 1], q1 * [1, 0, 0, 0, 1]
+    via = [q0, up0, up1, q1]
+    if any(arm_hits(base, _interpolate(a, b), cells) for a, b in zip(via, via[1:])):
+        raise HandlingError("arm blocked: its links would hit the structure on the way")
+    return np.vstack([traj.joint_segment(a, b, dt) for a, b in zip(via, via[1:]) if np.any(a != b)])
+
+
+def _line(start, end, q_start, dt: float, where: str, base, cells) -> np.ndarray:
+    """A Cartesian segment whose links stay out of ``cells``, or SegmentError."""
+    q = traj.cartesian_segment(start, end, q_start, dt, where)
+    if arm_hits(base, q, cells):
+        raise traj.SegmentError(f"{where}: the arm's links would hit the structure")
+    return q
 
 
 # ---------------------------------------------------------------------------------------------
@@ -204,9 +257,11 @@ def _local(arm_frame: np.ndarray, world_pose: np.ndarray) -> np.ndarray:
     return np.linalg.solve(arm_frame, world_pose)
 
 
-def walk(arm: ArmState, surf: surface.SurfaceMap, goal: int, rec: Recorder, move: int) -> tuple[ArmState, int]:
-    """Walk end over end to foothold ``goal`` along the A* face path; returns the new arm
-    state and the number of steps. Each step latches on the farthest reachable path face."""
+def walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, rec: Recorder,
+         move: int) -> tuple[ArmState, int]:
+    """Walk end over end to foothold ``goal`` along the A* face path on the structure at
+    ``cells`` (whose map is ``surf``); returns the new arm state and the number of steps. Each
+    step latches on the farthest path face the arm reaches without hitting the structure."""
     if arm.face == goal:
         return arm, 0
     path = surface.shortest_path(surf, arm.face, goal)
@@ -216,14 +271,14 @@ def walk(arm: ArmState, surf: surface.SurfaceMap, goal: int, rec: Recorder, move
     while path[at] != goal:
         step = None
         for nxt in range(len(path) - 1, at, -1):
-            step = _try_step(arm, surf, path[nxt], rec.dt)
+            step = _try_step(arm, surf, cells, path[nxt], rec.dt)
             if step is not None:
                 at = nxt
                 break
         if step is None:
             raise HandlingError(f"walking: no face of the path beyond face {path[at]} is within reach")
-        pre_q, latch, swapped, lift = step
-        rec.add(traj.joint_segment(arm.q, pre_q, rec.dt), "walk", arm, -1, move)
+        to_pre, latch, swapped, lift = step
+        rec.add(to_pre, "walk", arm, -1, move)
         rec.add(latch, "walk", arm, -1, move)
         rec.event("walk", move, -1, **{"from": arm.face, "to": path[at]})
         rec.hold(dataclasses.replace(arm, q=latch[-1]), "walk", -1, move)  # the free end latches
@@ -234,22 +289,23 @@ def walk(arm: ArmState, surf: surface.SurfaceMap, goal: int, rec: Recorder, move
     return arm, steps
 
 
-def _try_step(arm: ArmState, surf, face: int, dt: float):
-    """One walking step onto ``face``: the joint angles above it, the latching line, the arm
-    with its ends swapped, and the old base end's lift-off line; None if out of reach."""
+def _try_step(arm: ArmState, surf, cells, face: int, dt: float):
+    """One walking step onto ``face``: the samples to above it, the latching line, the arm
+    with its ends swapped, and the old base end's lift-off line; None if it cannot."""
     pre = _local(arm.frame, latch_pose(surf, face, LATCH_CLEARANCE))
     pre_q, _ = kin.nearest_solution(pre, arm.q)
     if pre_q is None:
         return None
     try:
-        latch = traj.cartesian_segment(pre, _local(arm.frame, latch_pose(surf, face)), pre_q, dt, "latch")
+        latch = _line(pre, _local(arm.frame, latch_pose(surf, face)), pre_q, dt, "latch", arm.frame, cells)
         swapped = ArmState(face, foothold_frame(surf, face), swap_ends(latch[-1]))
         here = kin.forward_kinematics(swapped.q)
         lift = _local(swapped.frame, latch_pose(surf, arm.face, LATCH_CLEARANCE))
-        lift = traj.cartesian_segment(here, lift, swapped.q, dt, "walking lift-off")
-    except traj.SegmentError:
+        lift = _line(here, lift, swapped.q, dt, "walking lift-off", swapped.frame, cells)
+        to_pre = free_move(arm.frame, arm.q, pre_q, cells, dt)
+    except (traj.SegmentError, HandlingError):
         return None
-    return pre_q, latch, swapped, lift
+    return to_pre, latch, swapped, lift
 
 
 # ---------------------------------------------------------------------------------------------
@@ -321,9 +377,11 @@ def _reaches(base: np.ndarray, pose: np.ndarray) -> bool:
     return kin.inverse_kinematics(local).reachable
 
 
-def _plan_transfer(base, t: Transfer, cells: np.ndarray, carry_cells: list, dt: float):
+def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, dt: float):
     """Joint samples of each phase of transfer ``t`` from the foothold frame ``base``, or
-    raise HandlingError. ``carry_cells`` are the A* waypoint cells for a blocked carry."""
+    raise HandlingError. ``world`` holds the occupied cells ``before``, ``without`` (the
+    carried module) and ``after``; ``carry_cells`` are the A* waypoint cells of a blocked carry."""
+    cells = world["without"]
     local = {name: _local(base, pose) for name, pose in t.poses.items()}
     first = kin.inverse_kinematics(local["pre_grasp"])
     if not first.reachable:
@@ -331,11 +389,11 @@ def _plan_transfer(base, t: Transfer, cells: np.ndarray, carry_cells: list, dt: 
     last_error = "no IK branch"
     for q_pre in first.solutions:
         try:
-            approach = traj.cartesian_segment(local["pre_grasp"], local["grasp"], q_pre, dt, "approach")
-            retreat = traj.cartesian_segment(local["grasp"], local["p1"], approach[-1], dt, "pull-out")
+            approach = _line(local["pre_grasp"], local["grasp"], q_pre, dt, "approach", base, world["before"])
+            retreat = _line(local["grasp"], local["p1"], approach[-1], dt, "pull-out", base, cells)
             carry = _plan_carry(base, t, local, retreat[-1], cells, carry_cells, dt)
-            dock = traj.cartesian_segment(local["p2"], local["dock"], carry[-1][-1], dt, "dock")
-            lift = traj.cartesian_segment(local["dock"], local["post_dock"], dock[-1], dt, "lift-off")
+            dock = _line(local["p2"], local["dock"], carry[-1][-1], dt, "dock", base, cells)
+            lift = _line(local["dock"], local["post_dock"], dock[-1], dt, "lift-off", base, world["after"])
             return q_pre, approach, retreat, carry, dock, lift
         except (traj.SegmentError, HandlingError) as err:
             last_error = str(err)
@@ -438,7 +496,11 @@ def _transfer(task: Task, before: rules.State, action, arm: ArmState, rec: Recor
     axis = rules.docking_direction(before, j, k)
     surf_before = surface.build_surface_map(before.positions, before.rotations)
     surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
-    cells = np.array([p for m, p in enumerate(before.positions) if m != i], dtype=np.float64)
+    world = {
+        "before": before.positions.astype(np.float64),
+        "without": np.delete(before.positions, i, axis=0).astype(np.float64),
+        "after": after.positions.astype(np.float64),
+    }
     carry_cells = _carry_waypoints(surf_without, before, i, j, k)
     reasons: dict[str, int] = {}
     for t in _transfer_options(before, after, i, axis):
@@ -448,14 +510,15 @@ def _transfer(task: Task, before: rules.State, action, arm: ArmState, rec: Recor
                 reasons["ends out of reach"] = reasons.get("ends out of reach", 0) + 1
                 continue
             try:
-                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, cells, carry_cells, rec.dt)
+                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, world, carry_cells, rec.dt)
             except HandlingError as err:
                 key = str(err).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
                 continue
             mark = rec.mark()
             try:
-                arm_there, steps = walk(arm, surf_before, f, rec, move)
+                arm_there, steps = walk(arm, surf_before, world["before"], f, rec, move)
+                to_pre = free_move(arm_there.frame, arm_there.q, q_pre, world["before"], rec.dt)
             except HandlingError as err:
                 rec.rollback(mark)
                 key = str(err).split(":")[0]
@@ -464,7 +527,7 @@ def _transfer(task: Task, before: rules.State, action, arm: ArmState, rec: Recor
             arm = arm_there
             report.walking_steps += steps
             report.footholds.append(f)
-            rec.add(traj.joint_segment(arm.q, q_pre, rec.dt), "approach", arm, -1, move)
+            rec.add(to_pre, "approach", arm, -1, move)
             rec.add(approach, "approach", arm, -1, move)
             rec.event("grasp", move, i, face=int(surface.face_id(i, lattice.POSES[before.rotations[i]][t.grasp_dir])))
             rec.hold(dataclasses.replace(arm, q=approach[-1]), "grasp", i, move)
@@ -557,10 +620,16 @@ def _tool_path_length(rec: Recorder, first: int) -> float:
 
 
 def initial_arm(state: rules.State) -> ArmState:
-    """The arm at rest, latched to the first free face of module 0, standing straight out."""
+    """The arm at rest standing straight out of a free face, one of module 0's if its links
+    are clear of the structure there (else the first such face of another module)."""
     surf = surface.build_surface_map(state.positions, state.rotations)
-    face = next(f for f in surf.nodes if surface.split_face_id(f)[0] == 0)
-    return ArmState(face, foothold_frame(surf, face), np.zeros(5))
+    cells = state.positions.astype(np.float64)
+    faces = sorted(surf.nodes, key=lambda f: (surface.split_face_id(f)[0] != 0, f))
+    for face in faces:
+        arm = ArmState(face, foothold_frame(surf, face), np.zeros(5))
+        if not arm_hits(arm.frame, arm.q[None], cells):
+            return arm
+    return ArmState(faces[0], foothold_frame(surf, faces[0]), np.zeros(5))
 
 
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None) -> Motion:

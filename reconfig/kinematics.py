@@ -75,6 +75,18 @@ def forward_kinematics(q) -> np.ndarray:
     return t @ rot_z(q[..., 4])
 
 
+def joint_positions(q) -> np.ndarray:
+    """Positions (..., 5, 3) in the base frame of the base, J2, J3, J4 (the wrist) and the tool
+    interface, for joint angles (..., 5): the link L_k runs from point k-1 to point k."""
+    q = np.asarray(q, dtype=np.float64)
+    pitch = np.cumsum(q[..., 1:4], axis=-1)  # absolute angle of L2, L3, L4 from the base z axis
+    radial = np.concatenate([np.zeros(q.shape[:-1] + (2,)), np.cumsum(LINKS[1:] * np.sin(pitch), axis=-1)], -1)
+    height = np.concatenate([np.zeros(q.shape[:-1] + (1,)), L1 + np.concatenate(
+        [np.zeros(q.shape[:-1] + (1,)), np.cumsum(LINKS[1:] * np.cos(pitch), axis=-1)], -1)], -1)
+    c, s = np.cos(q[..., :1]), np.sin(q[..., :1])
+    return np.stack([radial * c, radial * s, height], axis=-1)
+
+
 def within_limits(q, tol: float = 1e-9) -> np.ndarray:
     """Whether joint angles (..., 5) respect ``JOINT_LIMITS``."""
     q = np.asarray(q)

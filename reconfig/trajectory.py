@@ -61,6 +61,7 @@ def joint_segment(q0, q1, dt: float) -> np.ndarray:
 
 def _line_poses(start: np.ndarray, end: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Poses (M, 4, 4) along the straight line from ``start`` to ``end`` at fractions ``s``."""
+    s = np.clip(s, 0.0, 1.0)  # the quintic time scaling may overshoot 1 by a rounding error
     slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]])))
     poses = np.tile(np.eye(4), (len(s), 1, 1))
     poses[:, :3, :3] = slerp(s).as_matrix()

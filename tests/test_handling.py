@@ -152,7 +152,7 @@ def test_walk_reaches_the_far_end_of_a_line():
     arm = handling.initial_arm(handling.rules.State.of(task))
     goal = surface.face_id(7, 4)
     rec = handling.Recorder(DT)
-    arm, steps = handling.walk(arm, surf, goal, rec, 0)
+    arm, steps = handling.walk(arm, surf, task.positions.astype(float), goal, rec, 0)
     assert arm.face == goal and steps >= 2
     np.testing.assert_allclose(arm.frame, handling.foothold_frame(surf, goal))
     assert len([e for e in rec.events if e["kind"] == "walk"]) == steps
@@ -183,3 +183,53 @@ def test_handle_cli_writes_motion_and_reports_each_move(tmp_path, capsys):
     assert load_motion(tmp_path / "m.npz").task == entry.task.name
     assert main(["handle", str(tmp_path / "t.json"), str(tmp_path / "p.json"), "--out", str(tmp_path / "x.npz"),
                  "--dt", "0"]) == 2
+
+
+def test_arm_hits_a_module_in_its_way_and_free_move_goes_around():
+    base = np.eye(4)
+    base[:3, 3] = [0.0, 0.0, 0.5]  # top face of a module at the origin
+    straight = np.zeros((1, 5))
+    assert not handling.arm_hits(base, straight, np.array([[0.0, 0.0, 0.0]]))
+    assert handling.arm_hits(base, straight, np.array([[0.0, 0.0, 3.0]]))
+    assert not handling.arm_hits(base, straight, np.array([[1.0, 0.0, 3.0]]))  # beside the link
+    # turning J1 half a turn with the arm bent sweeps through a module beside it: the free move
+    # stands the arm up, turns and bends down again
+    q0 = np.array([0.0, 1.0, 0.6, 0.4, 0.0])
+    q1 = np.array([np.pi, 1.0, 0.6, 0.4, 0.0])
+    side = kin.joint_positions(q0 * [0, 1, 1, 1, 1] + [np.pi / 2, 0, 0, 0, 0])[3] + base[:3, 3]
+    cells = np.array([[0.0, 0.0, 0.0], np.round(side)])
+    assert handling.arm_hits(base, handling._interpolate(q0, q1), cells)
+    samples = handling.free_move(base, q0, q1, cells, DT)
+    np.testing.assert_allclose(samples[-1], q1)
+    assert not handling.arm_hits(base, samples, cells)
+    assert np.abs(samples[:, 1:4]).sum(axis=1).min() < 1e-9  # it stood straight up on the way
+
+
+def test_arm_links_stay_out_of_the_structure(executed):
+    # independent of arm_hits: joint frames by the chain of transforms, link points every 0.02,
+    # the structure of the moment (the moved module at its old cell until its release)
+    releases = {}
+    for _entry, motion in executed:
+        for e in motion.events:
+            if e["kind"] == "release":
+                releases.setdefault(e["move"], []).append(e["sample"])
+        for s in range(0, motion.n_samples, 7):
+            move = motion.move[s]
+            if move < 0:
+                continue
+            done = bool(releases.get(move)) and s >= releases[move][-1]
+            cells = motion.positions[move + 1 if done else move]
+            if motion.carried[s] >= 0:
+                cells = np.delete(cells, motion.carried[s], axis=0)
+            elif not done and any(r <= s for r in releases.get(move, [])):
+                continue  # between a relay put-down and the regrasp
+            q = motion.q[s]
+            frame = motion.foothold_frames[motion.foothold[s]] @ kin.rot_z(q[0]) @ kin.trans_z(kin.L1)
+            for joint, length in zip((1, 2, 3), kin.LINKS[1:]):
+                start = frame[:3, 3]
+                frame = frame @ kin.rot_y(q[joint]) @ kin.trans_z(float(length))
+                u = np.linspace(handling.ARM_RADIUS, length - handling.ARM_RADIUS, 80)[:, None] / length
+                points = start + u * (frame[:3, 3] - start)
+                gap = np.linalg.norm(np.maximum(np.abs(points[:, None] - cells[None]) - 0.5, 0), axis=2)
+                assert gap.min() >= handling.ARM_RADIUS - handling.PENETRATION_TOL - 0.01, (s, joint)
+        releases.clear()

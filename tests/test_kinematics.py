@@ -103,3 +103,14 @@ def test_within_limits_per_joint(j):
     assert not kin.within_limits(q)
     q[j] = kin.JOINT_LIMITS[j, 1]
     assert kin.within_limits(q)
+
+
+def test_joint_positions_follow_the_chain_of_transforms():
+    rng = np.random.default_rng(4)
+    for q in random_q(rng, 20):
+        frames = [kin.rot_z(q[0]) @ kin.trans_z(kin.L1)]
+        for joint, length in zip((1, 2, 3), kin.LINKS[1:]):
+            frames.append(frames[-1] @ kin.rot_y(q[joint]) @ kin.trans_z(float(length)))
+        expected = np.vstack([np.zeros(3), [f[:3, 3] for f in frames]])
+        np.testing.assert_allclose(kin.joint_positions(q), expected, atol=1e-12)
+        np.testing.assert_allclose(kin.joint_positions(q)[-1], kin.forward_kinematics(q)[:3, 3], atol=1e-12)
