@@ -318,7 +318,6 @@ class Transfer:
 
     module: int
     grasp_dir: int
-    dock_dir: int
     poses: dict  # name -> world tool pose (4, 4)
     grip: np.ndarray  # module pose in the tool frame
     keep_clear: tuple  # cells a foothold must not look into
@@ -360,7 +359,7 @@ def _transfer_options(before: rules.State, after: rules.State, i: int, axis: int
                 for c in (src + lattice.FACE_NORMALS[d], dst, dst + lattice.FACE_NORMALS[e],
                           dst + lattice.FACE_NORMALS[d_after])
             )
-            out.append(Transfer(i, d, e, poses, grip, keep))
+            out.append(Transfer(i, d, poses, grip, keep))
     return out
 
 
@@ -437,10 +436,9 @@ def _waypoint_solutions(base, t: Transfer, cell, cells) -> list[np.ndarray]:
     on a side whose neighbouring cell is free."""
     occupied = {tuple(int(x) for x in c) for c in cells}
     out = []
-    for rot in lattice.ROTATIONS:
-        tool = module_pose(cell, 0)
-        tool[:3, :3] = rot
-        tool = tool @ np.linalg.inv(t.grip)
+    release = np.linalg.inv(t.grip)
+    for rotation in range(len(lattice.ROTATIONS)):
+        tool = module_pose(cell, rotation) @ release
         tool_side = np.rint(2 * (tool[:3, 3] - cell)).astype(np.int64)
         if tuple(int(x) for x in np.asarray(cell) + tool_side) in occupied:
             continue
