@@ -4,7 +4,7 @@ grasp and release, walking frames, relays, the CLI."""
 import numpy as np
 import pytest
 
-from reconfig import generate, handling, surface
+from reconfig import generate, handling, lattice, surface
 from reconfig import kinematics as kin
 from reconfig.cli import main
 from reconfig.motion import PHASES, load_motion, save_motion
@@ -16,8 +16,8 @@ DT = 0.05
 @pytest.fixture(scope="module")
 def executed():
     out = []
-    for seed in (0, 1, 2):
-        entry = generate.scrambled_task(seed, 8, 4)
+    for seed, rolls in ((0, False), (1, False), (5, True)):
+        entry = generate.scrambled_task(seed, 8, 4, roll_actions=rolls)
         out.append((entry, handling.execute_plan(entry.task, entry.reference_plan, dt=DT)))
     return out
 
@@ -33,6 +33,7 @@ def test_every_move_is_executed_or_reported_with_a_reason(executed):
             assert r["executable"] or r["reason"]
             if r["executable"]:
                 assert r["footholds"] and r["duration"] > 0 and r["path_length"] > 0
+    assert executed[2][0].task.roll_actions and any(a[3] for a in executed[2][0].reference_plan)
     # these small tasks are all executable
     assert all(r["executable"] for _e, m in executed for r in m.report)
 
@@ -75,6 +76,8 @@ def test_carried_module_leaves_its_cell_and_lands_in_the_target(executed):
             grip = np.linalg.inv(tool_world(motion, s_grasp)) @ start
             placed = tool_world(motion, s_release - 1) @ grip
             np.testing.assert_allclose(placed[:3, 3], r["cell"], atol=1e-6)
+            if r["cell"] == motion.positions[move + 1][i].tolist():  # rolled as the move says
+                np.testing.assert_allclose(placed[:3, :3], lattice.ROTATIONS[motion.rotations[move + 1][i]], atol=1e-6)
         for r in motion.report:
             last = [e for e in releases if e["move"] == r["move"]][-1]
             assert last["cell"] == motion.positions[r["move"] + 1][r["action"][0]].tolist()
