@@ -117,3 +117,18 @@ def test_unknown_face_is_an_error():
     surf = surface_of([[0, 0, 0], [1, 0, 0]])
     with pytest.raises(ValueError):
         surface.shortest_path(surf, 0, 1)  # face +x of module 0 is covered
+
+
+def test_fig10_draws_the_map_and_path(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("fig10", Path(__file__).parents[1] / "experiments" / "fig10.py")
+    fig10 = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fig10)
+    out = tmp_path / "fig10.png"
+    assert fig10.main(["--modules", "6", "--seed", "2", "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    printed = capsys.readouterr().out
+    astar, dijkstra = printed.split("edges (Dijkstra ")[0].split()[-1], printed.split("(Dijkstra ")[1].split(")")[0]
+    assert astar == dijkstra
