@@ -30,8 +30,8 @@ _TIMED = ("q_ref", "qd_ref", "valid", "clearance_mask")
 class Simulator:
     """A compiled model with one ``MjData`` per thread and a persistent rollout pool."""
 
-    def __init__(self, n_slots: int, nthread: int | None = None):
-        self.model = mjmodel.structure_model(n_slots)
+    def __init__(self, n_slots: int, nthread: int | None = None, model: mujoco.MjModel | None = None):
+        self.model = mjmodel.structure_model(n_slots) if model is None else model
         self.layout = mjmodel.layout(self.model)
         self.nthread = nthread or os.cpu_count() or 1
         self.data = [mujoco.MjData(self.model) for _ in range(self.nthread)]

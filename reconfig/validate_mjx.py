@@ -18,7 +18,8 @@ from reconfig import mjmodel, verdict
 from reconfig.validate import Batch
 
 
-def _device_batch(batch: Batch) -> dict:
+def device_batch(batch: Batch) -> dict:
+    """The batch as the float32 arrays ``make_validator``'s function takes."""
     f32 = np.float32
     return {
         "q_ref": batch.q_ref.astype(f32),
@@ -32,9 +33,10 @@ def _device_batch(batch: Batch) -> dict:
     }
 
 
-def make_validator(n_slots: int):
-    """A jitted function of a device batch (``_device_batch`` arrays) returning folded metrics (B,)."""
-    model = mjmodel.structure_model(n_slots)
+def make_validator(n_slots: int, model=None):
+    """A jitted function of a device batch (``device_batch`` arrays) returning folded metrics (B,);
+    ``model`` replaces ``mjmodel.structure_model(n_slots)`` (e.g. with other solver options)."""
+    model = mjmodel.structure_model(n_slots) if model is None else model
     lay = mjmodel.layout(model)
     mx = mjx.put_model(model)
     d0 = mjx.make_data(mx)
@@ -77,7 +79,7 @@ def cached_validator(n_slots: int):
 
 def reduce(batch: Batch) -> dict:
     """Folded metrics (B,) as NumPy arrays."""
-    out = cached_validator(batch.n_slots)(_device_batch(batch))
+    out = cached_validator(batch.n_slots)(device_batch(batch))
     return {k: np.asarray(v) for k, v in jax.device_get(out).items()}
 
 

@@ -1,0 +1,152 @@
+"""Benchmark of physics validation: simulated arm steps and trajectories per second.
+
+    .venv/bin/python experiments/bench_physics.py [--backends cpu mjx] [--batches 1 16 256 4096]
+        [--steps 200] [--reps 3] [--variants] [--out out/bench/physics.json]
+
+Trajectories are real: the stretches of arm motion of the first task of the held-out N=16 suite
+(``reconfig.handling`` executes its reference plan), cut into windows of ``--steps`` simulation
+steps over 16 structure slots and repeated to fill each batch. A timed run is a whole
+validation (initial states, simulation, verdict metrics folded per trajectory); MJX times
+exclude compilation (one untimed run per shape first). ``--variants`` also times, at
+``--variant-batch``, the model with one solver iteration and (MJX) without the contact caps, to
+show what limits the speed. The table prints the device; ratios only between rows of one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from reconfig import handling, mjmodel
+from reconfig import validate as val
+from reconfig.task import load_suite, write_json_atomic
+
+SUITE = Path(__file__).parent / "suites" / "heldout-n16.json"
+N_SLOTS = 16
+
+
+def windows(steps: int) -> list[val.Trajectory]:
+    """Windows of ``steps`` samples of the real motion stretches of one N=16 task."""
+    _, entries = load_suite(SUITE)
+    entry = next(e for e in entries if e.reference_plan)
+    motion = handling.execute_plan(entry.task, entry.reference_plan, dt=0.05)
+    out = []
+    for t in val.trajectories_from_motion(motion):
+        for start in range(0, len(t.q) - steps + 1, steps):
+            mask = None if t.clearance_mask is None else t.clearance_mask[start : start + steps]
+            out.append(val.Trajectory(t.q[start : start + steps], t.base_frame, t.cells, t.carried, mask))
+    return out
+
+
+def batch_of(pool: list[val.Trajectory], size: int) -> val.Batch:
+    return val.make_batch([pool[b % len(pool)] for b in range(size)], n_slots=N_SLOTS)
+
+
+def model_variant(iterations: int | None = None, contacts: int | None = None):
+    """The structure model with other solver iterations or MJX contact cap (-1: no cap)."""
+    model = mjmodel.structure_model(N_SLOTS)
+    if iterations is not None:
+        model.opt.iterations = iterations
+    if contacts is not None:
+        for name in ("max_contact_points", "max_geom_pairs"):
+            model.numeric_data[model.numeric(name).id] = contacts
+    return model
+
+
+def time_cpu(batch: val.Batch, reps: int, model=None) -> tuple[float, int]:
+    from reconfig.validate_cpu import Simulator
+
+    sim = Simulator(N_SLOTS, model=model)
+    times = []
+    for _ in range(reps):
+        start = time.perf_counter()
+        sim.reduce(batch, chunk=max(64, batch.size // (4 * sim.nthread)))
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), sim.nthread
+
+
+def time_mjx(batch: val.Batch, reps: int, model=None) -> float:
+    import jax
+
+    from reconfig import validate_mjx
+
+    run = validate_mjx.make_validator(N_SLOTS, model=model)
+    data = jax.device_put(validate_mjx.device_batch(batch))
+    jax.block_until_ready(run(data))  # compile
+    times = []
+    for _ in range(reps):
+        start = time.perf_counter()
+        jax.block_until_ready(run(data))
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def device_name(backend: str, nthread: int | None = None) -> str:
+    if backend == "mjx":
+        import jax
+
+        d = jax.devices()[0]
+        return f"{d.platform}:{getattr(d, 'device_kind', d.platform)}"
+    return f"cpu:{platform.processor() or platform.machine()} x{nthread or os.cpu_count()} threads"
+
+
+def row(backend, device, batch, steps, seconds, variant="default") -> dict:
+    return {
+        "backend": backend, "device": device, "variant": variant, "batch": batch.size, "steps": steps,
+        "seconds": seconds, "steps_per_s": batch.size * steps / seconds, "trajectories_per_s": batch.size / seconds,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backends", nargs="+", default=["cpu"], choices=val.BACKENDS)
+    parser.add_argument("--batches", nargs="+", type=int, default=[1, 16, 256, 1024, 4096, 8192])
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--variants", action="store_true", help="also time solver and contact variants")
+    parser.add_argument("--variant-batch", type=int, default=4096, help="batch size of the variants")
+    parser.add_argument("--out", default="out/bench/physics.json")
+    args = parser.parse_args()
+
+    pool = windows(args.steps)
+    print(f"{len(pool)} windows of {args.steps} steps from real N=16 motion; {N_SLOTS} structure slots", flush=True)
+    rows = []
+    for backend in args.backends:
+        for size in args.batches:
+            batch = batch_of(pool, size)
+            if backend == "cpu":
+                seconds, nthread = time_cpu(batch, args.reps)
+                device = device_name("cpu", nthread)
+            else:
+                seconds, device = time_mjx(batch, args.reps), device_name("mjx")
+            rows.append(row(backend, device, batch, args.steps, seconds))
+            print(f"  {backend} batch {size}: {rows[-1]['steps_per_s']:.3g} steps/s", flush=True)
+        if args.variants:
+            batch = batch_of(pool, args.variant_batch)
+            variants = {"iterations=1": {"iterations": 1}}
+            if backend == "mjx":
+                variants["contacts=unpruned"] = {"contacts": -1}
+            for name, kw in variants.items():
+                model = model_variant(**kw)
+                if backend == "cpu":
+                    seconds, _ = time_cpu(batch, args.reps, model)
+                else:
+                    seconds = time_mjx(batch, args.reps, model)
+                rows.append(row(backend, rows[-1]["device"], batch, args.steps, seconds, name))
+                print(f"  {backend} {name} batch {batch.size}: {rows[-1]['steps_per_s']:.3g} steps/s", flush=True)
+
+    print(f"\n{'backend':7} {'device':34} {'variant':18} {'batch':>6} {'steps/s':>10} {'traj/s':>10}")
+    for r in rows:
+        print(f"{r['backend']:7} {r['device'][:34]:34} {r['variant']:18} {r['batch']:6d} "
+              f"{r['steps_per_s']:10.3g} {r['trajectories_per_s']:10.3g}")
+    write_json_atomic(args.out, {"benchmark": "physics", "steps": args.steps, "n_slots": N_SLOTS, "rows": rows})
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
