@@ -1,0 +1,180 @@
+"""Greedy planner for large N: per-type assignment bound, greedy moves with a short lookahead.
+
+The score of a state is ``h``, the per-type assignment of modules to goal entries
+(``search.Assignment``: scipy's ``linear_sum_assignment`` for types with a functional face, a
+count for the others, where the assignment is trivial). From each state the planner tries, in
+order: the moves that lower ``h`` (most first; ties go to the move that leaves the fewest
+misplaced modules pinned, i.e. unable to move because they hold the structure together or are
+enclosed, then the fewest goal cells blocked by a wrong module or out of reach); if there are
+none, the nearest path of at most ``lookahead`` moves to a lower ``h`` (``search.best_first``,
+``local_budget`` expansions); if there is none, the ``sideways`` best moves by the same order.
+It commits to the first option and backtracks to the next option of the previous state when a
+state has none left. Visited states are never entered again (cycle avoidance), plans never
+exceed ``move_budget``, and the planner stops with ``move_budget``, ``node_budget``,
+``time_budget`` or ``stuck`` (every option tried) rather than looping; an unsolved result
+carries the partial plan it stopped on.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from reconfig.search import Assignment, PlanResult, best_first
+from reconfig.successors import MoveModel
+from reconfig.task import Task
+
+
+class _Tiebreak:
+    """Secondary scores of a state: pinned misplaced modules, blocked or unreachable goal cells."""
+
+    def __init__(self, model: MoveModel, h: Assignment):
+        self.model = model
+        self.h = h
+        self.origin = model.encode((0, 0, 0))
+
+    def __call__(self, cells, key) -> tuple[int, int]:
+        model, h = self.model, self.h
+        at = {model.split_element(e)[2]: e for e in key}
+        pinned = sum(1 for m in model.immovable(cells) if m and not h.satisfies(at[cells[m]]))
+        poor = 0
+        for cell in model.goal:
+            if cell == self.origin:
+                continue
+            if cell in at:
+                poor += 1 - h.satisfies(at[cell])
+            elif not any(n in at or n == self.origin for n in model.neighbours[cell]):
+                poor += 1
+        return pinned, poor
+
+
+class _Greedy:
+    """One greedy run: the options of each state and the backtracking loop."""
+
+    def __init__(self, task: Task, lookahead: int, local_budget: int, sideways: int, escapes: int, deadline, rng):
+        self.model = MoveModel(task)
+        self.h = Assignment(self.model)
+        self.tiebreak = _Tiebreak(self.model, self.h)
+        self.lookahead, self.local_budget, self.deadline = lookahead, local_budget, deadline
+        self.sideways, self.escapes, self.rng = sideways, escapes, rng
+        self.visited: set[tuple[int, ...]] = set()
+        self.expansions = self.generated = 0
+
+    def options(self, cells, rots, key, value):
+        """Paths to try from a state, best first, made as they are asked for (module docstring)."""
+        model, h = self.model, self.h
+        self.expansions += 1
+        children = []
+        for action, cell, rot in model.successors(cells, rots):
+            i = action[0]
+            old, new = model.element(i, cells[i], rots[i]), model.element(i, cell, rot)
+            ckey = MoveModel.replace_element(key, old, new)
+            if ckey not in self.visited:
+                children.append((h.child_value(key, value, old, new), action))
+        self.generated += len(children)
+        better = [c for c in children if c[0] < value]
+        yield from ((a,) for a in self._ranked(cells, rots, better))
+        for _escape in range(self.escapes if self.lookahead > 1 else 0):
+            out = best_first(model, h, (cells, rots, key), target=value - 1, node_budget=self.local_budget,
+                             deadline=self.deadline, max_depth=self.lookahead, avoid=self.visited)
+            self.expansions += out.expansions
+            self.generated += out.generated
+            if out.status != "solved":
+                break
+            yield out.actions
+        level = [c for c in children if c[0] >= value]
+        if level:
+            best_h = min(c[0] for c in level)
+            yield from ((a,) for a in self._ranked(cells, rots, [c for c in level if c[0] == best_h])[: self.sideways])
+
+    def _ranked(self, cells, rots, scored_actions):
+        """Actions by their ``h``, then by the tiebreak scores of their results, then at random
+        (restarts) or in generation order (first attempt)."""
+        model = self.model
+
+        def order(item):
+            child_cells, child_rots = model.apply(cells, rots, item[1])
+            noise = 0.0 if self.rng is None else self.rng.random()
+            return item[0], self.tiebreak(child_cells, model.key(child_cells, child_rots)), noise
+
+        return [a for _h, a in sorted(scored_actions, key=order)]
+
+
+def greedy(
+    task: Task,
+    *,
+    lookahead: int = 3,
+    local_budget: int = 300,
+    restarts: int = 4,
+    sideways: int = 0,
+    escapes: int = 3,
+    seed: int = 0,
+    move_budget: int | None = None,
+    node_budget: int | None = None,
+    time_budget: float | None = None,
+) -> PlanResult:
+    """Plan greedily (module docstring). Attempt 0 breaks the last ties in move order; when it
+    fails, up to ``restarts`` more attempts break them at random (``seed``), each with at most
+    ``10 * local_budget`` expansions. ``move_budget`` defaults to ``4 * N + 2 * h(start)``;
+    ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``."""
+    if lookahead < 1 or sideways < 0 or restarts < 0:
+        raise ValueError("lookahead must be >= 1, sideways >= 0 and restarts >= 0")
+    start = time.perf_counter()
+    deadline = None if time_budget is None else start + time_budget
+    nodes = node_budget if node_budget is not None else 10 * local_budget * (restarts + 1)
+    rng = np.random.default_rng(seed)
+    expansions = generated = 0
+    for attempt in range(restarts + 1):
+        run = _Greedy(task, lookahead, local_budget, sideways, escapes, deadline, rng if attempt else None)
+        share = min(nodes - expansions, 10 * local_budget)
+        status, plan, h0 = _attempt(run, task, move_budget, share)
+        expansions += run.expansions
+        generated += run.generated
+        if status in ("solved", "time_budget") or expansions >= nodes:
+            break
+    if status == "node_budget" and expansions < nodes:
+        status = "stuck"
+    return PlanResult("greedy", task.name, status, plan, expansions, time.perf_counter() - start,
+                      None, int(h0), generated)
+
+
+def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
+    """One backtracking greedy descent: ``(status, plan or partial plan, h(start))``."""
+    model, h = run.model, run.h
+    cells, rots = model.start()
+    key = model.key(cells, rots)
+    h0 = h.value(key)
+    moves = move_budget if move_budget is not None else 4 * task.n_modules + 2 * int(h0)
+    run.visited.add(key)
+    # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
+    stack = [(cells, rots, key, h0, (), run.options(cells, rots, key, h0) if h0 > 0 else iter(()))]
+
+    def plan():
+        return tuple(a for frame in stack for a in frame[4])
+
+    while stack[-1][3] > 0:
+        if run.expansions >= nodes:
+            return "node_budget", plan(), h0
+        if run.deadline is not None and time.perf_counter() > run.deadline:
+            return "time_budget", plan(), h0
+        cells, rots, key, value, _path, options = stack[-1]
+        path = next(options, None)
+        if path is None:
+            if len(stack) == 1:
+                return "stuck", (), h0
+            stack.pop()
+            continue
+        if sum(len(frame[4]) for frame in stack) + len(path) > moves:
+            continue
+        entered = True
+        for action in path:
+            cells, rots = model.apply(cells, rots, action)
+            key = model.key(cells, rots)
+            entered = entered and key not in run.visited
+            run.visited.add(key)
+        if not entered:
+            continue
+        value = h.value(key)
+        stack.append((cells, rots, key, value, path, run.options(cells, rots, key, value) if value > 0 else iter(())))
+    return "solved", plan(), h0

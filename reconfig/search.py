@@ -1,0 +1,315 @@
+"""Exact A* and weighted A* over merged states, with admissible heuristics and budgets.
+
+Both are one best-first search with priority ``g + w * h`` (``w = 1``: exact A*). Children are
+pushed by partial expansion (PEA*): expanding a node at priority ``F`` pushes only the children
+whose priority is ``<= F`` and puts the node back at the smallest larger child priority, so the
+open list holds the promising children only. The goal test is made when a node is popped;
+duplicates are detected on the merged identity ``MoveModel.key``; the search stops at its node
+budget (expansions) or time budget and says so. Heuristics (docs/planners.md):
+
+- ``misplaced``: unsatisfied goal entries, DESIGN "Goal". Admissible and consistent.
+- ``assignment``: per type, the cheapest assignment of modules to goal entries, where a module
+  costs 0 on an entry it satisfies, 1 if it must move, 2 if it sits on the entry's cell with the
+  wrong facing and rolls are allowed (it must leave and come back), and is excluded when rolls
+  are off and its facing differs (facings never change then). Every move moves one module, so
+  the sum bounds the moves left; one move changes one module's costs by at most one, so it is
+  consistent. It is never below ``misplaced`` and equals it for orientation-free types.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import heapq
+import math
+import time
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from reconfig.successors import MoveModel
+from reconfig.task import Plan, Task
+
+HEURISTICS = ("misplaced", "assignment")
+_EXCLUDED = 10**6  # cost of a module-entry pair that can never hold
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanResult:
+    """Outcome of a planner run.
+
+    ``status`` is ``solved`` or why it stopped: ``node_budget``, ``time_budget``,
+    ``move_budget``, ``stuck`` or ``exhausted`` (no plan exists). When solved, ``len(actions)
+    <= bound * optimal`` (``bound`` 1.0 for exact A*, ``w`` for weighted A*, None when the
+    planner gives no guarantee). ``lower_bound`` is a proven lower bound on the optimal length.
+    ``nodes`` counts expansions (successor generations).
+    """
+
+    planner: str
+    task_name: str
+    status: str
+    actions: tuple[tuple[int, int, int, int], ...]
+    nodes: int
+    time_s: float
+    bound: float | None
+    lower_bound: int
+    generated: int = 0
+
+    @property
+    def solved(self) -> bool:
+        return self.status == "solved"
+
+    @property
+    def plan(self) -> Plan | None:
+        """The ``reconfig-plan/1`` plan, with nodes, time and bound as extra keys; None if unsolved."""
+        if not self.solved:
+            return None
+        extra = {"status": self.status, "nodes": self.nodes, "time_s": round(self.time_s, 6),
+                 "bound": self.bound, "lower_bound": self.lower_bound}
+        return Plan(self.task_name, self.planner, self.actions, extra)
+
+    @property
+    def message(self) -> str:
+        if self.solved:
+            quality = {1.0: "optimal", None: "no optimality bound"}.get(self.bound, f"within {self.bound:g}x optimal")
+            head = f"solved in {len(self.actions)} moves ({quality})"
+        elif self.status == "exhausted":
+            head = "no plan exists (search space exhausted)"
+        else:
+            head = f"gave up after {self.nodes} nodes ({self.status.replace('_', ' ')})"
+        tail = f", optimal length >= {self.lower_bound}" if not self.solved or self.bound != 1.0 else ""
+        return f"{head}, {self.nodes} nodes, {self.time_s:.3f} s{tail}"
+
+
+class Misplaced:
+    """Unsatisfied goal entries (DESIGN "Goal")."""
+
+    name = "misplaced"
+
+    def __init__(self, model: MoveModel):
+        self.model = model
+        self._satisfied: dict[int, int] = {}
+
+    def satisfies(self, element: int) -> int:
+        """1 if the module with this identity code satisfies the goal entry of its cell, else 0."""
+        hit = self._satisfied.get(element)
+        if hit is None:
+            t, f, cell = self.model.split_element(element)
+            need = self.model.goal.get(cell)
+            hit = int(need is not None and need[0] == t and (need[1] < 0 or need[1] == f))
+            self._satisfied[element] = hit
+        return hit
+
+    def value(self, key: tuple[int, ...]) -> float:
+        return len(key) - sum(self.satisfies(e) for e in key)
+
+    def child_value(self, key, value: float, old: int, new: int) -> float:
+        """The value after one module's identity code changed from ``old`` to ``new``."""
+        return value + self.satisfies(old) - self.satisfies(new)
+
+
+class Assignment(Misplaced):
+    """Per-type assignment lower bound (module docstring); Hungarian method for typed facings."""
+
+    name = "assignment"
+
+    def __init__(self, model: MoveModel):
+        super().__init__(model)
+        task = model.task
+        names = task.type_names
+        origin = model.encode((0, 0, 0))
+        self._entries: dict[int, list[tuple[int, int]]] = {}
+        for cell, (t, f) in model.goal.items():
+            if cell != origin:
+                self._entries.setdefault(t, []).append((cell, f))
+        self._oriented = {names.index(n) for n, face in task.types.items() if face is not None}
+        self._cost: dict[tuple[int, ...], float] = {}
+
+    def _type_cost(self, elements: tuple[int, ...]) -> float:
+        cost = self._cost.get(elements)
+        if cost is not None:
+            return cost
+        split = [self.model.split_element(e) for e in elements]
+        entries = self._entries[split[0][0]]
+        roll = self.model.n_rolls > 1
+        matrix = np.empty((len(split), len(entries)), dtype=np.int64)
+        for a, (_t, f, cell) in enumerate(split):
+            for b, (gcell, gf) in enumerate(entries):
+                if gf < 0 or gf == f:
+                    matrix[a, b] = 0 if cell == gcell else 1
+                elif roll:
+                    matrix[a, b] = 2 if cell == gcell else 1
+                else:
+                    matrix[a, b] = _EXCLUDED
+        rows, cols = linear_sum_assignment(matrix)
+        total = int(matrix[rows, cols].sum())
+        cost = math.inf if total >= _EXCLUDED else float(total)
+        self._cost[elements] = cost
+        return cost
+
+    def _slice(self, key, type_id: int) -> tuple[int, ...]:
+        low, high = self.model.type_range(type_id)
+        return key[bisect.bisect_left(key, low):bisect.bisect_left(key, high)]
+
+    def value(self, key: tuple[int, ...]) -> float:
+        free = sum(1 - self.satisfies(e) for e in key if self.model.split_element(e)[0] not in self._oriented)
+        return free + sum(self._type_cost(self._slice(key, t)) for t in self._oriented if self._slice(key, t))
+
+    def child_value(self, key, value: float, old: int, new: int) -> float:
+        t = self.model.split_element(old)[0]
+        if t not in self._oriented:
+            return super().child_value(key, value, old, new)
+        before = self._slice(key, t)
+        after = MoveModel.replace_element(before, old, new)
+        return value - self._type_cost(before) + self._type_cost(after)
+
+
+def make_heuristic(name: str, model: MoveModel) -> Misplaced:
+    """The heuristic called ``name`` (one of ``HEURISTICS``) for a task's move model."""
+    if name == "misplaced":
+        return Misplaced(model)
+    if name == "assignment":
+        return Assignment(model)
+    raise ValueError(f"unknown heuristic {name!r} (choose from {', '.join(HEURISTICS)})")
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchOutcome:
+    """What ``best_first`` found: ``status`` (``solved`` when a state with ``h <= target`` was
+    popped), the path to it, that state ``(cells, rotations, key)``, work done, and the
+    smallest priority left open (a lower bound on the cost of reaching the target at ``w = 1``)."""
+
+    status: str
+    actions: tuple[tuple[int, int, int, int], ...]
+    state: tuple | None
+    expansions: int
+    generated: int
+    lower: float
+
+
+def best_first(
+    model: MoveModel,
+    h: Misplaced,
+    start_state: tuple,
+    *,
+    weight: float = 1.0,
+    target: float = 0,
+    node_budget: int | None = None,
+    deadline: float | None = None,
+    max_depth: int | None = None,
+    avoid: set | frozenset = frozenset(),
+) -> SearchOutcome:
+    """Partial-expansion best-first search from ``start_state = (cells, rotations, key)`` for the
+    nearest state with ``h <= target``, with priority ``g + weight * max(0, h - target)``.
+
+    Identities in ``avoid`` are never entered; paths longer than ``max_depth`` are cut;
+    ``deadline`` is a ``time.perf_counter()`` value.
+    """
+    cells0, rots0, key0 = start_state
+    h0 = h.value(key0)
+    expansions = generated = 0
+    if math.isinf(h0):
+        return SearchOutcome("exhausted", (), None, 0, 0, math.inf)
+    if h0 <= target:
+        return SearchOutcome("solved", (), start_state, 0, 0, 0)
+    excess = max(0.0, h0 - target)
+    # Popped nodes: state, identity, g, h, parent, action, priority of the last expansion.
+    cells, rots, keys, gs, hs, parents, actions, done = [cells0], [rots0], [key0], [0], [h0], [-1], [None], [-math.inf]
+    best_g = {key0: 0}
+    closed = {key0}
+    heap = [(weight * excess, h0, 0, 0, None)]
+    tie = 0
+    while heap:
+        f, hp, _tie, ref, move = heapq.heappop(heap)
+        if move is None:
+            nid = ref
+        else:
+            action, cell, rot, ckey, g = move
+            if ckey in closed or best_g[ckey] < g:
+                continue
+            i = action[0]
+            pc, pr = cells[ref], rots[ref]
+            state = (pc[:i] + (cell,) + pc[i + 1:], pr[:i] + (rot,) + pr[i + 1:], ckey)
+            if hp <= target:
+                path = [action]
+                while ref > 0:
+                    path.append(actions[ref])
+                    ref = parents[ref]
+                return SearchOutcome("solved", tuple(reversed(path)), state, expansions, generated, g)
+            cells.append(state[0])
+            rots.append(state[1])
+            keys.append(ckey)
+            gs.append(g)
+            hs.append(hp)
+            parents.append(ref)
+            actions.append(action)
+            done.append(-math.inf)
+            closed.add(ckey)
+            nid = len(keys) - 1
+        if node_budget is not None and expansions >= node_budget:
+            return SearchOutcome("node_budget", (), None, expansions, generated, f)
+        if deadline is not None and time.perf_counter() > deadline:
+            return SearchOutcome("time_budget", (), None, expansions, generated, f)
+        g1 = gs[nid] + 1
+        if max_depth is not None and g1 > max_depth:
+            continue
+        expansions += 1
+        key, hv, state_cells, state_rots = keys[nid], hs[nid], cells[nid], rots[nid]
+        low, done[nid] = done[nid], f
+        next_f = math.inf
+        for action, cell, rot in model.successors(state_cells, state_rots):
+            i = action[0]
+            old = model.element(i, state_cells[i], state_rots[i])
+            new = model.element(i, cell, rot)
+            hc = h.child_value(key, hv, old, new)
+            fc = g1 + weight * max(0.0, hc - target)
+            if fc <= low:
+                continue
+            if fc > f:
+                next_f = min(next_f, fc)
+                continue
+            ckey = MoveModel.replace_element(key, old, new)
+            if ckey in closed or ckey in avoid or best_g.get(ckey, math.inf) <= g1:
+                continue
+            best_g[ckey] = g1
+            generated += 1
+            tie += 1
+            heapq.heappush(heap, (fc, hc, -tie, nid, (action, cell, rot, ckey, g1)))
+        if next_f < math.inf:
+            tie += 1
+            heapq.heappush(heap, (next_f, hv, -tie, nid, None))
+    return SearchOutcome("exhausted", (), None, expansions, generated, math.inf)
+
+
+def astar(
+    task: Task,
+    *,
+    weight: float = 1.0,
+    heuristic: str = "assignment",
+    node_budget: int | None = 100_000,
+    time_budget: float | None = None,
+    planner: str | None = None,
+) -> PlanResult:
+    """Best-first search with priority ``g + weight * h``: exact A* at ``weight = 1``, else
+    weighted A* whose plan is at most ``weight`` times the optimal length."""
+    if weight < 1:
+        raise ValueError(f"weight must be >= 1, got {weight}")
+    start = time.perf_counter()
+    model = MoveModel(task)
+    h = make_heuristic(heuristic, model)
+    cells, rots = model.start()
+    key = model.key(cells, rots)
+    h0 = h.value(key)
+    deadline = None if time_budget is None else start + time_budget
+    out = best_first(model, h, (cells, rots, key), weight=weight, node_budget=node_budget, deadline=deadline)
+    exact = weight == 1
+    if out.status == "solved":
+        lower = len(out.actions) if exact else h0
+    elif out.status == "exhausted" or not exact:
+        lower = h0
+    else:
+        lower = max(h0, out.lower)
+    lower = 0 if math.isinf(lower) else math.ceil(lower - 1e-9)
+    bound = (1.0 if exact else float(weight)) if out.status == "solved" else None
+    return PlanResult(planner or ("astar" if exact else "wastar"), task.name, out.status, out.actions,
+                      out.expansions, time.perf_counter() - start, bound, int(lower), out.generated)
