@@ -98,8 +98,8 @@ def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_
     ``FACE_DIRECTION[rot[j], k]``."""
     world = legal_world(positions, bounds)
     direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d
-    mask = ((world[:, :, None] >> direction[None, :, :]) & 1) != 0
-    return jnp.broadcast_to(mask[..., None], mask.shape + (n_rolls,))
+    mask = ((world[:, :, None, None] >> direction[None, :, :, None]) & 1) != 0
+    return jnp.broadcast_to(mask, mask.shape[:3] + (n_rolls,))
 
 
 def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:

@@ -91,12 +91,11 @@ def step_many(env, states, actions: jax.Array):
 
 def pick_legal(u: jax.Array, mask: jax.Array) -> jax.Array:
     """The legal action of rank ``floor(u * count)`` in a flat mask, for ``u`` in [0, 1):
-    uniform over legal actions when ``u`` is uniform. Index 0 if none is legal. Two levels of
-    about sqrt(A) entries each, so that no prefix sum runs over the whole mask."""
+    uniform over legal actions when ``u`` is uniform. Index 0 if none is legal. Two levels (rows
+    of the smallest divisor of A from sqrt(A) up), so that no prefix sum runs over the whole mask."""
     size = mask.shape[-1]
-    width = math.isqrt(size - 1) + 1
-    rows = -(-size // width)
-    grid = jnp.pad(mask, (0, rows * width - size)).reshape(rows, width)
+    width = next(w for w in range(math.isqrt(size - 1) + 1, size + 1) if size % w == 0) if size > 1 else 1
+    grid = mask.reshape(size // width, width)
     per_row = jnp.sum(grid, axis=1, dtype=jnp.int32)
     ends = jnp.cumsum(per_row)
     count = ends[-1]

@@ -11,8 +11,10 @@ the whole step.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,9 +26,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import envs  # noqa: E402
-from envs import state as st  # noqa: E402
 from reconfig import generate, rules  # noqa: E402
 from reconfig.task import write_json_atomic  # noqa: E402
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 
 def _tasks(n: int, count: int, roll: bool):
@@ -59,7 +68,7 @@ def _timed(fn, args, repeats: int) -> float:
     return statistics.median(times)
 
 
-def bench_jax(env, batch: int, steps: int, repeats: int) -> dict:
+def bench_jax(env, batch: int, steps: int, repeats: int, parts: bool) -> dict:
     """Steps per second of ``random_rollout`` (reset excluded), and the time per batched step of
     its parts on the same batch: the mask alone, the action draw, the move alone."""
     rollout = jax.jit(envs.random_rollout, static_argnums=(2, 3))
@@ -74,21 +83,22 @@ def bench_jax(env, batch: int, steps: int, repeats: int) -> dict:
     _, illegal, finished = run(key, steps)
     step_seconds = max(seconds - reset_seconds, 1e-12) / (steps - 1)
 
+    row = {
+        "batch": batch, "steps": steps, "seconds": seconds,
+        "steps_per_second": batch / step_seconds, "step_us": step_seconds * 1e6,
+        "illegal": int(np.sum(illegal)), "episodes": int(np.sum(finished)),
+    }
+    if not parts:
+        return row
     auto = envs.AutoReset(env)
     states, ts = jax.jit(lambda k: envs.batch_reset(auto, k, batch))(key)
     u = jax.random.uniform(key, (batch,))
-    parts = {
+    split = {
         "mask": (lambda s: envs.legal_mask(s.positions, s.rotations, s.task.bounds, env.n_rolls).sum(), (states,)),
         "pick": (lambda u, m: envs.wrappers.pick_legal(u, m), (u, ts.observation.action_mask)),
         "move": (lambda s, a: env.transition(s, a)[0].positions, (states, jnp.zeros(batch, jnp.int32))),
     }
-    part_us = {name: _timed(jax.jit(jax.vmap(f)), args, repeats) * 1e6 for name, (f, args) in parts.items()}
-    return {
-        "batch": batch, "steps": steps, "seconds": seconds,
-        "steps_per_second": batch / step_seconds, "step_us": step_seconds * 1e6,
-        **{f"{name}_us": v for name, v in part_us.items()},
-        "illegal": int(np.sum(illegal)), "episodes": int(np.sum(finished)),
-    }
+    return row | {f"{name}_us": _timed(jax.jit(jax.vmap(f)), args, repeats) * 1e6 for name, (f, args) in split.items()}
 
 
 def step_cost(env) -> dict:
@@ -108,13 +118,14 @@ def main(argv=None) -> int:
     parser.add_argument("--work", type=int, default=2**16, help="env steps per timed call (per batch size)")
     parser.add_argument("--max-scan", type=int, default=500, help="longest scan per timed call")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--parts-from", type=int, default=4096, help="time the parts from this batch size up")
     parser.add_argument("--ref-seconds", type=float, default=3.0)
     parser.add_argument("--out", default="out/bench/env.json")
     args = parser.parse_args(argv)
 
     device = jax.devices()[0]
     machine = {"platform": device.platform, "device": device.device_kind, "jax": jax.__version__,
-               "python": platform.python_version(), "cpus": __import__("os").cpu_count()}
+               "python": platform.python_version(), "cpus": os.cpu_count(), "commit": _commit()}
     print(f"# {machine}", flush=True)
     results = []
     for n in args.n:
@@ -125,20 +136,20 @@ def main(argv=None) -> int:
         print(f"# N={n}: NumPy reference {ref:.1f} steps/s; XLA cost of one step: {cost}", flush=True)
         for batch in args.batch:
             steps = int(min(args.max_scan, max(8, args.work // batch)))
-            row = bench_jax(env, batch, steps, args.repeats)
+            row = bench_jax(env, batch, steps, args.repeats, batch >= args.parts_from)
             row.update(n=n, roll=args.roll, reference_steps_per_second=ref,
                        speedup=row["steps_per_second"] / ref, **cost)
             results.append(row)
+            split = ", ".join(f"{k[:-3]} {row[k]:.1f}" for k in ("mask_us", "pick_us", "move_us") if k in row)
             print(f"N={n:3d} B={batch:6d} T={steps:4d}  {row['steps_per_second']:12.4g} steps/s  "
-                  f"step {row['step_us']:9.2f} us (mask {row['mask_us']:.2f}, pick {row['pick_us']:.2f}, "
-                  f"move {row['move_us']:.2f})  "
-                  f"x{row['speedup']:10.4g} vs NumPy  illegal={row['illegal']}", flush=True)
+                  f"step {row['step_us']:9.2f} us ({split})  x{row['speedup']:10.4g} vs NumPy  "
+                  f"illegal={row['illegal']}", flush=True)
     print()
     print("| N | batch | env steps/s | step (us) | mask (us) | pick (us) | move (us) | speed-up vs NumPy |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in results:
-        print(f"| {r['n']} | {r['batch']} | {r['steps_per_second']:.3g} | {r['step_us']:.1f} | {r['mask_us']:.1f} "
-              f"| {r['pick_us']:.1f} | {r['move_us']:.1f} | {r['speedup']:.3g} |")
+        split = " | ".join(f"{r[k]:.1f}" if k in r else "" for k in ("mask_us", "pick_us", "move_us"))
+        print(f"| {r['n']} | {r['batch']} | {r['steps_per_second']:.3g} | {r['step_us']:.1f} | {split} | {r['speedup']:.3g} |")
     write_json_atomic(args.out, {"machine": machine, "args": vars(args), "results": results})
     print(f"wrote {args.out}")
     return 0
