@@ -14,7 +14,7 @@ import sys
 from reconfig.task import FormatError
 
 #: Command modules under ``reconfig.commands``, in the order ``--help`` lists them.
-COMMAND_MODULES = ("task", "suite", "check", "render", "handle", "train", "eval", "validate")
+COMMAND_MODULES = ("task", "suite", "check", "plan", "experts", "render", "handle", "train", "eval", "validate")
 
 
 class InputError(ValueError):

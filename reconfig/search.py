@@ -39,7 +39,8 @@ class PlanResult:
     """Outcome of a planner run.
 
     ``status`` is ``solved`` or why it stopped: ``node_budget``, ``time_budget``,
-    ``move_budget``, ``stuck`` or ``exhausted`` (no plan exists). When solved, ``len(actions)
+    ``move_budget``, ``stuck``, ``exhausted`` (no plan exists) or ``failed`` (a policy's moves
+    that do not solve the task); an unsolved result may carry the partial plan it stopped on. When solved, ``len(actions)
     <= bound * optimal`` (``bound`` 1.0 for exact A*, ``w`` for weighted A*, None when the
     planner gives no guarantee). ``lower_bound`` is a proven lower bound on the optimal length.
     ``nodes`` counts expansions (successor generations).
@@ -71,14 +72,20 @@ class PlanResult:
     @property
     def message(self) -> str:
         if self.solved:
-            quality = {1.0: "optimal", None: "no optimality bound"}.get(self.bound, f"within {self.bound:g}x optimal")
+            if self.bound is None:
+                quality = "no optimality bound"
+            else:
+                quality = "optimal" if self.bound == 1.0 else f"within {self.bound:g}x optimal"
             head = f"solved in {len(self.actions)} moves ({quality})"
         elif self.status == "exhausted":
             head = "no plan exists (search space exhausted)"
+        elif self.status == "failed":
+            head = f"failed: its {len(self.actions)} moves do not solve the task"
         else:
             head = f"gave up after {self.nodes} nodes ({self.status.replace('_', ' ')})"
+        nodes = "" if head.startswith("gave up") else f", {self.nodes} nodes"
         tail = f", optimal length >= {self.lower_bound}" if not self.solved or self.bound != 1.0 else ""
-        return f"{head}, {self.nodes} nodes, {self.time_s:.3f} s{tail}"
+        return f"{head}{nodes}, {self.time_s:.3f} s{tail}"
 
 
 class Misplaced:

@@ -1,0 +1,64 @@
+"""``reconfig plan TASK --planner {astar,wastar,greedy,policy}``: plan a task, print the moves."""
+
+from __future__ import annotations
+
+from reconfig import lattice
+from reconfig.planners import PLANNERS, plan
+from reconfig.search import HEURISTICS
+from reconfig.task import load_task, save_plan
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("plan", help="plan a task with a search planner or a trained policy")
+    parser.add_argument("task", help="task file (reconfig-task/1)")
+    parser.add_argument("--planner", choices=tuple(PLANNERS), default="astar",
+                        help="astar: optimal; wastar: within --weight of optimal; greedy: fast, no bound; "
+                             "policy: a trained checkpoint (default astar)")
+    parser.add_argument("--out", "-o", default=None, help="plan file to write (reconfig-plan/1)")
+    parser.add_argument("--weight", type=float, default=None, help="wastar weight w >= 1 (default 2)")
+    parser.add_argument("--heuristic", choices=HEURISTICS, default=None,
+                        help="A* heuristic (default assignment; both are admissible)")
+    parser.add_argument("--node-budget", type=int, default=None, help="stop after this many expansions")
+    parser.add_argument("--time-budget", type=float, default=None, help="stop after this many seconds")
+    parser.add_argument("--checkpoint", default=None, help="policy checkpoint directory (--planner policy)")
+    parser.set_defaults(run=run)
+
+
+def _options(args) -> dict:
+    from reconfig.cli import InputError
+
+    given = {
+        "weight": args.weight, "heuristic": args.heuristic, "node_budget": args.node_budget,
+        "time_budget": args.time_budget, "checkpoint": args.checkpoint,
+    }
+    options = {k: v for k, v in given.items() if v is not None}
+    if args.planner == "policy" and "checkpoint" not in options:
+        raise InputError("--planner policy needs --checkpoint DIR")
+    if "weight" in options and options["weight"] < 1:
+        raise InputError(f"--weight: must be >= 1, got {options['weight']}")
+    for name in ("node_budget", "time_budget"):
+        if name in options and options[name] <= 0:
+            raise InputError(f"--{name.replace('_', '-')}: must be positive, got {options[name]}")
+    return options
+
+
+def run(args) -> int:
+    from reconfig.cli import InputError
+
+    task = load_task(args.task)
+    try:
+        result = plan(task, args.planner, **_options(args))
+    except ValueError as err:
+        raise InputError(str(err)) from None
+    for s, (i, j, k, r) in enumerate(result.actions):
+        roll = f", roll {r}" if task.roll_actions else ""
+        print(f"{s + 1:3d}. module {i} ({task.module_types[i]}) onto face {k} of module {j}"
+              f" ({lattice.FACE_NAMES[k]} in its body frame){roll}")
+    print(f"{task.name}: {args.planner}: {result.message}")
+    if args.out is not None:
+        if result.plan is None:
+            print(f"no plan written to {args.out}: the task was not solved")
+        else:
+            save_plan(result.plan, args.out)
+            print(f"wrote {args.out}")
+    return 0 if result.solved else 1
