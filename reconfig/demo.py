@@ -135,7 +135,7 @@ class Demo:
         if timeout < min(5, limit):
             raise StageError(f"skipped: {max(self.left(), 0):.0f} s left of the demo's time budget")
         cmd = argv if argv[0] == sys.executable else [sys.executable, "-m", "reconfig", *argv]
-        logfile = self.out / "logs" / f"{name.replace(' ', '-')}.log"
+        logfile = self.out / "logs" / ("-".join(name.replace("(", "").replace(")", "").split()) + ".log")
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         env.setdefault("MUJOCO_GL", "egl")
         with open(logfile, "w") as logf:
@@ -184,7 +184,8 @@ class Demo:
         path = folder / f"plan-{planner}.json"
         path.unlink(missing_ok=True)
         start = time.perf_counter()
-        self.run(f"plan {planner} {folder.name}", ["plan", str(folder / "task.json"), "--planner", planner,
+        label = f"plan {planner}" + ("" if folder == self.out else f" ({folder.name})")
+        self.run(label, ["plan", str(folder / "task.json"), "--planner", planner,
                                                    *extra, "--out", str(path)], LIMITS["plan"])
         return self.add_plan(task, planner, load_plan(path), time.perf_counter() - start, folder)
 
@@ -226,6 +227,17 @@ class Demo:
         reason = f"; first failure: move {failed[0]['move']}: {failed[0].get('reason')}" if failed else ""
         return f"{passed} of {len(moves)} moves pass physics validation{reason}"
 
+    def train(self, config: str, run_dir: Path) -> str:
+        last = self.run("train policy", ["train", "--config", config, "--out", str(run_dir), "--fresh"],
+                        LIMITS["train"], reserve=40)
+        heldout = run_dir / "heldout.json"
+        if not heldout.exists():
+            return last
+        h = json.loads(heldout.read_text())
+        self.facts["policy_heldout"] = (f"{100 * h['success_rate']:.0f}% of {h['tasks']} held-out tasks solved, "
+                                        f"{h['mean_moves']:.1f} moves on average ({h['suite']})")
+        return f"{config}: {self.facts['policy_heldout']}"
+
     def visual(self, name: str, target: str, extra: list[str]) -> str:
         motion = self.out / "motion.npz"
         with_motion = ["--motion", str(motion)] if motion.exists() else []
@@ -249,16 +261,18 @@ class Demo:
 
     def print_summary(self) -> None:
         self.say("\n== summary")
-        self.say(f"{'task':<20s} {'planner':<10s} {'moves':>5s} {'time':>7s}  verdict")
+        self.say(f"{'task':<22s} {'planner':<10s} {'moves':>5s} {'time':>7s}  verdict")
         for p in self.plans:
-            self.say(f"{p.plan.task:<20s} {p.planner:<10s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  "
+            self.say(f"{p.plan.task:<22s} {p.planner:<10s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  "
                      f"{p.check.message}")
-        for key, label in (("executable_moves", "executable moves"), ("validation", "physics validation")):
+        for key, label in (("executable_moves", "executable moves"), ("validation", "physics validation"),
+                           ("policy_heldout", "policy")):
             self.say(f"{label}: {self.facts.get(key, 'not available (see stages)')}")
-        self.say(f"\n{'stage':<16s} {'result':<7s} {'time':>7s}  detail")
+        self.say(f"\n{'stage':<24s} {'result':<7s} {'time':>7s}  detail")
         for s in self.stages:
-            self.say(f"{s.name:<16s} {'ok' if s.ok else 'FAILED':<7s} {s.seconds:6.1f}s  {s.detail}")
-        self.say(f"{'total':<16s} {'':<7s} {sum(s.seconds for s in self.stages):6.1f}s")
+            detail = s.detail if len(s.detail) <= 100 else s.detail[:97] + "..."
+            self.say(f"{s.name:<24s} {'ok' if s.ok else 'FAILED':<7s} {s.seconds:6.1f}s  {detail}")
+        self.say(f"{'total':<24s} {'':<7s} {sum(s.seconds for s in self.stages):6.1f}s")
 
 
 def _validated_moves(report) -> list[dict]:
@@ -298,8 +312,7 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
         ckpt = folder / "run"
         if demo.stage("policy task", lambda: demo.write_task(policy_entry.task, folder)):
             _plan_all(demo, policy_entry, planners[:1], folder)
-            if demo.stage("train policy", lambda: demo.run("train policy", [
-                    "train", "--config", train_config, "--out", str(ckpt)], LIMITS["train"], reserve=40)):
+            if demo.stage("train policy", lambda: demo.train(train_config, ckpt)):
                 demo.stage("plan policy", lambda: demo.plan_with_cli(
                     policy_entry.task, "policy", ["--checkpoint", str(ckpt)], folder))
     if figures:
