@@ -55,6 +55,8 @@ from reconfig.task import (
 
 #: Search planners of ``reconfig plan`` tried by the demo, best guarantee first.
 SEARCH_PLANNERS = ("astar", "wastar", "greedy")
+#: Time budget (s) given to each search planner; it stops and says so when it runs out.
+SEARCH_TIME = 30
 #: Time limit (s) of each stage; the overall budget cuts them further.
 LIMITS = {"plan": 45, "train": 330, "handle": 90, "validate": 120, "video": 150, "frame": 40,
           "viewer": 60, "figures": 90}
@@ -332,7 +334,8 @@ def _plan_all(demo: Demo, entry: SuiteEntry, planners, folder: Path) -> None:
         plan = Plan(task.name, "reference", tuple(entry.reference_plan))
         demo.stage(f"plan reference{suffix}", lambda: demo.add_plan(task, "reference", plan, 0.0, folder))
     for name in planners:
-        demo.stage(f"plan {name}{suffix}", lambda name=name: demo.plan_with_cli(task, name, folder=folder))
+        demo.stage(f"plan {name}{suffix}", lambda name=name: demo.plan_with_cli(
+            task, name, ["--time-budget", str(SEARCH_TIME)], folder=folder))
 
 
 def demo_entry(modules: int, seed: int, depth: int) -> SuiteEntry:

@@ -15,18 +15,24 @@ def _tiny():
 def test_demo_tiny_task_end_to_end(tmp_path):
     entry = _tiny()
     log = io.StringIO()
-    demo = run_demo(tmp_path, entry, planners=(), figures=False, video=False, log=log)
+    demo = run_demo(tmp_path, entry, planners=("astar",), figures=False, video=False, log=log)
     task = load_task(tmp_path / "task.json")
     plan = load_plan(tmp_path / "plan.json")
     assert task.name == entry.task.name
     assert rules.check_plan(task, plan.actions).ok
     stages = {s.name: s for s in demo.stages}
-    for name in ("task", "plan reference", "best plan", "frame", "viewer"):
+    for name in ("task", "plan reference", "plan astar", "best plan", "handle", "validate", "frame", "viewer"):
         assert stages[name].ok, (name, stages[name].detail)
+    assert rules.check_plan(task, load_plan(tmp_path / "plan-astar.json").actions).ok
+    assert len(plan.actions) == min(len(p.plan.actions) for p in demo.plans)
+    assert (tmp_path / "motion.npz").exists() and (tmp_path / "validation.json").exists()
+    assert stages["frame"].detail.endswith("(arm motion)")
     assert (tmp_path / "frame.png").stat().st_size > 1000
     assert (tmp_path / "viewer.html").stat().st_size > 100_000
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["best"] == "reference" and summary["plans"][0]["moves"] == len(plan.actions)
+    assert summary["best"] == demo.best_plan().planner
+    assert summary["executable_moves"] == f"{len(plan.actions)}/{len(plan.actions)}"
+    assert summary["validation"].endswith(f"/{len(plan.actions)} moves pass")
     assert [s["name"] for s in summary["stages"]] == [s.name for s in demo.stages]
     assert "== summary" in log.getvalue()
 
