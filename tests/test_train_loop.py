@@ -1,0 +1,97 @@
+"""The jitted training program: chunks under jit with vmap over seeds, exact resume, learning."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from train_helpers import tiny_config, tiny_suite
+
+from reconfig import rules
+from reconfig.task import load_suite
+from train import loop
+from train.checkpoint import Checkpointer, load_policy
+from train.evaluate import evaluate, summary
+from train.policy_planner import plan_with_policy
+from train.rollout import RunningEpisodes, collect, reset_batch
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory):
+    return tiny_suite(tmp_path_factory.mktemp("suite"))
+
+
+@pytest.mark.parametrize(
+    "algo, imitation",
+    [("a2c", "bc"), ("sac", "none"), ("gail", "none")],
+)
+def test_one_chunk_runs_under_jit_vmapped_over_two_seeds(suite, tmp_path, algo, imitation):
+    chex.clear_trace_counter()
+    config = tiny_config(suite, tmp_path, algo={"name": algo}, imitation={"kind": imitation})
+    trainer = loop.make_train(config)
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def chunk(runner, env, expert):
+        return jax.vmap(trainer.chunk, in_axes=(0, None, None))(runner, env, expert)
+
+    runner = jax.jit(jax.vmap(trainer.init, in_axes=(0, None, None)))(keys, trainer.env, trainer.expert)
+    runner, metrics = chunk(runner, trainer.env, trainer.expert)
+    runner, metrics = chunk(runner, trainer.env, trainer.expert)  # no retrace
+    leaves = jax.tree.leaves(trainer.policy_params(runner))
+    assert all(x.shape[0] == 2 for x in leaves)
+    assert any(not np.allclose(x[0], x[1]) for x in leaves)  # seeds differ
+    assert np.all(np.asarray(runner.updates) == 2 * trainer.updates_per_chunk)
+    for name in ("mean_return", "episodes"):
+        assert metrics[name].shape == (2,)
+    finite = [k for k, v in metrics.items() if np.all(np.isfinite(np.asarray(v)))]
+    assert "episodes" in finite
+
+
+def _params(run_dir):
+    return load_policy(run_dir)[1]["params"]
+
+
+def test_resume_reproduces_the_uninterrupted_run_exactly(suite, tmp_path):
+    config = tiny_config(suite, tmp_path, train={"chunks": 3, "total_steps": 48})
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    loop.run(config, out=whole, print_fn=lambda *_: None)
+    loop.run(config, out=split, print_fn=lambda *_: None, stop_after=1)
+    assert Checkpointer(split).latest() == 1
+    lines = []
+    loop.run(config, out=split, print_fn=lines.append)
+    assert lines[0].startswith("resumed")
+    a, b = _params(whole), _params(split)
+    chex.assert_trees_all_equal(a, b)
+    assert (whole / "metrics.jsonl").read_text().count("\n") == 3
+    assert (whole / "tb").is_dir()
+
+
+def test_trained_policy_beats_random_play(suite, tmp_path):
+    config = tiny_config(
+        suite, tmp_path,
+        network={"kind": "attention"},
+        algo={"name": "ppo", "num_envs": 16, "num_steps": 8, "lr_actor": 3e-3, "lr_critic": 3e-3, "update_epochs": 2},
+        train={"total_steps": 4096, "chunks": 2},
+    )
+    loop.run(config, out=tmp_path, print_fn=lambda *_: None)
+    _, entries = load_suite(suite)
+    trainer = loop.make_train(config)
+    params = _params(tmp_path)
+    result = evaluate(trainer.env, trainer.logits, params, entries)
+    trained = summary(result)["success_rate"]
+
+    def uniform(params, obs):
+        return jnp.zeros(obs.action_mask.shape), jnp.zeros(obs.action_mask.shape[0])
+
+    state, obs = reset_batch(trainer.env, jax.random.PRNGKey(1), 64)
+    (_, _, stats, _), _ = collect(trainer.env, uniform, None, None, state, obs, RunningEpisodes.create(64),
+                                  jax.random.PRNGKey(2), 64)
+    random_rate = float(stats.summary()["success_rate"])
+    assert trained >= 0.75
+    assert trained > random_rate + 0.2
+
+    plan = plan_with_policy(entries[0].task, tmp_path)
+    check = rules.check_plan(entries[0].task, plan.actions)
+    assert check.steps == len(plan.actions) and plan.extra["solved"] == check.solved

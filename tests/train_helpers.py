@@ -1,0 +1,31 @@
+"""Shared fixtures of the training tests: a tiny suite of 4-module tasks and a tiny config."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from reconfig import generate
+from reconfig.task import save_suite
+from train import config as train_config
+
+
+def tiny_suite(directory: Path, n_modules: int = 4, count: int = 8, depth: int = 2, seed: int = 0) -> Path:
+    path = directory / f"tiny-n{n_modules}.json"
+    if not path.exists():
+        save_suite(path.stem, generate.make_suite("scramble", n_modules, count, seed, depth=depth), path)
+    return path
+
+
+def tiny_config(suite: Path, out: Path, **sections) -> train_config.Config:
+    """A config small enough to compile and run in seconds; ``sections`` override keys per table."""
+    data = {
+        "env": {"suite": str(suite), "max_steps": 8},
+        "network": {"kind": "paper", "channels": [4], "hidden": [16], "width": 16, "layers": 1, "heads": 1},
+        "algo": {"name": "ppo", "num_envs": 4, "num_steps": 4, "num_minibatches": 2, "update_epochs": 1,
+                 "batch_size": 8, "buffer_size": 256, "learning_starts": 16},
+        "imitation": {"steps": 8, "batch_size": 8},
+        "train": {"total_steps": 64, "chunks": 2, "out": str(out)},
+    }
+    for section, values in sections.items():
+        data.setdefault(section, {}).update(values)
+    return train_config.from_dict(data)
