@@ -58,16 +58,19 @@ def model_variant(iterations: int | None = None, contacts: int | None = None):
     return model
 
 
-def time_cpu(batch: val.Batch, reps: int, model=None) -> tuple[float, int]:
+def time_cpu(batch: val.Batch, reps: int, model=None) -> tuple[float, float, int]:
+    """Median wall and process CPU seconds of a validation (CPU seconds count every thread,
+    so they show the cost on a machine shared with other work)."""
     from reconfig.validate_cpu import Simulator
 
     sim = Simulator(N_SLOTS, model=model)
-    times = []
+    times, cpu = [], []
     for _ in range(reps):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         sim.reduce(batch, chunk=max(64, batch.size // (4 * sim.nthread)))
         times.append(time.perf_counter() - start)
-    return float(np.median(times)), sim.nthread
+        cpu.append(time.process_time() - start_cpu)
+    return float(np.median(times)), float(np.median(cpu)), sim.nthread
 
 
 def time_mjx(batch: val.Batch, reps: int, model=None) -> float:
@@ -95,10 +98,11 @@ def device_name(backend: str, nthread: int | None = None) -> str:
     return f"cpu:{platform.processor() or platform.machine()} x{nthread or os.cpu_count()} threads"
 
 
-def row(backend, device, batch, steps, seconds, variant="default") -> dict:
+def row(backend, device, batch, steps, seconds, variant="default", cpu_seconds=None) -> dict:
     return {
         "backend": backend, "device": device, "variant": variant, "batch": batch.size, "steps": steps,
         "seconds": seconds, "steps_per_s": batch.size * steps / seconds, "trajectories_per_s": batch.size / seconds,
+        "steps_per_cpu_s": None if cpu_seconds is None else batch.size * steps / cpu_seconds,
     }
 
 
@@ -119,12 +123,13 @@ def main() -> None:
     for backend in args.backends:
         for size in args.batches:
             batch = batch_of(pool, size)
+            cpu_seconds = None
             if backend == "cpu":
-                seconds, nthread = time_cpu(batch, args.reps)
+                seconds, cpu_seconds, nthread = time_cpu(batch, args.reps)
                 device = device_name("cpu", nthread)
             else:
                 seconds, device = time_mjx(batch, args.reps), device_name("mjx")
-            rows.append(row(backend, device, batch, args.steps, seconds))
+            rows.append(row(backend, device, batch, args.steps, seconds, cpu_seconds=cpu_seconds))
             print(f"  {backend} batch {size}: {rows[-1]['steps_per_s']:.3g} steps/s", flush=True)
         if args.variants:
             batch = batch_of(pool, args.variant_batch)
@@ -133,17 +138,19 @@ def main() -> None:
                 variants["contacts=unpruned"] = {"contacts": -1}
             for name, kw in variants.items():
                 model = model_variant(**kw)
+                cpu_seconds = None
                 if backend == "cpu":
-                    seconds, _ = time_cpu(batch, args.reps, model)
+                    seconds, cpu_seconds, _ = time_cpu(batch, args.reps, model)
                 else:
                     seconds = time_mjx(batch, args.reps, model)
-                rows.append(row(backend, rows[-1]["device"], batch, args.steps, seconds, name))
+                rows.append(row(backend, rows[-1]["device"], batch, args.steps, seconds, name, cpu_seconds))
                 print(f"  {backend} {name} batch {batch.size}: {rows[-1]['steps_per_s']:.3g} steps/s", flush=True)
 
-    print(f"\n{'backend':7} {'device':34} {'variant':18} {'batch':>6} {'steps/s':>10} {'traj/s':>10}")
+    print(f"\n{'backend':7} {'device':34} {'variant':18} {'batch':>6} {'steps/s':>10} {'traj/s':>10} {'steps/cpu-s':>12}")
     for r in rows:
+        per_cpu = "-" if r["steps_per_cpu_s"] is None else f"{r['steps_per_cpu_s']:.3g}"
         print(f"{r['backend']:7} {r['device'][:34]:34} {r['variant']:18} {r['batch']:6d} "
-              f"{r['steps_per_s']:10.3g} {r['trajectories_per_s']:10.3g}")
+              f"{r['steps_per_s']:10.3g} {r['trajectories_per_s']:10.3g} {per_cpu:>12}")
     write_json_atomic(args.out, {"benchmark": "physics", "steps": args.steps, "n_slots": N_SLOTS, "rows": rows})
     print(f"wrote {args.out}")
 
