@@ -98,8 +98,11 @@ def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_
     ``FACE_DIRECTION[rot[j], k]``."""
     world = legal_world(positions, bounds)
     direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d
-    mask = ((world[:, :, None, None] >> direction[None, :, :, None]) & 1) != 0
-    return jnp.broadcast_to(mask, mask.shape[:3] + (n_rolls,))
+    # one (N, N) column per (k, r), stacked last: cheaper for XLA's CPU back end than a
+    # broadcast shift, whose flat reshape turns into per-element index arithmetic
+    columns = [((world >> direction[None, :, k]) & 1) != 0 for k in range(6) for _ in range(n_rolls)]
+    n = positions.shape[0]
+    return jnp.stack(columns, axis=-1).reshape(n, n, 6, n_rolls)
 
 
 def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:
