@@ -1,11 +1,12 @@
 """``make figures``: every figure of the project into one folder (default docs/figures/).
 
-Runs each figure script ``experiments/fig*.py`` of the other issues as
-``python experiments/figN.py --out DIR/figN.png`` (adding ``--quick`` with ``--quick`` when the
-script offers it), then makes this issue's own figures: ``reconfiguration.png``, a frame of the
-video of the 16-module demo task executed by the arm, and ``viewer.png``, the HTML viewer of
-that task in headless Chromium. A figure that fails says why; the others are still made.
-Exit status 1 when any failed.
+Runs each figure script ``experiments/figN.py`` of the other issues as
+``python experiments/figN.py --out DIR/figN.png`` plus its arguments in ``SCRIPT_ARGS`` (a
+script not listed there gets ``--out`` only), then makes this issue's own figures:
+``reconfiguration.png``, a frame of the video of the 16-module demo task executed by the arm,
+and ``viewer.png``, the HTML viewer of that task in headless Chromium. ``--quick`` uses each
+script's quick arguments and skips the scripts that have none (they train for long). A figure
+that fails says why; the others are still made. Exit status 1 when any failed.
 """
 
 from __future__ import annotations
@@ -22,23 +23,32 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync")
+#: Per script: (arguments, quick arguments or None to skip it with --quick). ``{checkpoint}``
+#: is the training run of ``--checkpoint``.
+SCRIPT_ARGS: dict[str, tuple[list[str], list[str] | None]] = {
+    "fig8": (["--scale", "cpu", "--seeds", "2"], None),
+    "fig9": (["--checkpoint", "{checkpoint}"], ["--checkpoint", "{checkpoint}"]),
+    "fig10": ([], []),
+}
 
 
 def figure_scripts() -> list[Path]:
-    """The figure scripts of the other issues, in name order."""
-    return sorted(p for p in HERE.glob("fig*.py") if p.stem[3:].isdigit())
+    """The figure scripts of the other issues, in number order."""
+    return sorted((p for p in HERE.glob("fig*.py") if p.stem[3:].isdigit()), key=lambda p: int(p.stem[3:]))
 
 
-def _offers_quick(script: Path) -> bool:
-    text = script.read_text()
-    return '"--quick"' in text or "'--quick'" in text
+def script_command(script: Path, out: Path, quick: bool, checkpoint: str) -> list[str] | None:
+    """The command line of one figure script, or None when ``quick`` skips it."""
+    full, fast = SCRIPT_ARGS.get(script.stem, ([], []))
+    extra = fast if quick else full
+    if extra is None:
+        return None
+    extra = [a.format(checkpoint=checkpoint) for a in extra]
+    return [sys.executable, str(script), "--out", str(out / f"{script.stem}.png"), *extra]
 
 
-def run_script(script: Path, out: Path, quick: bool, timeout: float) -> str:
-    """Run one figure script; its last output line, or RuntimeError with the reason."""
-    cmd = [sys.executable, str(script), "--out", str(out / f"{script.stem}.png")]
-    if quick and _offers_quick(script):
-        cmd.append("--quick")
+def run_script(cmd: list[str], timeout: float) -> str:
+    """Run one figure command; its last output line, or RuntimeError with the reason."""
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=HERE.parent)
@@ -82,14 +92,22 @@ def demo_figures(out: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.figures", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
-    parser.add_argument("--quick", action="store_true", help="pass --quick to the scripts that offer it")
+    parser.add_argument("--quick", action="store_true", help="quick arguments; skip the scripts that train for long")
+    parser.add_argument("--checkpoint", default="runs/demo",
+                        help="training run for fig9 (default runs/demo: `reconfig train --config experiments/demo.toml`)")
     parser.add_argument("--scripts-only", action="store_true",
                         help="only the fig*.py scripts, not reconfiguration.png and viewer.png")
-    parser.add_argument("--timeout", type=float, default=600, help="seconds per figure script (default 600)")
+    parser.add_argument("--timeout", type=float, default=3600, help="seconds per figure script (default 3600)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(s.stem, lambda s=s: run_script(s, out, args.quick, args.timeout)) for s in figure_scripts()]
+    jobs = []
+    for script in figure_scripts():
+        cmd = script_command(script, out, args.quick, args.checkpoint)
+        if cmd is None:
+            print(f"{script.stem:<28s} {'skipped':<7s} {0:6.1f}s  not with --quick (it trains for long)", flush=True)
+        else:
+            jobs.append((script.stem, lambda cmd=cmd: run_script(cmd, args.timeout)))
     if not args.scripts_only:
         jobs.append(("reconfiguration and viewer", lambda: demo_figures(out)))
     failed = 0
@@ -102,10 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             failed += 1
         print(f"{name:<28s} {'ok' if ok else 'FAILED':<7s} {time.perf_counter() - start:6.1f}s  {detail}", flush=True)
     print(f"{len(jobs) - failed} of {len(jobs)} figure jobs made into {out}/")
-    if not jobs:
-        print("no figure scripts found")
-        return 1
-    return 1 if failed else 0
+    return 1 if failed or not jobs else 0
 
 
 if __name__ == "__main__":

@@ -16,8 +16,8 @@ a stage that fails or runs out of time says why and the demo goes on with the ne
    the spot (an 8-module policy over the catalogue types: 16 modules of 16 functions are out of
    its vocabulary and too slow to train here), then ``reconfig plan --planner policy`` on the
    8-module variant task in ``policy/``, next to its reference and A* plans.
-7. ``figures``: the other issues' figure scripts (``experiments/figures.py --quick
-   --scripts-only``) into ``figures/``.
+7. ``figures``: the other issues' quick figure scripts (``experiments/figures.py --quick
+   --scripts-only``; fig9 from the policy just trained) into ``figures/``.
 
 Commands run as subprocesses of the ``reconfig`` CLI (output in ``logs/``), so that a stage
 that hangs is stopped at its limit. The summary (moves per planner, executable moves,
@@ -306,7 +306,7 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
                 demo.stage("validate", demo.validate)
     if demo.best_plan() is not None:
         if video:
-            demo.stage("video", lambda: demo.visual("video", "demo.mp4", ["--max-frames", "400", "--quiet"]))
+            demo.stage("video", lambda: demo.visual("video", "demo.mp4", ["--max-frames", "300", "--quiet"]))
         demo.stage("frame", lambda: demo.visual("frame", "frame.png", []))
         demo.stage("viewer", lambda: demo.visual("viewer", "viewer.html", ["--max-frames", "600"]))
     if policy_entry is not None:
@@ -319,7 +319,8 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
                     policy_entry.task, "policy", ["--checkpoint", str(ckpt)], folder))
     if figures:
         demo.stage("figures", lambda: demo.run("figures", [
-            sys.executable, "-m", "experiments.figures", "--quick", "--scripts-only", "--out", str(demo.out / "figures")],
+            sys.executable, "-m", "experiments.figures", "--quick", "--scripts-only", "--out", str(demo.out / "figures"),
+            "--checkpoint", str(demo.out / "policy" / "run")],
             LIMITS["figures"], reserve=5))
     demo.print_summary()
     write_json_atomic(demo.out / "summary.json", {**demo.summary(), "seconds": time.perf_counter() - start})

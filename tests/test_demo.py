@@ -67,20 +67,25 @@ def test_demo_main_exit_status(tmp_path):
 
 
 def test_figures_runner_reports_each_script(tmp_path):
+    import sys
+
     import pytest
 
-    from experiments.figures import figure_scripts, run_script
+    from experiments.figures import figure_scripts, run_script, script_command
 
     good = tmp_path / "fig1.py"
     good.write_text("import argparse, pathlib\np = argparse.ArgumentParser(); p.add_argument('--out')\n"
-                    "p.add_argument('--quick', action='store_true')\na = p.parse_args()\n"
-                    "pathlib.Path(a.out).write_bytes(b'png' if a.quick else b'slow')\nprint('wrote', a.out)\n")
-    bad = tmp_path / "fig2.py"
-    bad.write_text("raise SystemExit('no data for this figure')\n")
+                    "a = p.parse_args()\npathlib.Path(a.out).write_bytes(b'png')\nprint('wrote', a.out)\n")
     out = tmp_path / "figs"
     out.mkdir()
-    assert run_script(good, out, quick=True, timeout=60) == f"wrote {out / 'fig1.png'}"
+    cmd = script_command(good, out, quick=True, checkpoint="runs/x")
+    assert cmd == [sys.executable, str(good), "--out", str(out / "fig1.png")]
+    assert run_script(cmd, timeout=60) == f"wrote {out / 'fig1.png'}"
     assert (out / "fig1.png").read_bytes() == b"png"
     with pytest.raises(RuntimeError, match="exit 1: no data for this figure"):
-        run_script(bad, out, quick=False, timeout=60)
-    assert all(p.name.startswith("fig") and p.suffix == ".py" for p in figure_scripts())
+        run_script([sys.executable, "-c", "raise SystemExit('no data for this figure')"], timeout=60)
+    scripts = {p.stem: p for p in figure_scripts()}
+    if "fig9" in scripts:
+        assert "runs/x" in script_command(scripts["fig9"], out, quick=True, checkpoint="runs/x")
+    if "fig8" in scripts:
+        assert script_command(scripts["fig8"], out, quick=True, checkpoint="runs/x") is None
