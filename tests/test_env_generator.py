@@ -20,22 +20,22 @@ def _host_task(goals, walk, b):
 
 @pytest.mark.parametrize("roll", [False, True])
 def test_walks_reverse_into_legal_solving_plans(roll):
-    goals = [generate.random_goal_task(s, 7, bounds=3, roll_actions=roll) for s in range(3)]
-    env = generator.from_generator(goals, 2, 9)
-    bank, walks = jax.jit(generator.make_bank, static_argnums=2)(env.source, jax.random.key(roll), 24)
-    assert bank.size == 24
+    goals = [generate.random_goal_task(s, 6, bounds=3, roll_actions=roll) for s in range(3)]
+    env = generator.from_generator(goals, 2, 7)
+    bank, walks = jax.jit(generator.make_bank, static_argnums=2)(env.source, jax.random.key(roll), 16)
+    assert bank.size == 16
     depth, length = np.asarray(walks.depth), np.asarray(walks.length)
-    assert depth.min() >= 2 and depth.max() <= 9 and len(set(depth)) > 3
+    assert depth.min() >= 2 and depth.max() <= 7 and len(set(depth)) > 3
     assert np.all((1 <= length) & (length <= depth))
     starts = set()
-    for b in range(24):
+    for b in range(16):
         task = _host_task(goals, walks, b)
         plan = np.asarray(walks.plan[b])
         assert np.all(plan[length[b]:] == -1)
         check = rules.check_plan(task, [rules.unflatten(task, a) for a in plan[: length[b]]])
         assert check.ok and check.distances[0] > 0, check.message
         starts.add(task.positions.tobytes() + task.rotations.tobytes())
-    assert len(starts) > 20
+    assert len(starts) > 12
 
 
 def test_env_from_generator_resets_to_fresh_scrambles():

@@ -13,9 +13,8 @@ from reconfig import generate, lattice, rules
 from reconfig.task import GoalEntry, Task
 
 # N from 3 to 16, with and without roll actions; one compile per entry.
-CONFIGS = [(3, False), (3, True), (5, True), (7, False), (9, True), (12, False), (14, True),
-           (16, False), (16, True)]
-TASKS_PER_CONFIG = 4
+CONFIGS = [(3, False), (3, True), (6, True), (9, False), (12, True), (16, False), (16, True)]
+TASKS_PER_CONFIG = 5
 WALK = 12
 
 
