@@ -12,7 +12,7 @@ It commits to the first option and backtracks to the next option of the previous
 state has none left. Visited states are never entered again (cycle avoidance), plans never
 exceed ``move_budget``, and the planner stops with ``move_budget``, ``node_budget``,
 ``time_budget`` or ``stuck`` (every option tried) rather than looping; an unsolved result
-carries the partial plan it stopped on.
+carries the partial plan it stopped on (empty when it backtracked to the start).
 """
 
 from __future__ import annotations
@@ -127,14 +127,12 @@ def greedy(
     expansions = generated = 0
     for attempt in range(restarts + 1):
         run = _Greedy(task, lookahead, local_budget, sideways, escapes, deadline, rng if attempt else None)
-        share = min(nodes - expansions, 10 * local_budget)
+        share = nodes - expansions if attempt == restarts else min(nodes - expansions, 10 * local_budget)
         status, plan, h0 = _attempt(run, task, move_budget, share)
         expansions += run.expansions
         generated += run.generated
         if status in ("solved", "time_budget") or expansions >= nodes:
             break
-    if status == "node_budget" and expansions < nodes:
-        status = "stuck"
     return PlanResult("greedy", task.name, status, plan, expansions, time.perf_counter() - start,
                       None, int(h0), generated)
 
@@ -150,6 +148,8 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
     stack = [(cells, rots, key, h0, (), run.options(cells, rots, key, h0) if h0 > 0 else iter(()))]
 
+    capped = False  # an option was skipped because of the move budget
+
     def plan():
         return tuple(a for frame in stack for a in frame[4])
 
@@ -162,10 +162,11 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
         path = next(options, None)
         if path is None:
             if len(stack) == 1:
-                return "stuck", (), h0
+                return ("move_budget" if capped else "stuck"), (), h0
             stack.pop()
             continue
         if sum(len(frame[4]) for frame in stack) + len(path) > moves:
+            capped = True
             continue
         entered = True
         for action in path:
