@@ -84,6 +84,10 @@ def main(argv=None) -> int:
     for name in args.suites:
         print(f"{name}:", flush=True)
         rows.append(bench_suite(Path(args.suite_dir) / f"{name}.json", args.limit, args.dt))
+        write_json_atomic(args.out, {
+            "benchmark": "motion", "machine": platform.processor() or platform.machine(), "dt": args.dt,
+            "limit": args.limit, "results": rows,
+        })
     widths = [max(len(h), *(len(f.format(r[k])) for r in rows)) for k, h, f in COLUMNS]
     print("  ".join(h.rjust(w) for (_k, h, _f), w in zip(COLUMNS, widths)))
     for r in rows:
@@ -91,10 +95,6 @@ def main(argv=None) -> int:
     for r in rows:
         if r["reasons"]:
             print(f"{r['suite']} not executable: {r['reasons']}")
-    write_json_atomic(args.out, {
-        "benchmark": "motion", "machine": platform.processor() or platform.machine(), "dt": args.dt,
-        "limit": args.limit, "results": rows,
-    })
     print(f"wrote {args.out}")
     return 0
 

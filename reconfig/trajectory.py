@@ -18,6 +18,9 @@ QUINTIC_PEAK_SPEED = 15.0 / 8.0
 QUINTIC_PEAK_ACCEL = 10.0 / np.sqrt(3.0)
 #: A straight line on which some joint turns more than this (rad) runs too near a singularity.
 MAX_LINE_JOINT_TRAVEL = np.pi / 2
+#: A straight line that the joint limits let the arm follow only this slowly (s) is refused:
+#: some joint reverses sharply on it (it passes near a singularity).
+MAX_LINE_DURATION = 60.0
 
 
 class SegmentError(ValueError):
@@ -82,8 +85,9 @@ def cartesian_segment(start, end, q_start, dt: float, where: str = "line") -> np
     the branch nearest the previous sample, starting from ``q_start``.
 
     The duration grows until the sampled joint speeds and accelerations are within limits;
-    SegmentError if a sample is unreachable or some joint turns more than
-    ``MAX_LINE_JOINT_TRAVEL`` (the line passes near a singularity or the branch jumps).
+    SegmentError if a sample is unreachable, some joint turns more than
+    ``MAX_LINE_JOINT_TRAVEL`` or the line would take longer than ``MAX_LINE_DURATION`` (it
+    passes near a singularity or the branch jumps).
     """
     start, end = np.asarray(start, dtype=np.float64), np.asarray(end, dtype=np.float64)
     if kin.pose_error(kin.forward_kinematics(q_start), start) > 1e-6:
@@ -100,6 +104,8 @@ def cartesian_segment(start, end, q_start, dt: float, where: str = "line") -> np
     by_accel = np.sqrt((ddq * QUINTIC_PEAK_SPEED**2 + dq * QUINTIC_PEAK_ACCEL) / kin.MAX_JOINT_ACCEL)
     duration = float(np.max(np.maximum(by_speed, by_accel)))
     for _attempt in range(3):
+        if duration > MAX_LINE_DURATION:
+            raise SegmentError(f"{where}: the line passes near a singularity (it would take {duration:.0f} s)")
         n = _steps(duration, dt)
         s, _, _ = quintic([0.0], [1.0], n * dt, dt * np.arange(1, n + 1))
         q = _solve_along(_line_poses(start, end, s[:, 0]), q_start, where)
