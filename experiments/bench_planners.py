@@ -1,0 +1,138 @@
+"""Search planners on paper-style scrambles (and independent start/goal pairs): success rate, plan
+length, gap to the optimum where exact A* finishes, expansions and time, per N and depth.
+
+    python experiments/bench_planners.py [--n 6 8 10 12 16] [--depths 4 8 16] [--seeds 5]
+        [--node-budget 20000] [--time-budget 10] [--out PATH]
+
+CPU only (search is host work). Prints a table and writes JSON (default out/bench/planners.json)
+with every run and every cell's summary. ``walk`` is the reversed random walk of the scramble
+(the paper's expert); ``gap`` is the mean of ``length / optimal - 1`` over the tasks that both
+the planner and exact A* solved.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from reconfig import generate, planners, rules  # noqa: E402
+from reconfig.task import write_json_atomic  # noqa: E402
+
+#: Planner label -> (registry name, options); the budgets are added from the command line.
+PLANNER_RUNS = {
+    "astar": ("astar", {}),
+    "astar-misplaced": ("astar", {"heuristic": "misplaced"}),
+    "wastar-1.5": ("wastar", {"weight": 1.5}),
+    "wastar-2": ("wastar", {"weight": 2.0}),
+    "greedy": ("greedy", {}),
+}
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _entries(n: int, depth: str, seeds: int):
+    if depth == "indep":
+        return generate.make_suite("independent", n, seeds, seed=1000)
+    return generate.make_suite("scramble", n, seeds, seed=1000, depth=int(depth))
+
+
+def run_cell(n: int, depth: str, seeds: int, node_budget: int, time_budget: float) -> list[dict]:
+    """Every planner on every task of one (N, depth) cell; each plan is checked with the rules."""
+    runs = []
+    for entry in _entries(n, depth, seeds):
+        task = entry.task
+        for label, (name, options) in PLANNER_RUNS.items():
+            budgets = {"time_budget": time_budget} if name == "greedy" else {"node_budget": node_budget,
+                                                                                "time_budget": time_budget}
+            result = planners.plan(task, name, **options, **budgets)
+            if result.solved and not rules.check_plan(task, result.actions).ok:
+                raise AssertionError(f"{label} returned an illegal plan for {task.name}")
+            runs.append({
+                "n": n, "depth": depth, "task": task.name, "planner": label, "status": result.status,
+                "moves": len(result.actions) if result.solved else None, "nodes": result.nodes,
+                "time_s": result.time_s, "lower_bound": result.lower_bound,
+                "walk": None if entry.reference_plan is None else len(entry.reference_plan),
+            })
+    return runs
+
+
+def summarise(runs: list[dict]) -> list[dict]:
+    """One row per (N, depth, planner): success, moves, gap to optimal, nodes, time."""
+    optimal = {r["task"]: r["moves"] for r in runs if r["planner"] == "astar" and r["status"] == "solved"}
+    rows = []
+    keys = sorted({(r["n"], r["depth"], r["planner"]) for r in runs},
+                  key=lambda k: (k[0], k[1] == "indep", int(k[1]) if k[1] != "indep" else 0, list(PLANNER_RUNS).index(k[2])))
+    for n, depth, label in keys:
+        cell = [r for r in runs if (r["n"], r["depth"], r["planner"]) == (n, depth, label)]
+        solved = [r for r in cell if r["status"] == "solved"]
+        gaps = [r["moves"] / optimal[r["task"]] - 1 for r in solved if optimal.get(r["task"])]
+        walks = [r["walk"] for r in cell if r["walk"] is not None]
+        rows.append({
+            "n": n, "depth": depth, "planner": label, "tasks": len(cell), "success": len(solved) / len(cell),
+            "moves": statistics.mean(r["moves"] for r in solved) if solved else None,
+            "gap": statistics.mean(gaps) if gaps else None, "gap_tasks": len(gaps),
+            "nodes": statistics.mean(r["nodes"] for r in cell), "time_s": statistics.mean(r["time_s"] for r in cell),
+            "max_time_s": max(r["time_s"] for r in cell),
+            "walk": statistics.mean(walks) if walks else None,
+        })
+    return rows
+
+
+def _fmt(value, spec):
+    return "-".rjust(int(spec.split(".")[0])) if value is None else format(value, spec)
+
+
+def print_table(rows: list[dict]) -> None:
+    print(f"{'N':>3} {'depth':>5} {'planner':16} {'success':>7} {'moves':>6} {'walk':>5} {'gap':>6} "
+          f"{'nodes':>8} {'time s':>8} {'max s':>7}")
+    for r in rows:
+        print(f"{r['n']:3d} {r['depth']:>5} {r['planner']:16} {r['success']:7.0%} {_fmt(r['moves'], '6.2f')} "
+              f"{_fmt(r['walk'], '5.1f')} {_fmt(r['gap'], '6.1%')} {r['nodes']:8.0f} {r['time_s']:8.3f} "
+              f"{r['max_time_s']:7.2f}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--n", type=int, nargs="+", default=[6, 8, 10, 12, 16])
+    parser.add_argument("--depths", nargs="+", default=["4", "8", "16", "indep"],
+                        help="scramble depths; 'indep' = independent random start and goal")
+    parser.add_argument("--seeds", type=int, default=5, help="tasks per cell")
+    parser.add_argument("--node-budget", type=int, default=20_000, help="A* and wA* expansions per task")
+    parser.add_argument("--time-budget", type=float, default=10.0, help="seconds per task and planner")
+    parser.add_argument("--out", default="out/bench/planners.json")
+    args = parser.parse_args(argv)
+    runs = []
+    for n in args.n:
+        for depth in args.depths:
+            cell = run_cell(n, depth, args.seeds, args.node_budget, args.time_budget)
+            runs.extend(cell)
+            solved = sum(r["status"] == "solved" for r in cell)
+            print(f"N={n} depth={depth}: {solved}/{len(cell)} runs solved, "
+                  f"{sum(r['time_s'] for r in cell):.1f} s", flush=True)
+    rows = summarise(runs)
+    print_table(rows)
+    write_json_atomic(args.out, {
+        "benchmark": "planners", "commit": _commit(), "machine": f"{platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} CPUs", "python": platform.python_version(), "args": vars(args),
+        "planners": {k: {"planner": v[0], **v[1]} for k, v in PLANNER_RUNS.items()},
+        "summary": rows, "runs": runs,
+    })
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
