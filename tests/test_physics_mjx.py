@@ -1,5 +1,6 @@
 """MJX and C MuJoCo give the same verdicts and numbers within ``verdict.AGREEMENT`` on the same
-batch. MJX compiles slowly on a CPU: one tiny batch (4 trajectories of 5 steps), one compile."""
+batch. MJX compiles slowly on a CPU: one tiny batch (4 trajectories of 5 steps), one compile
+(about 35 s of CPU time, most of it XLA compiling one MJX step; marked slow)."""
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from reconfig import validate as val
 CELLS = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [1, 0, 2]])
 BASE = np.eye(4)
 BASE[2, 3] = 0.5
+pytestmark = pytest.mark.slow
 
 
 def edge_pose(distance: float) -> np.ndarray:
