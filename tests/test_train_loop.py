@@ -22,12 +22,14 @@ def suite(tmp_path_factory):
 
 
 @pytest.mark.parametrize(
-    "algo, imitation",
-    [("a2c", "bc"), ("sac", "none"), ("gail", "none")],
+    "algo, imitation, goals",
+    [("a2c", "bc", 0), ("sac", "none", 16), ("gail", "none", 16)],
 )
-def test_one_chunk_runs_under_jit_vmapped_over_two_seeds(suite, tmp_path, algo, imitation):
+def test_one_chunk_runs_under_jit_vmapped_over_two_seeds(suite, tmp_path, algo, imitation, goals):
+    """Suite tasks with reference-plan experts, or generated walks (a fresh bank per chunk)."""
     chex.clear_trace_counter()
-    config = tiny_config(suite, tmp_path, algo={"name": algo}, imitation={"kind": imitation})
+    config = tiny_config(suite, tmp_path, algo={"name": algo}, imitation={"kind": imitation},
+                         env={"goals": goals, "max_depth": 3, "bank_size": 8})
     trainer = loop.make_train(config)
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
 

@@ -31,6 +31,11 @@ class EnvConfig:
 
     suite: str = "experiments/suites/train-n8.json"
     max_steps: int = 32
+    goals: int = 0  # > 0: train on fresh reversed random walks from this many random goal structures
+    goal_seed: int = 1_000_000  # seeds of those goals (held-out suites use seeds below 100k)
+    min_depth: int = 2  # walk length range of the generated tasks
+    max_depth: int = 8
+    bank_size: int = 1024  # generated tasks per chunk (the bank is refreshed every chunk)
     heldout: str = ""  # suite evaluated at the end of training ("" = none)
     distance_weight: float = 1.0  # reward terms of envs.EnvParams
     progress_weight: float = 0.0
@@ -126,7 +131,7 @@ _CHOICES = {
     ("imitation", "kind"): IMITATION,
 }
 _POSITIVE = {
-    ("env", "max_steps"), ("algo", "num_envs"), ("algo", "num_steps"), ("algo", "update_epochs"),
+    ("env", "max_steps"), ("env", "min_depth"), ("env", "max_depth"), ("env", "bank_size"), ("algo", "num_envs"), ("algo", "num_steps"), ("algo", "update_epochs"),
     ("algo", "num_minibatches"), ("algo", "batch_size"), ("algo", "buffer_size"), ("algo", "updates_per_rollout"),
     ("algo", "disc_steps"), ("network", "width"), ("network", "layers"), ("network", "heads"),
     ("imitation", "batch_size"), ("train", "total_steps"), ("train", "num_seeds"), ("train", "chunks"),

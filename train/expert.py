@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import state as st
+from envs.generator import make_bank
 from reconfig import rules
 from reconfig.task import SuiteEntry
 
@@ -51,3 +52,30 @@ def dataset(env, entries: Sequence[SuiteEntry]) -> dict:
     if not legal.all():
         raise ValueError(f"{int((~legal).sum())} expert actions are illegal in the JAX env's mask")
     return {"obs": obs, "action": jnp.asarray(actions, jnp.int32)}
+
+
+def from_walks(env, key: jax.Array, count: int) -> dict:
+    """Expert pairs of ``count`` fresh reversed random walks of the env's ``WalkGenerator``."""
+    _bank, walks = make_bank(env.source, key, count)
+    n, rolls = env.n_modules, env.n_rolls
+
+    def replay(task, plan):
+        def step(carry, xs):
+            p, q = carry
+            t, action = xs
+            obs = env.observation_of(task, p, q, t)
+            i, j, k, r, _ = st.decode_action(jnp.maximum(action, 0), n, rolls)
+            p2, q2 = st.apply_move(p, q, i, j, k, r)
+            go = action >= 0
+            return (jnp.where(go, p2, p), jnp.where(go, q2, q)), obs
+
+        _, obs = jax.lax.scan(step, (task.positions, task.rotations), (jnp.arange(plan.shape[0]), plan))
+        return obs
+
+    obs = jax.jit(jax.vmap(replay))(walks.task, walks.plan)
+    valid = np.flatnonzero(np.asarray(walks.plan).reshape(-1) >= 0)
+    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:])[valid], obs)
+    actions = jnp.asarray(np.asarray(walks.plan).reshape(-1)[valid], jnp.int32)
+    if not bool(np.asarray(flat.action_mask)[np.arange(valid.size), np.asarray(actions)].all()):
+        raise ValueError("a generated expert action is illegal in the env's mask")
+    return {"obs": flat, "action": actions}

@@ -24,6 +24,8 @@ import optax
 from flax import struct
 
 from envs.env import Env, EnvParams, from_suite
+from envs.generator import WalkGenerator, from_generator, make_bank
+from reconfig import generate
 from reconfig.task import load_suite
 from train import a2c, bc, gail, ppo, sac
 from train import expert as expert_data
@@ -49,16 +51,31 @@ class Runner:
 
 
 def make_env(config: Config) -> Env:
-    """The training env of ``[env]``: tasks drawn uniformly from the suite at every reset."""
+    """The training env of ``[env]``: tasks drawn uniformly from the suite at every reset or, with
+    ``env.goals > 0``, from reversed random walks (``envs.generator``) of random goal structures
+    with the suite's module count and type catalogue; ``train_env`` turns those into a bank."""
     e = config.env
     params = EnvParams(
         max_steps=e.max_steps, distance_weight=e.distance_weight, progress_weight=e.progress_weight,
         success_bonus=e.success_bonus, step_cost=e.step_cost,
     )
     try:
-        return from_suite(e.suite, params=params)
+        if not e.goals:
+            return from_suite(e.suite, params=params)
+        _name, entries = load_suite(e.suite)
+        first = entries[0].task
+        goals = [generate.random_goal_task(e.goal_seed + g, first.n_modules, bounds=first.bounds,
+                                           roll_actions=first.roll_actions, types=first.types) for g in range(e.goals)]
+        return from_generator(goals, e.min_depth, e.max_depth, params=params)
     except ValueError as err:
         raise ConfigError(f"env.suite: {e.suite}: {err}") from None
+
+
+def train_env(env: Env, key: jax.Array, bank_size: int) -> Env:
+    """The env a chunk steps: itself over a suite; a fresh bank of generated walks otherwise."""
+    if isinstance(env.source, WalkGenerator):
+        return env.replace(source=make_bank(env.source, key, bank_size)[0])
+    return env
 
 
 def env_spec(env: Env) -> EnvSpec:
@@ -71,6 +88,8 @@ def make_expert(config: Config, env: Env) -> dict | None:
         return None
     if config.imitation.expert:
         raise ConfigError("imitation.expert: expert NPZ files are not supported yet; leave it empty")
+    if isinstance(env.source, WalkGenerator):
+        return expert_data.from_walks(env, jax.random.PRNGKey(config.env.goal_seed), config.env.bank_size * 4)
     _name, entries = load_suite(config.env.suite)
     try:
         return expert_data.dataset(env, entries)
@@ -227,7 +246,7 @@ def _make_on_policy(config: Config, env, expert) -> Trainer:
         return runner, {**upd, **info}
 
     return Trainer(
-        config, env, expert, init, _chunked(iteration, updates_per_chunk), lambda r: r.params, ac.logits,
+        config, env, expert, init, _chunked(iteration, updates_per_chunk, config.env.bank_size), lambda r: r.params, ac.logits,
         updates_per_chunk, per_update,
     )
 
@@ -290,7 +309,7 @@ def _make_sac(config: Config, env, expert) -> Trainer:
         return Runner(s, (), env_state, obs, stats, key, runner.updates + 1, {"buffer": buffer}), info
 
     return Trainer(
-        config, env, expert, init, _chunked(iteration, updates_per_chunk), lambda r: {"actor": r.params.pi},
+        config, env, expert, init, _chunked(iteration, updates_per_chunk, config.env.bank_size), lambda r: {"actor": r.params.pi},
         ac.logits, updates_per_chunk, per_update,
     )
 
@@ -312,6 +331,7 @@ def _make_bc(config: Config, env, expert) -> Trainer:
                       jnp.int32(0), {})
 
     def chunk(runner: Runner, env, expert):
+        env = train_env(env, jax.random.fold_in(runner.key, 1), config.env.bank_size)
         key, k_fit, k_roll = jax.random.split(runner.key, 3)
 
         def step(carry, k):
@@ -332,10 +352,11 @@ def _make_bc(config: Config, env, expert) -> Trainer:
     return Trainer(config, env, expert, init, chunk, lambda r: r.params, ac.logits, 1, a.num_envs * a.num_steps)
 
 
-def _chunked(iteration: Callable, updates: int) -> Callable:
+def _chunked(iteration: Callable, updates: int, bank_size: int) -> Callable:
     """``updates`` iterations in one ``lax.scan``; metrics averaged, episode sums over the chunk."""
 
     def chunk(runner: Runner, env, expert):
+        env = train_env(env, jax.random.fold_in(runner.key, 1), bank_size)
         runner = runner.replace(stats=runner.stats.cleared())
         runner, info = jax.lax.scan(lambda r, _: iteration(r, env, expert), runner, None, length=updates)
         return runner, {**jax.tree.map(jnp.nanmean, info), **runner.stats.summary()}
