@@ -89,28 +89,26 @@ def step_many(env, states, actions: jax.Array):
     return jax.vmap(env.step)(states, actions)
 
 
-def _prefix_sums(x: jax.Array) -> jax.Array:
-    """Inclusive prefix sums of a short vector as a masked triangular sum (fuses with its
-    neighbours, unlike a scan)."""
-    idx = jnp.arange(x.shape[0])
-    return jnp.sum(jnp.where(idx[:, None] >= idx[None, :], x[None, :], 0), axis=1)
-
-
 def pick_legal(u: jax.Array, mask: jax.Array) -> jax.Array:
     """The legal action of rank ``floor(u * count)`` in a flat mask, for ``u`` in [0, 1):
-    uniform over legal actions when ``u`` is uniform. Index 0 if none is legal. Two levels (rows
-    of the smallest divisor of A from sqrt(A) up), so no prefix sum runs over the whole mask."""
+    uniform over legal actions when ``u`` is uniform. Index 0 if none is legal.
+
+    Two levels (rows of the smallest divisor of A from sqrt(A) up), counts and prefix sums as
+    float32 products with all-ones and triangular matrices at full precision (exact below 2**24;
+    on the CPU much faster than XLA's integer reductions and scans)."""
     size = mask.shape[-1]
     width = next(w for w in range(math.isqrt(size - 1) + 1, size + 1) if size % w == 0) if size > 1 else 1
     rows = size // width
-    grid = mask.reshape(rows, width).astype(jnp.int32)
-    per_row = jnp.sum(grid, axis=1)
-    ends = _prefix_sums(per_row)
+    grid = mask.reshape(rows, width).astype(jnp.float32)
+    exact = jax.lax.Precision.HIGHEST
+    per_row = jnp.dot(grid, jnp.ones(width, jnp.float32), precision=exact)
+    ends = jnp.dot(per_row, jnp.triu(jnp.ones((rows, rows), jnp.float32)), precision=exact)  # inclusive
     count = ends[-1]
-    rank = jnp.minimum((u * count).astype(jnp.int32), jnp.maximum(count - 1, 0))
+    rank = jnp.minimum(jnp.floor(u * count), jnp.maximum(count - 1, 0))
     row = jnp.minimum(jnp.sum(ends <= rank), rows - 1)
     within = rank - (ends[row] - per_row[row])
-    column = jnp.minimum(jnp.sum(_prefix_sums(grid[row]) <= within), width - 1)
+    line = jnp.dot(grid[row], jnp.triu(jnp.ones((width, width), jnp.float32)), precision=exact)
+    column = jnp.minimum(jnp.sum(line <= within), width - 1)
     return jnp.where(count > 0, row * width + column, 0).astype(jnp.int32)
 
 
