@@ -1,8 +1,9 @@
 """Search planners on paper-style scrambles (and independent start/goal pairs): success rate, plan
 length, gap to the optimum where exact A* finishes, expansions and time, per N and depth.
 
-    python experiments/bench_planners.py [--n 6 8 10 12 16] [--depths 4 8 16] [--seeds 5]
+    python experiments/bench_planners.py [--n 6 8 10 12 16] [--depths 4 8 16 indep] [--seeds 5]
         [--node-budget 20000] [--time-budget 10] [--out PATH]
+    python experiments/bench_planners.py --suites experiments/suites/heldout-*.json [--out PATH]
 
 CPU only (search is host work). Prints a table and writes JSON (default out/bench/planners.json)
 with every run and every cell's summary. ``walk`` is the reversed random walk of the scramble
@@ -23,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from reconfig import generate, planners, rules  # noqa: E402
-from reconfig.task import write_json_atomic  # noqa: E402
+from reconfig.task import load_suite, write_json_atomic  # noqa: E402
 
 #: Planner label -> (registry name, options); the budgets are added from the command line.
 PLANNER_RUNS = {
@@ -44,6 +45,8 @@ def _commit() -> str:
 
 
 def _entries(n: int, depth: str, seeds: int):
+    if depth.endswith(".json"):
+        return load_suite(depth)[1]
     if depth == "indep":
         return generate.make_suite("independent", n, seeds, seed=1000)
     return generate.make_suite("scramble", n, seeds, seed=1000, depth=int(depth))
@@ -61,7 +64,7 @@ def run_cell(n: int, depth: str, seeds: int, node_budget: int, time_budget: floa
             if result.solved and not rules.check_plan(task, result.actions).ok:
                 raise AssertionError(f"{label} returned an illegal plan for {task.name}")
             runs.append({
-                "n": n, "depth": depth, "task": task.name, "planner": label, "status": result.status,
+                "n": n, "depth": Path(depth).stem if depth.endswith(".json") else depth, "task": task.name, "planner": label, "status": result.status,
                 "moves": len(result.actions) if result.solved else None, "nodes": result.nodes,
                 "time_s": result.time_s, "lower_bound": result.lower_bound,
                 "walk": None if entry.reference_plan is None else len(entry.reference_plan),
@@ -73,8 +76,10 @@ def summarise(runs: list[dict]) -> list[dict]:
     """One row per (N, depth, planner): success, moves, gap to optimal, nodes, time."""
     optimal = {r["task"]: r["moves"] for r in runs if r["planner"] == "astar" and r["status"] == "solved"}
     rows = []
-    keys = sorted({(r["n"], r["depth"], r["planner"]) for r in runs},
-                  key=lambda k: (k[0], k[1] == "indep", int(k[1]) if k[1] != "indep" else 0, list(PLANNER_RUNS).index(k[2])))
+    def order(k):
+        return k[0], not k[1].isdigit(), int(k[1]) if k[1].isdigit() else k[1], list(PLANNER_RUNS).index(k[2])
+
+    keys = sorted({(r["n"], r["depth"], r["planner"]) for r in runs}, key=order)
     for n, depth, label in keys:
         cell = [r for r in runs if (r["n"], r["depth"], r["planner"]) == (n, depth, label)]
         solved = [r for r in cell if r["status"] == "solved"]
@@ -112,16 +117,21 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=5, help="tasks per cell")
     parser.add_argument("--node-budget", type=int, default=20_000, help="A* and wA* expansions per task")
     parser.add_argument("--time-budget", type=float, default=10.0, help="seconds per task and planner")
+    parser.add_argument("--suites", nargs="+", default=None,
+                        help="suite files to run instead of generated cells (the depth column names the suite)")
     parser.add_argument("--out", default="out/bench/planners.json")
     args = parser.parse_args(argv)
+    if args.suites:
+        cells = [(load_suite(path)[1][0].task.n_modules, path) for path in args.suites]
+    else:
+        cells = [(n, depth) for n in args.n for depth in args.depths]
     runs = []
-    for n in args.n:
-        for depth in args.depths:
-            cell = run_cell(n, depth, args.seeds, args.node_budget, args.time_budget)
-            runs.extend(cell)
-            solved = sum(r["status"] == "solved" for r in cell)
-            print(f"N={n} depth={depth}: {solved}/{len(cell)} runs solved, "
-                  f"{sum(r['time_s'] for r in cell):.1f} s", flush=True)
+    for n, depth in cells:
+        cell = run_cell(n, depth, args.seeds, args.node_budget, args.time_budget)
+        runs.extend(cell)
+        solved = sum(r["status"] == "solved" for r in cell)
+        print(f"N={n} depth={depth}: {solved}/{len(cell)} runs solved, "
+              f"{sum(r['time_s'] for r in cell):.1f} s", flush=True)
     rows = summarise(runs)
     print_table(rows)
     write_json_atomic(args.out, {
