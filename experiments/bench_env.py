@@ -126,6 +126,7 @@ def main(argv=None) -> int:
     device = jax.devices()[0]
     machine = {"platform": device.platform, "device": device.device_kind, "jax": jax.__version__,
                "python": platform.python_version(), "cpus": os.cpu_count(), "commit": _commit()}
+    machine["load_average_start"] = os.getloadavg()
     print(f"# {machine}", flush=True)
     results = []
     for n in args.n:
@@ -150,6 +151,7 @@ def main(argv=None) -> int:
     for r in results:
         split = " | ".join(f"{r[k]:.1f}" if k in r else "" for k in ("mask_us", "pick_us", "move_us"))
         print(f"| {r['n']} | {r['batch']} | {r['steps_per_second']:.3g} | {r['step_us']:.1f} | {split} | {r['speedup']:.3g} |")
+    machine["load_average_end"] = os.getloadavg()
     write_json_atomic(args.out, {"machine": machine, "args": vars(args), "results": results})
     print(f"wrote {args.out}")
     return 0
