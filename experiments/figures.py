@@ -3,7 +3,7 @@
 Runs each figure script ``experiments/figN.py`` of the other issues as
 ``python experiments/figN.py --out DIR/figN.png`` plus its arguments in ``SCRIPT_ARGS`` (a
 script not listed there gets ``--out`` only), then makes this issue's own figures:
-``reconfiguration.png``, a frame of the video of the 16-module demo task executed by the arm,
+``reconfiguration.png``, a frame of the demo's video (16-module task, A* plan, executed by the arm),
 and ``viewer.png``, the HTML viewer of that task in headless Chromium. ``--quick`` uses each
 script's quick arguments and skips the scripts that have none (they train for long). A figure
 that fails says why; the others are still made. Exit status 1 when any failed.
@@ -63,30 +63,31 @@ def run_script(cmd: list[str], timeout: float) -> str:
 def demo_figures(out: Path) -> str:
     """``reconfiguration.png`` (a video frame with the arm carrying) and ``viewer.png``."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from reconfig import generate, handling
+    from reconfig import generate, handling, planners
     from reconfig.playback import Playback
     from reconfig.render import render
     from reconfig.task import Plan
     from reconfig.viewer import write_viewer
 
     entry = generate.paper_task(0, 20)
-    plan = Plan(entry.task.name, "reference", tuple(entry.reference_plan))
+    result = planners.plan(entry.task, "astar", time_budget=60)  # what the demo executes
+    plan = result.plan or Plan(entry.task.name, "reference", tuple(entry.reference_plan))
     motion = handling.execute_plan(entry.task, plan.actions)
-    pb = Playback(entry.task, plan, motion, max_frames=400)
+    pb = Playback(entry.task, plan, motion, max_frames=300)  # the demo video's frames
     carry = [k for k, f in enumerate(pb) if f.phase == "carry"]
     frame = carry[len(carry) // 3] if carry else len(pb) // 2
-    render(entry.task, plan, out / "reconfiguration.png", motion, max_frames=400, frame=frame)
+    render(entry.task, plan, out / "reconfiguration.png", motion, max_frames=300, frame=frame)
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
     if not Path(chromium).exists():
         raise RuntimeError("reconfiguration.png made; viewer.png needs Debian's chromium package")
     with tempfile.TemporaryDirectory() as tmp:
-        page = write_viewer(entry.task, plan, Path(tmp) / "viewer.html", motion, max_frames=400)
+        page = write_viewer(entry.task, plan, Path(tmp) / "viewer.html", motion, max_frames=300)
         shot = Path(tmp) / "viewer.png"
         subprocess.run([chromium, *CHROMIUM_FLAGS, f"--user-data-dir={tmp}/profile", "--window-size=960,640",
                         "--virtual-time-budget=3000", f"--screenshot={shot}", f"{page.as_uri()}#frame={frame}"],
                        capture_output=True, timeout=120, check=True)
         shutil.move(shot, out / "viewer.png")
-    return f"reconfiguration.png (frame {frame} of {len(pb)}), viewer.png"
+    return f"reconfiguration.png ({plan.planner} plan, frame {frame} of {len(pb)}), viewer.png"
 
 
 def main(argv: list[str] | None = None) -> int:
