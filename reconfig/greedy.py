@@ -7,7 +7,7 @@ order: the moves that lower ``h`` (most first; ties go to the move that leaves t
 misplaced modules pinned, i.e. unable to move because they hold the structure together or are
 enclosed, then the fewest goal cells blocked by a wrong module or out of reach); if there are
 none, the nearest path of at most ``lookahead`` moves to a lower ``h`` (``search.best_first``,
-``local_budget`` expansions); if there is none, the ``sideways`` best moves by the same order.
+``local_budget`` expansions, moving only misplaced modules and those that may have to make way); if there is none, the ``sideways`` best moves by the same order.
 It commits to the first option and backtracks to the next option of the previous state when a
 state has none left. Visited states are never entered again (cycle avoidance), plans never
 exceed ``move_budget``, and the planner stops with ``move_budget``, ``node_budget``,
@@ -33,6 +33,18 @@ class _Tiebreak:
         self.model = model
         self.h = h
         self.origin = model.encode((0, 0, 0))
+
+    def movers(self, cells, key) -> set[int]:
+        """Modules worth moving in a lookahead: the misplaced ones, and the placed ones next to a
+        pinned misplaced module or to an unsatisfied goal cell (they may have to make way)."""
+        model, h = self.model, self.h
+        at = {model.split_element(e)[2]: e for e in key}
+        index = {c: m for m, c in enumerate(cells)}
+        misplaced = {m for m in range(1, model.n) if not h.satisfies(at[cells[m]])}
+        spots = [cells[m] for m in misplaced & model.immovable(cells)]
+        spots += [c for c in model.goal if c != self.origin and not (c in at and h.satisfies(at[c]))]
+        near = {index[n] for c in spots for n in model.neighbours[c] if n in index}
+        return misplaced | (near - {0})
 
     def __call__(self, cells, key) -> tuple[int, int]:
         model, h = self.model, self.h
@@ -77,7 +89,8 @@ class _Greedy:
         yield from ((a,) for a in self._ranked(cells, rots, better))
         for _escape in range(self.escapes if self.lookahead > 1 else 0):
             out = best_first(model, h, (cells, rots, key), target=value - 1, node_budget=self.local_budget,
-                             deadline=self.deadline, max_depth=self.lookahead, avoid=self.visited)
+                             deadline=self.deadline, max_depth=self.lookahead, avoid=self.visited,
+                             movers=self.tiebreak.movers)
             self.expansions += out.expansions
             self.generated += out.generated
             if out.status != "solved":

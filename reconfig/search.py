@@ -23,6 +23,7 @@ import dataclasses
 import heapq
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -205,12 +206,15 @@ def best_first(
     deadline: float | None = None,
     max_depth: int | None = None,
     avoid: set | frozenset = frozenset(),
+    movers: Callable[[tuple, tuple[int, ...]], set[int]] | None = None,
 ) -> SearchOutcome:
     """Partial-expansion best-first search from ``start_state = (cells, rotations, key)`` for the
     nearest state with ``h <= target``, with priority ``g + weight * max(0, h - target)``.
 
     Identities in ``avoid`` are never entered; paths longer than ``max_depth`` are cut;
-    ``deadline`` is a ``time.perf_counter()`` value.
+    ``movers(cells, key)``, if given, names the modules allowed to move from a state (a
+    restriction for local searches: the result is then no longer optimal); ``deadline`` is a
+    ``time.perf_counter()`` value.
     """
     cells0, rots0, key0 = start_state
     h0 = h.value(key0)
@@ -264,8 +268,11 @@ def best_first(
         key, hv, state_cells, state_rots = keys[nid], hs[nid], cells[nid], rots[nid]
         low, done[nid] = done[nid], f
         next_f = math.inf
+        allowed = None if movers is None else movers(state_cells, key)
         for action, cell, rot in model.successors(state_cells, state_rots):
             i = action[0]
+            if allowed is not None and i not in allowed:
+                continue
             old = model.element(i, state_cells[i], state_rots[i])
             new = model.element(i, cell, rot)
             hc = h.child_value(key, hv, old, new)
