@@ -12,6 +12,7 @@ import numpy as np
 from flax import struct
 
 from envs import state as st
+from envs import tables
 from envs.bank import bank_from_tasks
 from envs.env import Env
 from reconfig.task import SuiteEntry, Task
@@ -28,8 +29,28 @@ class FixedTask:
         return self.task
 
 
-def episodes(env: Env, logits_fn: Callable, params, tasks: st.TaskArrays, key: jax.Array, max_steps: int):
+def revisit_mask(positions, rotations, history_p, history_q, seen, n_rolls: int) -> jax.Array:
+    """(A,) bool: False for the moves whose resulting configuration is one of the ``seen``
+    entries of the history (T, N, 3) / (T, N); moves change only the mover, so a history entry
+    matches when every other module agrees and the mover lands on its cell and rotation there."""
+    n = positions.shape[0]
+    same = jnp.all(history_p == positions[None], axis=-1) & (history_q == rotations[None])  # (T, N)
+    others = (jnp.sum(same, axis=1, keepdims=True) - same) == n - 1  # all but module i agree
+    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N_j, 6)
+    target = positions[:, None, :] + jnp.asarray(tables.NORMALS)[direction]  # (N_j, 6, 3)
+    turned = jnp.asarray(tables.ROLL)[direction[None, :, :, None], jnp.arange(n_rolls)[None, None, None],
+                                      rotations[:, None, None, None]]  # (N_i, N_j, 6, R)
+    cell = jnp.all(history_p[:, :, None, None, :] == target[None, None], axis=-1)  # (T, N_i, N_j, 6)
+    pose = history_q[:, :, None, None, None] == turned[None]  # (T, N_i, N_j, 6, R)
+    hit = (seen[:, None] & others)[:, :, None, None, None] & cell[..., None] & pose
+    return ~jnp.any(hit, axis=0).reshape(-1)
+
+
+def episodes(env: Env, logits_fn: Callable, params, tasks: st.TaskArrays, key: jax.Array, max_steps: int,
+             no_revisit: bool = True):
     """Greedy episodes of all ``tasks`` (stacked TaskArrays, M lanes) for ``max_steps`` steps.
+    With ``no_revisit`` moves back to a configuration already visited in the episode are masked
+    (while another legal move exists), so a deterministic policy cannot cycle.
 
     Returns arrays: ``actions`` (M, T) flat, ``rewards`` (M, T) (0 once finished), ``distance``
     (M, T + 1), ``active`` (M, T) (the step was taken), ``solved`` (M,), ``moves`` (M,).
@@ -40,18 +61,26 @@ def episodes(env: Env, logits_fn: Callable, params, tasks: st.TaskArrays, key: j
         state, ts = lane.reset(key)
 
         def step(carry, _):
-            state, obs, done = carry
+            state, obs, done, hist_p, hist_q, seen, t = carry
+            hist_p, hist_q, seen = hist_p.at[t].set(state.positions), hist_q.at[t].set(state.rotations), seen.at[t].set(True)
             logits = logits_fn(params, jax.tree.map(lambda x: x[None], obs))[0]
-            action = MaskedCategorical.create(logits, obs.action_mask).mode()
+            mask = obs.action_mask
+            if no_revisit:
+                allowed = mask & revisit_mask(state.positions, state.rotations, hist_p, hist_q, seen, env.n_rolls)
+                mask = jnp.where(jnp.any(allowed), allowed, mask)
+            action = MaskedCategorical.create(logits, mask).mode()
             nxt, ts = lane.step(state, action)
             keep = ~done
             state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), nxt, state)
             obs = jax.tree.map(lambda a, b: jnp.where(keep, a, b), ts.observation, obs)
             out = {"action": action, "reward": jnp.where(keep, ts.reward, 0.0), "active": keep,
                    "distance": state.distance, "solved": ts.extras["solved"] & keep}
-            return (state, obs, done | ts.last()), out
+            return (state, obs, done | ts.last(), hist_p, hist_q, seen, t + 1), out
 
-        _, out = jax.lax.scan(step, (state, ts.observation, ts.extras["solved"]), None, length=max_steps)
+        n = state.positions.shape[0]
+        init = (state, ts.observation, ts.extras["solved"], jnp.zeros((max_steps, n, 3), jnp.int32),
+                jnp.zeros((max_steps, n), jnp.int32), jnp.zeros(max_steps, bool), jnp.int32(0))
+        _, out = jax.lax.scan(step, init, None, length=max_steps)
         solved = ts.extras["solved"] | jnp.any(out["solved"])
         first = jnp.concatenate([state.distance[None], out["distance"]])
         return {"actions": out["action"], "rewards": out["reward"], "active": out["active"],
@@ -62,13 +91,13 @@ def episodes(env: Env, logits_fn: Callable, params, tasks: st.TaskArrays, key: j
 
 
 def evaluate(env: Env, logits_fn: Callable, params, tasks: Sequence[Task | SuiteEntry], *,
-             max_steps: int | None = None, seed: int = 0) -> dict[str, np.ndarray]:
+             max_steps: int | None = None, seed: int = 0, no_revisit: bool = True) -> dict[str, np.ndarray]:
     """Host arrays of ``episodes`` for a list of tasks, in the env's type vocabulary."""
     items = [t.task if isinstance(t, SuiteEntry) else t for t in tasks]
     bank = bank_from_tasks(items, env.type_names)
     steps = env.params.max_steps if max_steps is None else max_steps
-    run = jax.jit(episodes, static_argnums=(1, 5))
-    out = run(env, logits_fn, params, bank.tasks, jax.random.PRNGKey(seed), steps)
+    run = jax.jit(episodes, static_argnums=(1, 5, 6))
+    out = run(env, logits_fn, params, bank.tasks, jax.random.PRNGKey(seed), steps, no_revisit)
     return jax.tree.map(np.asarray, out)
 
 

@@ -1,0 +1,39 @@
+"""Suite evaluation helpers against the NumPy rules."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from reconfig import generate, rules
+from train.evaluate import revisit_mask, reward_curve, summary
+
+
+@pytest.mark.parametrize("roll", [False, True])
+def test_revisit_mask_blocks_exactly_the_moves_back_to_a_seen_configuration(roll):
+    task = generate.scrambled_task(3, 5, 3, roll_actions=roll).task
+    state = rules.State.of(task)
+    legal = np.argwhere(rules.legal_mask(task, state))
+    after = rules.apply(task, state, legal[len(legal) // 2])
+    history_p = jnp.asarray(np.stack([state.positions, after.positions, np.zeros_like(state.positions)]), jnp.int32)
+    history_q = jnp.asarray(np.stack([state.rotations, after.rotations, np.zeros_like(state.rotations)]), jnp.int32)
+    seen = jnp.array([True, True, False])
+    mask = np.asarray(revisit_mask(jnp.asarray(state.positions, jnp.int32), jnp.asarray(state.rotations, jnp.int32),
+                                   history_p, history_q, seen, task.n_rolls))
+    for action in legal:
+        nxt = rules.apply(task, state, action)
+        again = np.array_equal(nxt.positions, after.positions) and np.array_equal(nxt.rotations, after.rotations)
+        assert mask[rules.flat_index(task, action)] == (not again)
+    assert (~mask).sum() >= 1
+
+
+def test_summary_and_reward_curve():
+    result = {
+        "solved": np.array([True, False, True]), "moves": np.array([2, 4, 3]),
+        "active": np.array([[1, 1, 0, 0], [1, 1, 1, 1], [1, 1, 1, 0]], bool),
+        "rewards": np.array([[-0.5, 1.0, 0, 0], [-1, -1, -1, -1], [-0.5, -0.25, 1.0, 0]]),
+    }
+    s = summary(result, [2, None, 2])
+    assert s["success_rate"] == pytest.approx(2 / 3)
+    assert s["mean_moves"] == pytest.approx(2.5)
+    assert s["gap"] == pytest.approx(2.5 / 2 - 1)
+    np.testing.assert_allclose(reward_curve(result), [(-0.5 - 1 - 0.5) / 3, (1 - 1 - 0.25) / 3, 0.0, -1.0])
