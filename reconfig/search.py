@@ -13,7 +13,8 @@ budget (expansions) or time budget and says so. Heuristics (docs/planners.md):
   wrong facing and rolls are allowed (it must leave and come back), and is excluded when rolls
   are off and its facing differs (facings never change then). Every move moves one module, so
   the sum bounds the moves left; one move changes one module's costs by at most one, so it is
-  consistent. It is never below ``misplaced`` and equals it for orientation-free types.
+  consistent. It is never below ``misplaced`` and equals it for types whose entries ask for
+  no facing (computed as a count there).
 """
 
 from __future__ import annotations
@@ -130,7 +131,11 @@ class Assignment(Misplaced):
         for cell, (t, f) in model.goal.items():
             if cell != origin:
                 self._entries.setdefault(t, []).append((cell, f))
-        self._oriented = {names.index(n) for n, face in task.types.items() if face is not None}
+        # Types whose goal entries never ask for a facing cost what ``misplaced`` counts.
+        self._oriented = {
+            t for t, entries in self._entries.items()
+            if task.types[names[t]] is not None and any(f >= 0 for _cell, f in entries)
+        }
         self._cost: dict[tuple[int, ...], float] = {}
 
     def _type_cost(self, elements: tuple[int, ...]) -> float:
