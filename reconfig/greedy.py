@@ -1,18 +1,19 @@
 """Greedy planner for large N: per-type assignment bound, greedy moves with a short lookahead.
 
 The score of a state is ``h``, the per-type assignment of modules to goal entries
-(``search.Assignment``: scipy's ``linear_sum_assignment`` for types with a functional face, a
-count for the others, where the assignment is trivial). From each state the planner tries, in
-order: the moves that lower ``h`` (most first; ties go to the move that leaves the fewest
-misplaced modules pinned, i.e. unable to move because they hold the structure together or are
-enclosed, then the fewest goal cells blocked by a wrong module or out of reach); if there are
-none, the nearest path of at most ``lookahead`` moves to a lower ``h`` (``search.best_first``,
-``local_budget`` expansions, moving only misplaced modules and those that may have to make way); if there is none, the ``sideways`` best moves by the same order.
-It commits to the first option and backtracks to the next option of the previous state when a
-state has none left. Visited states are never entered again (cycle avoidance), plans never
-exceed ``move_budget``, and the planner stops with ``move_budget``, ``node_budget``,
-``time_budget`` or ``stuck`` (every option tried) rather than looping; an unsolved result
-carries the partial plan it stopped on (empty when it backtracked to the start).
+(``search.Assignment``: scipy's ``linear_sum_assignment`` for types whose entries ask for a
+facing, a count for the others, where the assignment is trivial). From each state the planner
+tries, in order: the moves that lower ``h`` (most first; ties go to the move that leaves the
+fewest misplaced modules pinned, i.e. unable to move because they hold the structure together
+or are enclosed, then the fewest goal cells blocked by a wrong module or out of reach); if
+there are none, the nearest path of at most ``lookahead`` moves to a lower ``h``
+(``search.best_first``, ``local_budget`` expansions, moving only misplaced modules and those
+that may have to make way); then the ``sideways`` best other moves by the same order (none by
+default). It commits to the first option and backtracks to the next option of the previous
+state when a state has none left. Visited states are never entered again (cycle avoidance),
+plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
+``node_budget``, ``time_budget`` or ``stuck`` (every option tried) rather than looping; an
+unsolved result carries the partial plan it stopped on (empty when it backtracked to the start).
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ from reconfig.task import Task
 
 
 class _Tiebreak:
-    """Secondary scores of a state: pinned misplaced modules, blocked or unreachable goal cells."""
+    """Secondary scores of a state (pinned misplaced modules, blocked or unreachable goal cells)
+    and the modules a lookahead may move."""
 
     def __init__(self, model: MoveModel, h: Assignment):
         self.model = model
