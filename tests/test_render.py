@@ -127,3 +127,21 @@ def test_cli_render_and_errors(tiny, tmp_path, capsys):
     assert (tmp_path / "v.html").stat().st_size > 100_000
     err = capsys.readouterr().err
     assert "--size" in err and "use .mp4, .gif or .png" in err and "none.npz" in err
+
+
+def test_cli_render_falls_back_to_osmesa_when_egl_fails(tiny, tmp_path):
+    import subprocess
+    import sys
+
+    task, plan = tiny
+    save_task(task, tmp_path / "t.json")
+    save_plan(plan, tmp_path / "p.json")
+    # no EGL vendor library: EGL cannot create a display, OSMesa still renders
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl",
+           "__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "none.json")}
+    proc = subprocess.run([sys.executable, "-m", "reconfig", "render", str(tmp_path / "t.json"), str(tmp_path / "p.json"),
+                           "--out", str(tmp_path / "f.png"), "--size", "160x128"],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "retrying with MUJOCO_GL=osmesa" in proc.stderr
+    assert iio.imread(tmp_path / "f.png").std() > 10
