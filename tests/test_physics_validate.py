@@ -131,3 +131,15 @@ def test_motion_is_cut_at_walks_grasps_and_moves():
     assert [r["move"] for r in reports] == list(range(len(entry.reference_plan)))
     assert all(r["passed"] for r in reports), reports
     assert all(r["max_error"] < verdict.TRACKING_TOL for r in reports)
+
+
+def test_paint_colours_slots_by_module_type():
+    model = mjmodel.structure_model(3)
+    mjmodel.paint(model, ["core", "camera", "fuel_tank"], carried_type="solar")
+    lay = mjmodel.layout(model)
+    np.testing.assert_allclose(model.geom_rgba[lay.slot_geoms[0]], mjmodel.TYPE_COLOURS["core"])
+    np.testing.assert_allclose(model.geom_rgba[lay.slot_geoms[1]], mjmodel.TYPE_COLOURS["camera"])
+    np.testing.assert_allclose(model.geom_rgba[lay.slot_geoms[2]], mjmodel.type_colour("fuel_tank"))
+    np.testing.assert_allclose(model.geom_rgba[model.geom("payload_visual").id], mjmodel.TYPE_COLOURS["solar"])
+    assert mjmodel.type_colour("fuel_tank") != mjmodel.type_colour("radiator")
+    assert not np.allclose(mjmodel.structure_model(3).geom_rgba[lay.slot_geoms[0]], mjmodel.TYPE_COLOURS["core"])
