@@ -91,8 +91,12 @@ class Playback:
             for a in self.actions:
                 states.append(rules.apply(task, states[-1], a))
         else:
+            if motion.task and motion.task != task.name:
+                raise ValueError(f"the motion is of task {motion.task!r}, not {task.name!r}")
             if motion.positions.shape[0] != len(self.actions) + 1:
                 raise ValueError(f"motion has {motion.positions.shape[0] - 1} moves, plan has {len(self.actions)}")
+            if not np.array_equal(motion.positions[0], task.positions):
+                raise ValueError("the motion does not start from the task's configuration")
             states = [rules.State(p, r) for p, r in zip(motion.positions, motion.rotations)]
         self.states = states
         #: satisfied[s][g]: goal entry g holds in state s

@@ -145,3 +145,12 @@ def test_cli_render_falls_back_to_osmesa_when_egl_fails(tiny, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "retrying with MUJOCO_GL=osmesa" in proc.stderr
     assert iio.imread(tmp_path / "f.png").std() > 10
+
+
+def test_motion_of_another_plan_is_refused(tiny, motion):
+    task, plan = tiny
+    with pytest.raises(ValueError, match="moves, plan has"):
+        Playback(task, Plan(task.name, "x", plan.actions[:-1]), motion)
+    other = generate.scrambled_task(4, 5, 3).task
+    with pytest.raises(ValueError, match="not 'scramble-n5-f3-s4'"):
+        Playback(other, Plan(other.name, "x", ()), motion)
