@@ -31,9 +31,7 @@ PRESETS = {
     ],
     "gpu": [
         ("a2c (A3C) 400k", "experiments/a3c.toml", [], 1),
-        ("a2c (A3C) 400k", "experiments/a3c.toml", [], 16),
         ("a2c (A3C) 400k", "experiments/a3c.toml", [], 128),
-        ("ppo 400k", "experiments/ppo.toml", [], 1),
         ("ppo 400k", "experiments/ppo.toml", [], 128),
         ("sac 400k", "experiments/sac.toml", ["algo.buffer_size=100000"], 8),
         ("IL+A3C (paper.toml)", "experiments/paper.toml", [], 4),
