@@ -90,6 +90,11 @@ def demo_figures(out: Path) -> str:
     return f"reconfiguration.png ({plan.planner} plan, frame {frame} of {len(pb)}), viewer.png"
 
 
+def _missing_run(checkpoint: str) -> str:
+    raise RuntimeError(f"needs a training run at {checkpoint}: `reconfig train --config experiments/demo.toml` "
+                       "writes runs/demo, or pass --checkpoint DIR")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m experiments.figures", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/figures", help="output folder (default docs/figures)")
@@ -107,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         cmd = script_command(script, out, args.quick, args.checkpoint)
         if cmd is None:
             print(f"{script.stem:<28s} {'skipped':<7s} {0:6.1f}s  not with --quick (it trains for long)", flush=True)
+        elif args.checkpoint in cmd and not Path(args.checkpoint).is_dir():
+            jobs.append((script.stem, lambda: _missing_run(args.checkpoint)))
         else:
             jobs.append((script.stem, lambda cmd=cmd: run_script(cmd, args.timeout)))
     if not args.scripts_only:
