@@ -55,6 +55,8 @@ _SCENE_XML = """
 
 @dataclasses.dataclass
 class RenderResult:
+    """What ``render`` wrote: the file, its number of frames and their size."""
+
     path: Path
     frames: int
     width: int
@@ -109,13 +111,16 @@ class SceneRenderer:
 
     # -- 3-D scene ----------------------------------------------------------------------------
 
-    def _geom(self, kind, size, pos, mat, rgba) -> None:
+    def _geom(self, kind, size, pos, mat, rgba):
+        """Append a geom to the scene; None when the scene is full."""
         scn = self.renderer.scene
         if scn.ngeom >= scn.maxgeom:
-            return
-        mujoco.mjv_initGeom(scn.geoms[scn.ngeom], kind, np.asarray(size, float), np.asarray(pos, float),
+            return None
+        geom = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(geom, kind, np.asarray(size, float), np.asarray(pos, float),
                             np.asarray(mat, float).reshape(9), np.asarray(rgba, np.float32))
         scn.ngeom += 1
+        return geom
 
     def _cube(self, centre, rot, colour, alpha: float, half: float, face: int | None) -> None:
         box = mujoco.mjtGeom.mjGEOM_BOX
@@ -129,9 +134,9 @@ class SceneRenderer:
 
     def _arm(self, points: np.ndarray) -> None:
         for a, b in zip(points[:-1], points[1:]):
-            self._geom(mujoco.mjtGeom.mjGEOM_CAPSULE, [0, 0, 0], [0, 0, 0], np.eye(3), ARM_COLOUR)
-            g = self.renderer.scene.geoms[self.renderer.scene.ngeom - 1]
-            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, ARM_RADIUS, a, b)
+            link = self._geom(mujoco.mjtGeom.mjGEOM_CAPSULE, [0, 0, 0], [0, 0, 0], np.eye(3), ARM_COLOUR)
+            if link is not None:
+                mujoco.mjv_connector(link, mujoco.mjtGeom.mjGEOM_CAPSULE, ARM_RADIUS, a, b)
         for n, p in enumerate(points):
             end = n in (0, len(points) - 1)
             colour = (0.95, 0.55, 0.10, 1.0) if end else (0.35, 0.37, 0.42, 1.0)
