@@ -353,7 +353,8 @@ def policy_demo_entry(seed: int) -> SuiteEntry:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m reconfig.demo", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m reconfig.demo", description="The whole pipeline on the paper's 16-module case, "
+                                     "within a time budget; see docs/viewer.md.")
     parser.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     parser.add_argument("--modules", type=int, default=16, help="modules (16: the paper's case; default 16)")
     parser.add_argument("--seed", type=int, default=0, help="task seed (default 0)")
