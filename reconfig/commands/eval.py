@@ -14,6 +14,8 @@ def register(sub) -> None:
     parser.add_argument("--astar", type=int, default=0, metavar="NODES",
                         help="also run exact A* with this node budget per task and report the gap")
     parser.add_argument("--greedy", action="store_true", help="also run the greedy planner")
+    parser.add_argument("--allow-revisits", action="store_true",
+                        help="plain greedy policy: do not mask moves back to configurations already visited")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.set_defaults(run=run)
 
@@ -36,8 +38,8 @@ def run(args) -> int:
         raise InputError(f"--max-steps: must be >= 1, got {args.max_steps}")
     name, entries = load_suite(args.suite)
     env, logits, params = policy_env([e.task for e in entries], args.checkpoint, args.max_steps)
-    result = evaluate(env, logits, params, entries)
-    report = {"suite": name, "checkpoint": args.checkpoint,
+    result = evaluate(env, logits, params, entries, no_revisit=not args.allow_revisits)
+    report = {"suite": name, "checkpoint": args.checkpoint, "no_revisit": not args.allow_revisits,
               **summary(result, [len(e.reference_plan) if e.reference_plan else None for e in entries])}
     rows = [("policy", report["success_rate"], report["mean_moves"])]
     if args.astar:
