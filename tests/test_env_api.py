@@ -55,7 +55,8 @@ def _stats_rollout(env, key, batch, steps):
         actions = jax.vmap(wrappers.pick_legal)(u, ts.observation.action_mask)
         states, ts = wrappers.step_many(runner, states, actions)
         out = (ts.reward, ts.extras["illegal"], ts.extras["episode"], states.inner.positions,
-               ts.observation.module_features, ts.observation.matrix, ts.discount, ts.truncated)
+               ts.observation.module_features, ts.observation.matrix, ts.discount, ts.truncated,
+               states.inner.stuck == ~jnp.any(ts.observation.action_mask, axis=-1))
         return (states, ts), out
 
     _, outs = jax.lax.scan(body, (states, ts), jax.random.split(key, steps))
@@ -65,7 +66,9 @@ def _stats_rollout(env, key, batch, steps):
 def test_random_legal_rollouts_run_to_the_end(entries):
     env = envs.from_suite(entries, params=envs.EnvParams(max_steps=15))
     rollout = jax.jit(_stats_rollout, static_argnums=(2, 3))
-    reward, illegal, episode, positions, features, matrix, discount, truncated = rollout(env, jax.random.key(1), 4, 40)
+    reward, illegal, episode, positions, features, matrix, discount, truncated, stuck_ok = rollout(
+        env, jax.random.key(1), 4, 40)
+    assert np.all(np.asarray(stuck_ok))  # the cheap dead-end flag agrees with the mask
     for x in (reward, features, matrix):
         assert np.all(np.isfinite(np.asarray(x)))
     assert not np.any(np.asarray(illegal))
