@@ -3,7 +3,8 @@
     .venv/bin/python experiments/bench_motion.py [--suites heldout-n8 heldout-n16 ...] [--limit K]
         [--dt 0.05] [--out out/bench/motion.json]
 
-Per suite: fraction of moves executable, plans executed whole, and per executed move the mean
+Per suite: fraction of moves executable (of all, and of those attempted: execution stops at a
+plan's first move the arm cannot do), plans executed whole, and per executed move the mean
 footholds, walking steps, relays, tool path length, motion duration and planning time (wall
 clock of ``reconfig.handling.handle_move``), plus the reasons of the moves that were not.
 Suites without reference plans (the independent ones) have nothing to execute and are skipped.
@@ -50,6 +51,7 @@ def bench_suite(path: Path, limit: int | None, dt: float) -> dict:
         "tasks": len(entries),
         "moves": len(moves),
         "executable_fraction": len(ok) / len(moves) if moves else float("nan"),
+        "executable_of_attempted": len(ok) / max(1, len(moves) - reasons["not attempted"]),
         "plans_executed_fraction": plans_ok / len(entries) if entries else float("nan"),
         "footholds_per_move": float(np.mean([len(r["footholds"]) for r in ok])) if ok else float("nan"),
         "walking_steps_per_move": mean("walking_steps"),
@@ -64,7 +66,8 @@ def bench_suite(path: Path, limit: int | None, dt: float) -> dict:
 
 COLUMNS = (
     ("suite", "suite", "{}"), ("tasks", "tasks", "{}"), ("moves", "moves", "{}"),
-    ("executable_fraction", "exec", "{:.3f}"), ("plans_executed_fraction", "plans", "{:.3f}"),
+    ("executable_fraction", "exec", "{:.3f}"), ("executable_of_attempted", "of att", "{:.3f}"),
+    ("plans_executed_fraction", "plans", "{:.3f}"),
     ("footholds_per_move", "feet", "{:.2f}"), ("walking_steps_per_move", "walk", "{:.2f}"),
     ("relays_per_move", "relay", "{:.3f}"), ("path_length_per_move", "path", "{:.1f}"),
     ("duration_per_move_s", "dur s", "{:.1f}"), ("planning_time_per_move_s", "plan s", "{:.2f}"),
