@@ -236,3 +236,18 @@ def test_arm_links_stay_out_of_the_structure(executed):
                 gap = np.linalg.norm(np.maximum(np.abs(points[:, None] - cells[None]) - 0.5, 0), axis=2)
                 assert gap.min() >= handling.ARM_RADIUS - handling.PENETRATION_TOL - 0.01, (s, joint)
         releases.clear()
+
+
+@pytest.mark.parametrize("planner,seed", [("greedy", 40), ("greedy", 41), ("astar", 42)])
+def test_plans_from_the_planners_are_executed_or_reported(planner, seed):
+    from reconfig import planners
+
+    entry = generate.scrambled_task(seed, 8, 4)
+    result = planners.plan(entry.task, planner)
+    assert result.solved and result.actions
+    motion = handling.execute_plan(entry.task, result.actions, dt=DT)
+    assert len(motion.report) == len(result.actions)
+    assert all(r["executable"] or r["reason"] for r in motion.report)
+    assert kin.within_limits(motion.q).all()
+    same_base = motion.foothold[1:] == motion.foothold[:-1]
+    assert np.all(np.abs(np.diff(motion.q, axis=0))[same_base] / DT <= kin.MAX_JOINT_SPEED + 1e-6)
