@@ -9,7 +9,7 @@ or are enclosed, then the fewest goal cells blocked by a wrong module or out of 
 there are none, the nearest path of at most ``lookahead`` moves to a lower ``h``
 (``search.best_first``, ``local_budget`` expansions, moving only misplaced modules and those
 that may have to make way); then the ``sideways`` best other moves by the same order (none by
-default). It commits to the first option and backtracks to the next option of the previous
+default, one in the last restart). It commits to the first option and backtracks to the next option of the previous
 state when a state has none left. Visited states are never entered again (cycle avoidance),
 plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
 ``node_budget``, ``time_budget`` or ``stuck`` (every option tried) rather than looping; an
@@ -131,7 +131,7 @@ def greedy(
 ) -> PlanResult:
     """Plan greedily (module docstring). Attempt 0 breaks the last ties in move order; when it
     fails, up to ``restarts`` more attempts break them at random (``seed``), each with at most
-    ``10 * local_budget`` expansions. ``move_budget`` defaults to ``4 * N + 2 * h(start)``;
+    ``10 * local_budget`` expansions, the last one also allowed one sideways move per state. ``move_budget`` defaults to ``4 * N + 2 * h(start)``;
     ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``."""
     if lookahead < 1 or sideways < 0 or restarts < 0:
         raise ValueError("lookahead must be >= 1, sideways >= 0 and restarts >= 0")
@@ -141,8 +141,10 @@ def greedy(
     rng = np.random.default_rng(seed)
     expansions = generated = 0
     for attempt in range(restarts + 1):
-        run = _Greedy(task, lookahead, local_budget, sideways, escapes, deadline, rng if attempt else None)
-        share = nodes - expansions if attempt == restarts else min(nodes - expansions, 10 * local_budget)
+        last = attempt == restarts
+        run = _Greedy(task, lookahead, local_budget, max(sideways, 1) if last and attempt else sideways, escapes,
+                      deadline, rng if attempt else None)
+        share = nodes - expansions if last else min(nodes - expansions, 10 * local_budget)
         status, plan, h0 = _attempt(run, task, move_budget, share)
         expansions += run.expansions
         generated += run.generated
