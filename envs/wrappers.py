@@ -89,25 +89,46 @@ def step_many(env, states, actions: jax.Array):
     return jax.vmap(env.step)(states, actions)
 
 
-def pick_legal(u: jax.Array, mask: jax.Array) -> jax.Array:
+_EXACT = jax.lax.Precision.HIGHEST
+
+
+def _sums(x: jax.Array, products: bool) -> jax.Array:
+    """Sums over the last axis: a float32 product with ones, or an integer reduction."""
+    if products:
+        return jnp.dot(x.astype(jnp.float32), jnp.ones(x.shape[-1], jnp.float32), precision=_EXACT)
+    return jnp.sum(x, axis=-1, dtype=jnp.int32)
+
+
+def _prefix_sums(x: jax.Array, products: bool) -> jax.Array:
+    """Inclusive prefix sums of a short vector: a product with an upper-triangular matrix of
+    ones, or a triangular masked integer sum (no scan either way)."""
+    if products:
+        return jnp.dot(x.astype(jnp.float32), jnp.triu(jnp.ones((x.shape[0],) * 2, jnp.float32)), precision=_EXACT)
+    idx = jnp.arange(x.shape[0])
+    return jnp.sum(jnp.where(idx[:, None] >= idx[None, :], x[None, :], 0), axis=1, dtype=jnp.int32)
+
+
+def pick_legal(u: jax.Array, mask: jax.Array, *, products: bool | None = None) -> jax.Array:
     """The legal action of rank ``floor(u * count)`` in a flat mask, for ``u`` in [0, 1):
     uniform over legal actions when ``u`` is uniform. Index 0 if none is legal.
 
-    Two levels (rows of the smallest divisor of A from sqrt(A) up), counts and prefix sums as
-    float32 products with all-ones and triangular matrices at full precision (exact below 2**24;
-    on the CPU much faster than XLA's integer reductions and scans)."""
+    Two levels (rows of the smallest divisor of A from sqrt(A) up), so no prefix sum runs over
+    the whole mask. ``products`` (default: on the CPU) does the counting as float32 matrix
+    products at full precision, exact below 2**24 and much faster than XLA's CPU integer
+    reductions; elsewhere integer reductions fuse and read the mask as bytes."""
+    if products is None:
+        products = jax.default_backend() == "cpu"
     size = mask.shape[-1]
     width = next(w for w in range(math.isqrt(size - 1) + 1, size + 1) if size % w == 0) if size > 1 else 1
     rows = size // width
-    grid = mask.reshape(rows, width).astype(jnp.float32)
-    exact = jax.lax.Precision.HIGHEST
-    per_row = jnp.dot(grid, jnp.ones(width, jnp.float32), precision=exact)
-    ends = jnp.dot(per_row, jnp.triu(jnp.ones((rows, rows), jnp.float32)), precision=exact)  # inclusive
+    grid = mask.reshape(rows, width)
+    per_row = _sums(grid, products).astype(jnp.int32)
+    ends = _prefix_sums(per_row, products).astype(jnp.int32)
     count = ends[-1]
-    rank = jnp.minimum(jnp.floor(u * count), jnp.maximum(count - 1, 0))
+    rank = jnp.minimum((u * count).astype(jnp.int32), jnp.maximum(count - 1, 0))
     row = jnp.minimum(jnp.sum(ends <= rank), rows - 1)
     within = rank - (ends[row] - per_row[row])
-    line = jnp.dot(grid[row], jnp.triu(jnp.ones((width, width), jnp.float32)), precision=exact)
+    line = _prefix_sums(grid[row], products).astype(jnp.int32)
     column = jnp.minimum(jnp.sum(line <= within), width - 1)
     return jnp.where(count > 0, row * width + column, 0).astype(jnp.int32)
 

@@ -200,10 +200,11 @@ def test_arm_mask_is_anded_and_a_full_block_ends_the_episode(entries):
     assert not bool(ts.extras["illegal"]) and bool(ts.terminated) and bool(ts.extras["dead_end"])
 
 
-def test_pick_legal_takes_the_legal_action_of_the_drawn_rank():
+@pytest.mark.parametrize("products", [False, True])
+def test_pick_legal_takes_the_legal_action_of_the_drawn_rank(products):
     rng = np.random.default_rng(0)
-    pick = jax.jit(jax.vmap(wrappers.pick_legal))
-    for size in (5, 384, 1536):
+    pick = jax.jit(jax.vmap(lambda u, m: wrappers.pick_legal(u, m, products=products)))
+    for size in (5, 384, 1536, 6144):
         masks = rng.random((32, size)) < rng.choice([0.0, 0.02, 0.5, 1.0], size=(32, 1))
         u = rng.random(32).astype(np.float32)
         got = np.asarray(pick(jnp.asarray(u), jnp.asarray(masks)))
