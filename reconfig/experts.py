@@ -121,9 +121,10 @@ def build_experts(
     for t, entry in enumerate(entries):
         task = entry.task
         actions = _plan_for(entry, source, options or {})
-        check = rules.check_plan(task, actions or ())
-        if actions is not None and not check.ok:
-            raise ValueError(f"{task.name}: the {source} plan is not valid: {check.message}")
+        if actions is not None:
+            check = rules.check_plan(task, actions)
+            if not check.ok:
+                raise ValueError(f"{task.name}: the {source} plan is not valid: {check.message}")
         per_task["offsets"].append(len(per_step["action"]))
         state = rules.State.of(task)
         for s, action in enumerate(actions or ()):
