@@ -189,12 +189,11 @@ def make_heuristic(name: str, model: MoveModel) -> Misplaced:
 @dataclasses.dataclass(frozen=True)
 class SearchOutcome:
     """What ``best_first`` found: ``status`` (``solved`` when a state with ``h <= target`` was
-    popped), the path to it, that state ``(cells, rotations, key)``, work done, and the
-    smallest priority left open (a lower bound on the cost of reaching the target at ``w = 1``)."""
+    popped), the path to it, work done, and the smallest priority left open (a lower bound on
+    the cost of reaching the target at ``w = 1``)."""
 
     status: str
     actions: tuple[tuple[int, int, int, int], ...]
-    state: tuple | None
     expansions: int
     generated: int
     lower: float
@@ -225,9 +224,9 @@ def best_first(
     h0 = h.value(key0)
     expansions = generated = 0
     if math.isinf(h0):
-        return SearchOutcome("exhausted", (), None, 0, 0, math.inf)
+        return SearchOutcome("exhausted", (), 0, 0, math.inf)
     if h0 <= target:
-        return SearchOutcome("solved", (), start_state, 0, 0, 0)
+        return SearchOutcome("solved", (), 0, 0, 0)
     excess = max(0.0, h0 - target)
     # Popped nodes: state, identity, g, h, parent, action, priority of the last expansion.
     cells, rots, keys, gs, hs, parents, actions, done = [cells0], [rots0], [key0], [0], [h0], [-1], [None], [-math.inf]
@@ -243,17 +242,16 @@ def best_first(
             action, cell, rot, ckey, g = move
             if ckey in closed or best_g[ckey] < g:
                 continue
-            i = action[0]
-            pc, pr = cells[ref], rots[ref]
-            state = (pc[:i] + (cell,) + pc[i + 1:], pr[:i] + (rot,) + pr[i + 1:], ckey)
             if hp <= target:
                 path = [action]
                 while ref > 0:
                     path.append(actions[ref])
                     ref = parents[ref]
-                return SearchOutcome("solved", tuple(reversed(path)), state, expansions, generated, g)
-            cells.append(state[0])
-            rots.append(state[1])
+                return SearchOutcome("solved", tuple(reversed(path)), expansions, generated, g)
+            i = action[0]
+            pc, pr = cells[ref], rots[ref]
+            cells.append(pc[:i] + (cell,) + pc[i + 1:])
+            rots.append(pr[:i] + (rot,) + pr[i + 1:])
             keys.append(ckey)
             gs.append(g)
             hs.append(hp)
@@ -263,9 +261,9 @@ def best_first(
             closed.add(ckey)
             nid = len(keys) - 1
         if node_budget is not None and expansions >= node_budget:
-            return SearchOutcome("node_budget", (), None, expansions, generated, f)
+            return SearchOutcome("node_budget", (), expansions, generated, f)
         if deadline is not None and time.perf_counter() > deadline:
-            return SearchOutcome("time_budget", (), None, expansions, generated, f)
+            return SearchOutcome("time_budget", (), expansions, generated, f)
         g1 = gs[nid] + 1
         if max_depth is not None and g1 > max_depth:
             continue
@@ -297,7 +295,7 @@ def best_first(
         if next_f < math.inf:
             tie += 1
             heapq.heappush(heap, (next_f, hv, -tie, nid, None))
-    return SearchOutcome("exhausted", (), None, expansions, generated, math.inf)
+    return SearchOutcome("exhausted", (), expansions, generated, math.inf)
 
 
 def astar(
