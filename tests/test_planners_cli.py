@@ -62,3 +62,27 @@ def test_planners_do_not_import_train_until_the_policy_is_asked_for():
 def test_policy_with_a_directory_that_is_no_run_is_reported(task_file, tmp_path, capsys):
     assert main(["plan", str(task_file), "--planner", "policy", "--checkpoint", str(tmp_path)]) == 2
     assert "not a training run directory" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_policy_planner_runs_a_trained_checkpoint_and_its_plan_is_checked(tmp_path, capsys):
+    from train_helpers import tiny_config, tiny_suite
+
+    from reconfig import planners, rules
+    from reconfig.task import load_suite
+    from train import loop
+
+    suite = tiny_suite(tmp_path)
+    loop.run(tiny_config(suite, tmp_path / "run"), out=tmp_path / "run", print_fn=lambda *_: None)
+    task = load_suite(suite)[1][0].task
+    result = planners.plan(task, "policy", checkpoint=tmp_path / "run")
+    check = rules.check_plan(task, result.actions)
+    assert check.steps == len(result.actions)  # every move legal
+    assert result.status == ("solved" if check.ok else "failed") and result.planner == "policy"
+    save_task(task, tmp_path / "task.json")
+    out = tmp_path / "plan.json"
+    code = main(["plan", str(tmp_path / "task.json"), "--planner", "policy", "--checkpoint", str(tmp_path / "run"),
+                 "--out", str(out)])
+    assert code == (0 if result.solved else 1)
+    assert f"{task.name}: policy: " in capsys.readouterr().out
+    assert out.exists() == result.solved
