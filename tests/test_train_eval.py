@@ -37,3 +37,21 @@ def test_summary_and_reward_curve():
     assert s["mean_moves"] == pytest.approx(2.5)
     assert s["gap"] == pytest.approx(2.5 / 2 - 1)
     np.testing.assert_allclose(reward_curve(result), [(-0.5 - 1 - 0.5) / 3, (1 - 1 - 0.25) / 3, 0.0, -1.0])
+
+
+def test_expert_file_gives_legal_observed_pairs(tmp_path):
+    from reconfig.experts import build_experts, save_experts
+    from reconfig.task import load_suite
+    from train.loop import make_env, make_expert
+    from train_helpers import tiny_config, tiny_suite
+
+    suite = tiny_suite(tmp_path)
+    name, entries = load_suite(suite)
+    data = build_experts(name, entries, "astar")
+    save_experts(data, tmp_path / "experts.npz")
+    config = tiny_config(suite, tmp_path / "run", imitation={"kind": "bc", "expert": str(tmp_path / "experts.npz")})
+    expert = make_expert(config, make_env(config))
+    actions = np.asarray(expert["action"])
+    assert actions.shape == (data.n_steps,)
+    mask = np.asarray(expert["obs"].action_mask)
+    assert mask[np.arange(actions.size), actions].all()

@@ -94,7 +94,7 @@ class ImitationConfig:
     steps: int = 2_000  # BC: gradient steps; GAIL: env steps
     lr: float = 1e-3  # BC learning rate
     batch_size: int = 256  # BC minibatch of expert (state, action) pairs
-    expert: str = ""  # expert NPZ (reconfig.experts); "" = the suite's reversed random walks
+    expert: str = ""  # expert file (reconfig-experts/1, e.g. A* plans); "" = reversed random walks
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,4 +1,6 @@
-"""Expert (observation, action) pairs for behaviour cloning and GAIL.
+"""Expert (observation, action) pairs for behaviour cloning and GAIL: from a suite's reference
+plans, from an expert file of ``reconfig.experts`` (``imitation.expert``), or from walks generated
+on the device.
 
 The paper's expert is a random walk away from the goal, reversed; suites made by scrambling carry
 it as ``reference_plan``. Each plan is replayed with the NumPy rules (so a bad plan is an error,
@@ -16,6 +18,7 @@ import numpy as np
 from envs import state as st
 from envs.generator import make_bank
 from reconfig import rules
+from reconfig.experts import load_experts
 from reconfig.task import SuiteEntry
 
 
@@ -42,8 +45,23 @@ def pairs_from_plans(entries: Sequence[SuiteEntry]):
 
 def dataset(env, entries: Sequence[SuiteEntry]) -> dict:
     """``{"obs": Observation batch, "action": (M,) int32}`` on the device for ``env``."""
-    index, positions, rotations, steps, actions = pairs_from_plans(entries)
-    bank = st.stack([st.task_arrays(e.task, env.type_names) for e in entries])
+    return observations(env, [e.task for e in entries], *pairs_from_plans(entries))
+
+
+def from_file(env, path) -> dict:
+    """Expert pairs of a ``reconfig-experts/1`` file (``reconfig.experts``: A*, greedy or walks)."""
+    data = load_experts(path)
+    tasks = [data.task(t) for t in range(data.n_tasks)]
+    if tasks and tasks[0].n_modules != env.n_modules:
+        raise ValueError(f"{path}: {tasks[0].n_modules}-module tasks, the env has {env.n_modules}")
+    return observations(env, tasks, *data.pairs())
+
+
+def observations(env, tasks, index, positions, rotations, steps, actions) -> dict:
+    """Observations of (task index, positions, rotations, step) states and their flat actions."""
+    if len(actions) == 0:
+        raise ValueError("no expert (state, action) pairs")
+    bank = st.stack([st.task_arrays(t, env.type_names) for t in tasks])
     tasks = jax.tree.map(lambda x: x[index], bank)
     obs = jax.jit(jax.vmap(env.observation_of))(
         tasks, jnp.asarray(positions, jnp.int32), jnp.asarray(rotations, jnp.int32), jnp.asarray(steps, jnp.int32)

@@ -83,11 +83,15 @@ def env_spec(env: Env) -> EnvSpec:
 
 
 def make_expert(config: Config, env: Env) -> dict | None:
-    """Expert pairs when BC or GAIL needs them: the suite's reversed random walks."""
+    """Expert pairs when BC or GAIL needs them: ``imitation.expert`` (a ``reconfig-experts/1``
+    file), else generated walks or the suite's reversed random walks."""
     if config.algo.name not in ("bc", "gail") and config.imitation.kind == "none":
         return None
     if config.imitation.expert:
-        raise ConfigError("imitation.expert: expert NPZ files are not supported yet; leave it empty")
+        try:
+            return expert_data.from_file(env, config.imitation.expert)
+        except ValueError as err:
+            raise ConfigError(f"imitation.expert: {err}") from None
     if isinstance(env.source, WalkGenerator):
         return expert_data.from_walks(env, jax.random.PRNGKey(config.env.goal_seed), config.env.bank_size * 4)
     _name, entries = load_suite(config.env.suite)
