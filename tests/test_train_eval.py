@@ -40,10 +40,11 @@ def test_summary_and_reward_curve():
 
 
 def test_expert_file_gives_legal_observed_pairs(tmp_path):
+    from train_helpers import tiny_config, tiny_suite
+
     from reconfig.experts import build_experts, save_experts
     from reconfig.task import load_suite
     from train.loop import make_env, make_expert
-    from train_helpers import tiny_config, tiny_suite
 
     suite = tiny_suite(tmp_path)
     name, entries = load_suite(suite)
