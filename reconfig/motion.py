@@ -98,6 +98,41 @@ class Motion:
             raise FormatError("foothold: index out of range of footholds")
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class StructureSpan:
+    """The structure from sample ``start`` on: ``cells[m]`` is where module ``m`` rests (a carried
+    module: the cell it was last put down in); ``moves_done`` indexes ``Motion.positions``."""
+
+    start: int
+    moves_done: int
+    cells: np.ndarray
+
+
+def structure_timeline(motion: Motion) -> list[StructureSpan]:
+    """Piecewise-constant structure of a motion, from its release events: a release in the
+    move's target cell completes the move; a release elsewhere (a relay) only moves that module."""
+    spans = [StructureSpan(0, 0, motion.positions[0].copy())]
+    for ev in sorted(motion.events, key=lambda e: int(e["sample"])):
+        move = int(ev.get("move", -1))
+        if ev.get("kind") != "release" or move < 0 or move + 1 >= len(motion.positions):
+            continue
+        module, after = int(ev["module"]), motion.positions[move + 1]
+        cell = np.asarray(ev.get("cell", after[module]), dtype=np.int64)
+        if np.array_equal(cell, after[module]):
+            spans.append(StructureSpan(int(ev["sample"]), move + 1, after.copy()))
+        else:
+            cells = spans[-1].cells.copy()
+            cells[module] = cell
+            spans.append(StructureSpan(int(ev["sample"]), spans[-1].moves_done, cells))
+    return spans
+
+
+def span_index(spans: list[StructureSpan], n_samples: int) -> np.ndarray:
+    """For every sample, the index of the span of ``structure_timeline`` it lies in."""
+    starts = np.array([sp.start for sp in spans])
+    return np.searchsorted(starts, np.arange(n_samples), side="right") - 1
+
+
 _ARRAYS = ("q", "foothold", "footholds", "foothold_frames", "carried", "move", "phase", "positions", "rotations")
 
 

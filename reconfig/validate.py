@@ -19,7 +19,7 @@ import numpy as np
 
 from reconfig import mjmodel
 from reconfig.kinematics import forward_kinematics
-from reconfig.motion import PHASES, Motion
+from reconfig.motion import PHASES, Motion, span_index, structure_timeline
 from reconfig.verdict import Verdict
 
 BACKENDS = ("cpu", "mjx")
@@ -128,18 +128,13 @@ def resample(q: np.ndarray, dt: float, new_dt: float) -> np.ndarray:
     return np.stack([np.interp(t_new, t_old, q[:, j]) for j in range(q.shape[1])], axis=1)
 
 
-def _structure_index(motion: Motion) -> np.ndarray:
-    """Per sample, which ``motion.positions`` entry is the structure then."""
-    done = np.maximum.accumulate(np.where(motion.move >= 0, motion.move, -1))
-    return np.where(motion.move >= 0, motion.move, done + 1).clip(0, len(motion.positions) - 1)
-
-
 def trajectories_from_motion(motion: Motion) -> list[Trajectory]:
     """Cut a motion into stretches of constant foothold, structure, carried module and move,
     resampled to ``mjmodel.TIMESTEP``; each label holds ``move``, ``start``, ``stop`` samples."""
     if motion.n_samples == 0:
         return []
-    structure = _structure_index(motion)
+    spans = structure_timeline(motion)
+    structure = span_index(spans, motion.n_samples)
     keys = np.stack([motion.foothold, structure, motion.carried, motion.move], axis=1)
     cuts = [0, *(np.nonzero(np.any(keys[1:] != keys[:-1], axis=1))[0] + 1), motion.n_samples]
     carry_phase = np.isin(motion.phase, [PHASES.index(p) for p in CLEARANCE_PHASES])
@@ -152,7 +147,7 @@ def trajectories_from_motion(motion: Motion) -> list[Trajectory]:
         q = resample(motion.q[first:stop], motion.dt, mjmodel.TIMESTEP)
         mask = resample(carry_phase[first:stop, None].astype(float), motion.dt, mjmodel.TIMESTEP)[:, 0] > 0.5
         carried = int(motion.carried[start])
-        cells = motion.positions[structure[start]]
+        cells = spans[structure[start]].cells
         if carried >= 0:
             cells = np.delete(cells, carried, axis=0)
         out.append(

@@ -143,3 +143,22 @@ def test_paint_colours_slots_by_module_type():
     np.testing.assert_allclose(model.geom_rgba[model.geom("payload_visual").id], mjmodel.TYPE_COLOURS["solar"])
     assert mjmodel.type_colour("fuel_tank") != mjmodel.type_colour("radiator")
     assert not np.allclose(mjmodel.structure_model(3).geom_rgba[lay.slot_geoms[0]], mjmodel.TYPE_COLOURS["core"])
+
+
+def test_structure_after_release_has_the_module_in_its_new_cell():
+    # Regression: the lift-off after a release used the structure from before the move, so the
+    # arm seemed to pass through the module's old cell (scramble-n8-f3-s1, move 1: "link3
+    # penetrates the structure by 0.501").
+    from reconfig.motion import structure_timeline
+
+    entry = generate.scrambled_task(1, 8, 3)
+    motion = handling.execute_plan(entry.task, entry.reference_plan)
+    spans = structure_timeline(motion)
+    assert [sp.moves_done for sp in spans] == list(range(len(entry.reference_plan) + 1))
+    trajectories = val.trajectories_from_motion(motion)
+    after_release = [t for t in trajectories if t.label["move"] == 1 and t.label["start"] == spans[2].start]
+    assert after_release, "no stretch starts at the release of move 1"
+    moved = entry.reference_plan[1][0]
+    cells = {tuple(c) for c in after_release[0].cells}
+    assert tuple(motion.positions[2][moved]) in cells and tuple(motion.positions[1][moved]) not in cells
+    assert all(r.passed for r in val.validate(val.make_batch(after_release), "cpu"))
