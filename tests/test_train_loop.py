@@ -73,7 +73,7 @@ def test_resume_reproduces_the_uninterrupted_run_exactly(suite, tmp_path):
 def test_trained_policy_beats_random_play(suite, tmp_path):
     config = tiny_config(
         suite, tmp_path,
-        network={"kind": "attention"},
+        network={"hidden": [64]},
         algo={"name": "ppo", "num_envs": 16, "num_steps": 8, "lr_actor": 3e-3, "lr_critic": 3e-3, "update_epochs": 2},
         train={"total_steps": 4096, "chunks": 2},
     )
@@ -91,8 +91,8 @@ def test_trained_policy_beats_random_play(suite, tmp_path):
     (_, _, stats, _), _ = collect(trainer.env, uniform, None, None, state, obs, RunningEpisodes.create(64),
                                   jax.random.PRNGKey(2), 64)
     random_rate = float(stats.summary()["success_rate"])
-    assert trained >= 0.75
-    assert trained > random_rate + 0.2
+    assert trained >= 0.75, (trained, random_rate)
+    assert trained > random_rate + 0.2, (trained, random_rate)
 
     plan = plan_with_policy(entries[0].task, tmp_path)
     check = rules.check_plan(entries[0].task, plan.actions)
