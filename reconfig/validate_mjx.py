@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from reconfig import mjmodel, verdict
+from reconfig import mjmodel, sharding, verdict
 from reconfig.validate import Batch
 
 
@@ -77,12 +77,18 @@ def cached_validator(n_slots: int):
     return make_validator(n_slots)
 
 
-def reduce(batch: Batch) -> dict:
-    """Folded metrics (B,) as NumPy arrays."""
-    out = cached_validator(batch.n_slots)(device_batch(batch))
-    return {k: np.asarray(v) for k, v in jax.device_get(out).items()}
+def reduce(batch: Batch, mesh=None) -> dict:
+    """Folded metrics (B,) as NumPy arrays. With a ``reconfig.sharding.data_mesh`` the batch is
+    split over its devices (padded to a multiple of their number), one program for all."""
+    arrays = device_batch(batch)
+    size = batch.q_ref.shape[0]
+    if mesh is not None:
+        padded, size = sharding.pad_batch(arrays, mesh.devices.size)
+        arrays = sharding.shard_batch(padded, mesh)
+    out = cached_validator(batch.n_slots)(arrays)
+    return {k: np.asarray(v)[:size] for k, v in jax.device_get(out).items()}
 
 
-def validate(batch: Batch) -> list[verdict.Verdict]:
-    """Verdicts of every trajectory of ``batch`` simulated with MJX."""
-    return verdict.verdicts(reduce(batch))
+def validate(batch: Batch, mesh=None) -> list[verdict.Verdict]:
+    """Verdicts of every trajectory of ``batch`` simulated with MJX (sharded over ``mesh``)."""
+    return verdict.verdicts(reduce(batch, mesh))

@@ -17,18 +17,28 @@ from train import distributed, sharding
 HERE = Path(__file__).parent
 
 
-def test_sharded_chunk_matches_unsharded():
+def run_on_four_devices(script: str, *args: str) -> dict:
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
-    proc = subprocess.run([sys.executable, str(HERE / "sharding_check.py"), "a2c"], capture_output=True,
-                          text=True, env=env, timeout=900)
+    proc = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True, text=True, env=env,
+                          timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_sharded_chunk_matches_unsharded():
+    out = run_on_four_devices("sharding_check.py", "a2c")
     assert out["devices"] == 4 and out["update_norm"] > 0
     for mode in ("seeds", "envs"):
         r = out[mode]
         assert r["obs_shards"] == 4, r  # the env batch really is split over the 4 devices
         assert r["env_states_equal"], r  # same rollouts, step for step
         assert r["relative_update_diff"] < 1e-2, r
+
+
+def test_sharded_validation_batch_gives_the_same_verdicts():
+    out = run_on_four_devices("sharding_validate_check.py")
+    assert out["rows"] == out["size"] == 6  # padding to 8 rows is dropped again
+    assert out["same_verdicts"] and out["max_metric_diff"] < 1e-4, out
 
 
 def test_mode_choice_and_errors():

@@ -22,22 +22,15 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
-import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-AXIS = "data"
+from reconfig.sharding import AXIS, data_mesh, shard_batch
+
+__all__ = ["AXIS", "MODES", "ShardedProgram", "choose_mode", "data_mesh", "place", "runner_shardings",
+           "shard_batch", "shard_program"]
 MODES = ("auto", "seeds", "envs", "none")
 #: Runner fields whose leaves carry the env batch on axis 1 (after the seed axis).
 ENV_BATCH_FIELDS = ("env_state", "obs", "stats")
-
-
-def data_mesh(num_devices: int = 0) -> Mesh:
-    """A one-axis mesh over the first ``num_devices`` devices of all processes (0: all of them)."""
-    devices = jax.devices()
-    n = len(devices) if num_devices <= 0 else num_devices
-    if n > len(devices):
-        raise ValueError(f"train.devices: {n} devices asked for, {len(devices)} available")
-    return Mesh(np.array(devices[:n]), (AXIS,))
 
 
 def choose_mode(mode: str, num_seeds: int, num_envs: int, num_devices: int) -> str:
@@ -108,16 +101,3 @@ def shard_program(init: Callable, chunk: Callable, keys: jax.Array, args: tuple,
 def place(tree: Any, shardings: Any) -> Any:
     """Put a host or device pytree (e.g. a restored checkpoint) into the given layout."""
     return jax.device_put(tree, shardings)
-
-
-def shard_batch(tree: Any, mesh: Mesh, axis: int = 0) -> Any:
-    """Split every leaf of a batch pytree along ``axis`` over the mesh (sizes must divide evenly)."""
-    spec = PartitionSpec(*([None] * axis), AXIS)
-    n = mesh.devices.size
-
-    def put(x):
-        if x.shape[axis] % n:
-            raise ValueError(f"batch of {x.shape[axis]} does not divide over {n} devices")
-        return jax.device_put(x, NamedSharding(mesh, spec))
-
-    return jax.tree.map(put, tree)

@@ -23,10 +23,28 @@ def register(sub) -> None:
     parser.add_argument("--suite", help="validate every reference plan of this suite (reconfig-suite/1) instead")
     parser.add_argument("--backend", choices=val.BACKENDS, default="cpu",
                         help="cpu: C MuJoCo rollout on all cores (default); mjx: MJX on the JAX device")
+    parser.add_argument("--devices", type=int, default=0,
+                        help="mjx: split the batch over this many devices (default 0: all that JAX sees)")
     parser.add_argument("--dt", type=float, default=0.05, help="sample step when a plan is turned into motion (s)")
     parser.add_argument("--limit", type=int, help="with --suite: only the first LIMIT entries")
     parser.add_argument("--json", help="also write the report here (reconfig-validation/1)")
     parser.set_defaults(run=run)
+
+
+def _backend_options(args) -> dict:
+    """MJX: a device mesh when more than one device is used (``reconfig.sharding``)."""
+    if args.backend != "mjx":
+        return {}
+    import jax
+
+    from reconfig.cli import InputError
+    from reconfig.sharding import data_mesh
+
+    try:
+        mesh = data_mesh(args.devices)
+    except ValueError as err:
+        raise InputError(f"--devices: {err}".replace("train.devices: ", "")) from None
+    return {"mesh": mesh} if mesh.devices.size > 1 and jax.device_count() > 1 else {}
 
 
 def _motion_of(task, path: str, dt: float):
@@ -92,7 +110,7 @@ def run(args) -> int:
     if flat:
         start = time.perf_counter()
         batch = val.make_batch(flat)
-        results = val.validate(batch, args.backend)
+        results = val.validate(batch, args.backend, **_backend_options(args))
         elapsed = time.perf_counter() - start
         print(f"simulated {batch.size} stretches x {batch.n_steps} steps on {args.backend} in {elapsed:.1f} s")
     reports, k = [], 0
