@@ -106,6 +106,8 @@ class TrainConfig:
     num_seeds: int = 1  # vmapped seeds in one compiled program
     chunks: int = 20  # host-loop chunks (progress line, logs, checkpoint after each)
     out: str = "runs/default"  # checkpoints, TensorBoard and JSONL logs
+    devices: int = 0  # devices of the mesh (0: all that JAX sees; docs/scaling.md)
+    shard: str = "auto"  # layout over the devices: auto, seeds, envs or none (train.sharding)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +131,7 @@ _CHOICES = {
     ("algo", "policy"): ("ppo", "a2c"),
     ("network", "kind"): NETWORKS,
     ("imitation", "kind"): IMITATION,
+    ("train", "shard"): ("auto", "seeds", "envs", "none"),
 }
 _POSITIVE = {
     ("env", "max_steps"), ("env", "min_depth"), ("env", "max_depth"), ("env", "bank_size"), ("algo", "num_envs"), ("algo", "num_steps"), ("algo", "update_epochs"),

@@ -27,10 +27,11 @@ from envs.env import Env, EnvParams, from_suite
 from envs.generator import WalkGenerator, from_generator, make_bank
 from reconfig import generate
 from reconfig.task import load_suite
-from train import a2c, bc, gail, ppo, sac
+from train import a2c, bc, gail, ppo, sac, sharding
 from train import expert as expert_data
 from train.checkpoint import Checkpointer, save_config, save_spec
 from train.config import Config, ConfigError, replace
+from train.distributed import is_main_process
 from train.logging import RunLogger
 from train.networks import EnvSpec, make_actor_critic, make_discriminator, make_q_network
 from train.rollout import RunningEpisodes, collect, reset_batch
@@ -380,42 +381,58 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
         stop_after: int | None = None) -> dict:
     """Train ``config`` with the host loop; returns the last chunk's metrics (mean over seeds).
 
+    The run lives on a mesh of ``train.devices`` devices in the ``train.shard`` layout
+    (``train.sharding``; one device: no layout at all); only process 0 prints and logs.
+
     ``stop_after`` ends after that many chunks of this call (used to test resuming).
     """
     out = Path(out or config.train.out)
+    main = is_main_process()
+    print_fn = print_fn if main else (lambda *a, **k: None)
     trainer = make_train(config)
     t = config.train
     keys = jax.random.split(jax.random.PRNGKey(t.seed), t.num_seeds)
-    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None, None)))
-    chunk = jax.jit(jax.vmap(trainer.chunk, in_axes=(0, None, None)))
-    save_config(out, config)
-    save_spec(out, trainer.env.n_modules, trainer.env.n_rolls, trainer.env.type_names)
+    init = jax.vmap(trainer.init, in_axes=(0, None, None))
+    chunk = jax.vmap(trainer.chunk, in_axes=(0, None, None))
+    args = (trainer.env, trainer.expert)
+    mesh = sharding.data_mesh(t.devices)
+    try:
+        mode = sharding.choose_mode(t.shard, t.num_seeds, config.algo.num_envs, mesh.devices.size)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    program = sharding.shard_program(init, chunk, keys, args, mesh, mode, config.algo.num_envs)
+    if main:
+        save_config(out, config)
+        save_spec(out, trainer.env.n_modules, trainer.env.n_rolls, trainer.env.type_names)
     ckpt = Checkpointer(out)
     start = (ckpt.latest() or 0) if resume else 0
     if start:
-        runner = ckpt.restore(start, jax.eval_shape(init, keys, trainer.env, trainer.expert))
+        runner = sharding.place(ckpt.restore(start, jax.eval_shape(init, keys, *args)), program.shardings)
         print_fn(f"resumed {out} at chunk {start}/{t.chunks}")
     else:
         t0 = time.perf_counter()
-        runner = jax.block_until_ready(init(keys, trainer.env, trainer.expert))
+        runner = jax.block_until_ready(program.init(keys, *args))
         print_fn(f"initialised {t.num_seeds} seed(s) of {config.algo.name} in {time.perf_counter() - t0:.1f} s "
-                 f"(imitation: {config.imitation.kind}); {trainer.total_steps:,} env steps per seed")
-    logger = RunLogger(out, trainer.total_steps * t.num_seeds, print_fn=print_fn)
+                 f"(imitation: {config.imitation.kind}); {trainer.total_steps:,} env steps per seed; "
+                 f"{mesh.devices.size} device(s), layout {mode}")
+    logger = RunLogger(out, trainer.total_steps * t.num_seeds, print_fn=print_fn) if main else None
     metrics: dict = {}
     try:
         for c in range(start, t.chunks):
             if stop_after is not None and c - start >= stop_after:
                 break
             t0 = time.perf_counter()
-            runner, info = chunk(runner, trainer.env, trainer.expert)
+            runner, info = program.chunk(runner, *args)
             info = jax.block_until_ready(info)
             seconds = time.perf_counter() - t0
             metrics = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
                        for k, v in jax.tree.map(np.asarray, info).items()}
-            logger.log((c + 1) * trainer.steps_per_chunk * t.num_seeds, trainer.steps_per_chunk * t.num_seeds,
-                       seconds, metrics)
+            if logger is not None:
+                logger.log((c + 1) * trainer.steps_per_chunk * t.num_seeds, trainer.steps_per_chunk * t.num_seeds,
+                           seconds, metrics)
             ckpt.save(c + 1, runner, {"params": _seed0(trainer.policy_params(runner))})
     finally:
-        logger.close()
+        if logger is not None:
+            logger.close()
         ckpt.close()
     return metrics

@@ -18,14 +18,16 @@ def register(sub) -> None:
 def run(args) -> int:
     from reconfig.task import load_suite, write_json_atomic
     from train import config as train_config
+    from train.distributed import initialize_from_environment, is_main_process
     from train.evaluate import evaluate, summary
     from train.loop import run as train_run
     from train.policy_planner import policy_env
 
     config = train_config.load(args.config, args.overrides)
+    initialize_from_environment()  # several hosts: docs/scaling.md
     out = Path(args.out or config.train.out)
     train_run(config, out=out, resume=not args.fresh)
-    if config.env.heldout:
+    if config.env.heldout and is_main_process():
         _name, entries = load_suite(config.env.heldout)
         env, logits, params = policy_env([e.task for e in entries], out)
         result = summary(evaluate(env, logits, params, entries),
