@@ -25,15 +25,14 @@ with the NumPy rules when it is built, so an illegal or unsolving plan is an err
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
-import tempfile
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
 from reconfig import planners, rules
-from reconfig.task import FormatError, GoalEntry, SuiteEntry, Task
+from reconfig.task import FormatError, GoalEntry, SuiteEntry, Task, write_bytes_atomic
 
 EXPERTS_FORMAT = "reconfig-experts/1"
 SOURCES = ("astar", "wastar", "greedy", "reversed_walk")
@@ -163,18 +162,11 @@ def build_experts(
 
 
 def save_experts(data: ExpertData, path: str | os.PathLike) -> None:
-    """Write an expert file through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp.npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, format=np.array(EXPERTS_FORMAT), source=np.array(data.source), suite=np.array(data.suite),
-                 **data.arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write an expert file atomically."""
+    buf = io.BytesIO()
+    np.savez(buf, format=np.array(EXPERTS_FORMAT), source=np.array(data.source), suite=np.array(data.suite),
+             **data.arrays)
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def load_experts(path: str | os.PathLike) -> ExpertData:

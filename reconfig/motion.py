@@ -45,12 +45,10 @@ import dataclasses
 import io
 import json
 import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
-from reconfig.task import FormatError
+from reconfig.task import FormatError, write_bytes_atomic
 
 MOTION_FORMAT = "reconfig-motion/1"
 PHASES = ("idle", "walk", "approach", "grasp", "retreat", "carry", "dock", "release", "relay")
@@ -138,8 +136,6 @@ _ARRAYS = ("q", "foothold", "footholds", "foothold_frames", "carried", "move", "
 
 def save_motion(motion: Motion, path: str | os.PathLike) -> None:
     """Write a motion NPZ atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
@@ -150,15 +146,7 @@ def save_motion(motion: Motion, path: str | os.PathLike) -> None:
         report=np.array(json.dumps(motion.report)),
         **{name: getattr(motion, name) for name in _ARRAYS},
     )
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def load_motion(path: str | os.PathLike) -> Motion:
