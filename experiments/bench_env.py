@@ -14,7 +14,6 @@ import argparse
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,18 +23,13 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from benchlib import git_commit  # noqa: E402
 
 import envs  # noqa: E402
 from reconfig import generate, rules  # noqa: E402
 from reconfig.task import write_json_atomic  # noqa: E402
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _tasks(n: int, count: int, roll: bool):
@@ -125,7 +119,7 @@ def main(argv=None) -> int:
 
     device = jax.devices()[0]
     machine = {"platform": device.platform, "device": device.device_kind, "jax": jax.__version__,
-               "python": platform.python_version(), "cpus": os.cpu_count(), "commit": _commit()}
+               "python": platform.python_version(), "cpus": os.cpu_count(), "commit": git_commit()}
     machine["load_average_start"] = os.getloadavg()
     print(f"# {machine}", flush=True)
     results = []

@@ -17,11 +17,13 @@ import argparse
 import os
 import platform
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from benchlib import git_commit  # noqa: E402
 
 from reconfig import generate, planners, rules  # noqa: E402
 from reconfig.task import load_suite, write_json_atomic  # noqa: E402
@@ -34,14 +36,6 @@ PLANNER_RUNS = {
     "wastar-2": ("wastar", {"weight": 2.0}),
     "greedy": ("greedy", {}),
 }
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _entries(n: int, depth: str, seeds: int):
@@ -135,7 +129,7 @@ def main(argv=None) -> int:
     rows = summarise(runs)
     print_table(rows)
     write_json_atomic(args.out, {
-        "benchmark": "planners", "commit": _commit(), "machine": f"{platform.processor() or platform.machine()}, "
+        "benchmark": "planners", "commit": git_commit(), "machine": f"{platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} CPUs", "python": platform.python_version(), "args": vars(args),
         "planners": {k: {"planner": v[0], **v[1]} for k, v in PLANNER_RUNS.items()},
         "summary": rows, "runs": runs,

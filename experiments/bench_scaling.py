@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 import jax
-import numpy as np
 from jax.sharding import PartitionSpec
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))

@@ -8,9 +8,7 @@ as JSON: nothing is fetched at view time.
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from importlib import resources
 from pathlib import Path
 
@@ -19,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from reconfig.motion import Motion
 from reconfig.playback import Playback, type_colours
-from reconfig.task import Plan, Task
+from reconfig.task import Plan, Task, write_bytes_atomic
 
 ASSETS = "viewer_assets"
 
@@ -81,14 +79,5 @@ def write_viewer(task: Task, plan: Plan, out, motion: Motion | None = None, *, f
     pb = Playback(task, plan, motion, frames_per_move=frames_per_move, max_frames=max_frames)
     page = html_page(scene_data(pb, fps))
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(page)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_bytes_atomic(out, page.encode("utf-8"))
     return out
