@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from reconfig import kinematics, lattice, rules
-from reconfig.motion import PHASES, Motion
+from reconfig.motion import PHASES, Motion, span_index, structure_timeline
 from reconfig.task import Plan, Task
 
 #: Sixteen distinguishable colours (RGB 0..1), assigned to types in the task's type order.
@@ -191,18 +191,15 @@ class _MotionTrack:
         self.tool = m.foothold_frames[m.foothold] @ kinematics.forward_kinematics(m.q)
         # structure state per sample: move m is done at the release of its module in its target
         # cell (a relay puts it down on the way first); a move the arm cannot execute never is
-        advance = np.zeros(m.n_samples + 1, dtype=np.int64)
+        spans = structure_timeline(m)
+        done = np.array([sp.moves_done for sp in spans], dtype=np.int64)
+        self.state = done[span_index(spans, m.n_samples)]
         self.notes = [""] * m.n_samples
         for ev in m.events:
             move, s = int(ev.get("move", -1)), min(int(ev["sample"]), m.n_samples)
-            if ev.get("kind") == "release" and move >= 0:
-                target = pb.states[move + 1].positions[int(ev["module"])].tolist()
-                if ev.get("cell", target) == target:
-                    advance[s] = max(advance[s], move + 1)
-            elif ev.get("kind") == "unexecutable":
+            if ev.get("kind") == "unexecutable":
                 note = f"move {move + 1} not executable: {ev.get('reason', '')}".rstrip(": ")
                 self.notes[s:] = [note] * (m.n_samples - s)
-        self.state = np.maximum.accumulate(advance[:-1]) if m.n_samples else advance[:0]
         # modules off their cells: carried by the tool, or set down between two grasps (relay)
         self.override: list[dict[int, np.ndarray]] = []
         offset, held, loose = None, -1, {}
