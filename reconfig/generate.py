@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from reconfig import lattice, rules
+from reconfig.successors import MoveModel
 from reconfig.task import GoalEntry, SuiteEntry, Task, parse_task
 
 #: Module types and their functional body face (None: orientation-free).
@@ -89,15 +90,18 @@ def random_walk(task: Task, steps: int, rng: np.random.Generator):
     the previous one are avoided when another move exists.
     """
     state = rules.State.of(task)
+    model = MoveModel(task)
     walk = []
     for _ in range(steps):
-        legal = np.argwhere(rules.legal_mask(task, state))
+        # rules.legal_mask's actions in its (C) order, made by the move generator tested equal to it
+        cells = tuple(model.encode(p) for p in state.positions)
+        legal = sorted(model.legal_actions(cells, tuple(int(q) for q in state.rotations)))
         if len(legal) == 0:
             break
         order = rng.permutation(len(legal))
         chosen = None
         for idx in order:
-            action = tuple(int(x) for x in legal[idx])
+            action = legal[idx]
             if walk and action[0] == walk[-1][0][0] and len(legal) > 1:
                 continue  # moving the same module twice in a row wastes a step
             inverse = rules.inverse_action(task, state, action)

@@ -12,7 +12,6 @@ before it, not on the rest of the rotation.
 from __future__ import annotations
 
 import bisect
-import functools
 
 import numpy as np
 
@@ -25,17 +24,29 @@ _ROLL = lattice.ROLL.tolist()
 _FACE_TOWARD = np.argsort(lattice.FACE_DIRECTION, axis=1).tolist()
 #: Facings are coded 0..6: 0 for orientation-free modules, 1 + world direction otherwise.
 _FACING_CODES = 7
+_NORMALS = lattice.FACE_NORMALS.tolist()
 
 
-@functools.lru_cache(maxsize=8)
-def _neighbour_table(bounds: int) -> tuple[tuple[int, ...], ...]:
-    """For each in-bounds cell code, the codes of its six neighbours in face order (-1 outside)."""
-    side = 2 * bounds + 1
-    coords = np.stack(np.meshgrid(*(np.arange(-bounds, bounds + 1),) * 3, indexing="ij"), -1).reshape(-1, 3)
-    nbs = coords[:, None, :] + lattice.FACE_NORMALS[None, :, :]
-    inside = np.all(np.abs(nbs) <= bounds, axis=-1)
-    codes = ((nbs[..., 0] + bounds) * side + (nbs[..., 1] + bounds)) * side + (nbs[..., 2] + bounds)
-    return tuple(tuple(row) for row in np.where(inside, codes, -1).tolist())
+class NeighbourCodes(dict):
+    """Cell code -> the codes of its six neighbours in face order (-1 outside the bounds),
+    computed on first use. Memory grows with the cells a planner touches (the structure and the
+    cells next to it), not with the ``(2 * bounds + 1) ** 3`` cells of the box."""
+
+    def __init__(self, bounds: int):
+        super().__init__()
+        self.bounds = bounds
+        self.side = 2 * bounds + 1
+
+    def __missing__(self, code: int) -> tuple[int, ...]:
+        b, s = self.bounds, self.side
+        x, y, z = code // (s * s) - b, (code // s) % s - b, code % s - b
+        out = []
+        for dx, dy, dz in _NORMALS:
+            nx, ny, nz = x + dx, y + dy, z + dz
+            inside = max(abs(nx), abs(ny), abs(nz)) <= b
+            out.append(((nx + b) * s + (ny + b)) * s + (nz + b) if inside else -1)
+        row = self[code] = tuple(out)
+        return row
 
 
 def articulation_points(adjacency: list[list[int]]) -> set[int]:
@@ -84,7 +95,7 @@ class MoveModel:
         self.side = 2 * task.bounds + 1
         self.n_cells = self.side**3
         self.n_rolls = task.n_rolls
-        self.neighbours = _neighbour_table(task.bounds)
+        self.neighbours = NeighbourCodes(task.bounds)
         self.type_ids = task.type_ids().tolist()
         faces = task.functional_faces()
         #: Functional body face of each module, -1 for orientation-free modules.

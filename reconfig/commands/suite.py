@@ -16,6 +16,16 @@ STANDARD_SUITES = {
     "heldout-n16-paper": dict(kind="paper", n_modules=16, count=16, seed=20_000, depth=20),
     "heldout-n8-independent": dict(kind="independent", n_modules=8, count=16, seed=30_000),
 }
+#: Committed suites at large N, each of several parts (scrambles of several depths, independent
+#: start/goal pairs): name -> (N, bounds, parts), each part (kind, count, seed, depth).
+MIXED_SUITES = {
+    "heldout-n32": (32, 12, [("scramble", 4, 40_000, 8), ("scramble", 4, 40_100, 16), ("scramble", 4, 40_200, 32),
+                             ("independent", 4, 40_300, 0)]),
+    "heldout-n64": (64, 12, [("scramble", 4, 41_000, 16), ("scramble", 4, 41_100, 32), ("scramble", 4, 41_200, 64),
+                             ("independent", 4, 41_300, 0)]),
+    "heldout-n256": (256, 16, [("scramble", 2, 42_000, 16), ("scramble", 3, 42_100, 64),
+                               ("independent", 3, 42_300, 0)]),
+}
 
 
 def register(sub) -> None:
@@ -44,6 +54,17 @@ def write_suite(name: str, path, kind: str, n_modules: int, count: int, seed: in
     print(f"wrote {path}: {len(entries)} tasks ({kind}, N={n_modules})")
 
 
+def write_mixed_suite(name: str, path, n_modules: int, bounds: int, parts) -> None:
+    """One suite of several generated parts ``(kind, count, seed, depth)`` (``MIXED_SUITES``)."""
+    entries = []
+    for kind, count, seed, depth in parts:
+        entries += generate.make_suite(kind, n_modules, count, seed, depth=depth, bounds=bounds)
+    spec = dict(n_modules=n_modules, bounds=bounds,
+                parts=[dict(kind=k, count=c, seed=s, depth=d) for k, c, s, d in parts])
+    save_suite(name, entries, path, generator=spec)
+    print(f"wrote {path}: {len(entries)} tasks (N={n_modules}, {len(parts)} parts)")
+
+
 def run_make(args) -> int:
     name = args.name or Path(args.out).stem
     write_suite(name, args.out, args.kind, args.modules, args.count, args.seed, args.depth, args.roll_actions)
@@ -53,4 +74,6 @@ def run_make(args) -> int:
 def run_make_all(args) -> int:
     for name, spec in STANDARD_SUITES.items():
         write_suite(name, Path(args.dir) / f"{name}.json", **spec)
+    for name, (n_modules, bounds, parts) in MIXED_SUITES.items():
+        write_mixed_suite(name, Path(args.dir) / f"{name}.json", n_modules, bounds, parts)
     return 0
