@@ -3,12 +3,12 @@ and random legal actions for benchmarks and env checks."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 from flax import struct
+from jax import lax
 
 from envs.env import Env, TimeStep
 
@@ -89,71 +89,137 @@ def step_many(env, states, actions: jax.Array):
     return jax.vmap(env.step)(states, actions)
 
 
-_EXACT = jax.lax.Precision.HIGHEST
+def _u32(x):
+    return jnp.asarray(x, jnp.uint32)
 
 
-def _sums(x: jax.Array, products: bool) -> jax.Array:
-    """Sums over the last axis: a float32 product with ones, or an integer reduction."""
-    if products:
-        return jnp.dot(x.astype(jnp.float32), jnp.ones(x.shape[-1], jnp.float32), precision=_EXACT)
-    return jnp.sum(x, axis=-1, dtype=jnp.int32)
-
-
-def _prefix_sums(x: jax.Array, products: bool) -> jax.Array:
-    """Inclusive prefix sums of a short vector: a product with an upper-triangular matrix of
-    ones, or a triangular masked integer sum (no scan either way)."""
-    if products:
-        return jnp.dot(x.astype(jnp.float32), jnp.triu(jnp.ones((x.shape[0],) * 2, jnp.float32)), precision=_EXACT)
-    idx = jnp.arange(x.shape[0])
-    return jnp.sum(jnp.where(idx[:, None] >= idx[None, :], x[None, :], 0), axis=1, dtype=jnp.int32)
-
-
-def pick_legal(u: jax.Array, mask: jax.Array, *, products: bool | None = None) -> jax.Array:
-    """The legal action of rank ``floor(u * count)`` in a flat mask, for ``u`` in [0, 1):
-    uniform over legal actions when ``u`` is uniform. Index 0 if none is legal.
-
-    Two levels (rows of the smallest divisor of A from sqrt(A) up), so no prefix sum runs over
-    the whole mask. ``products`` (default: on the CPU) does the counting as float32 matrix
-    products at full precision, exact below 2**24 and much faster than XLA's CPU integer
-    reductions; elsewhere integer reductions fuse and read the mask as bytes."""
-    if products is None:
-        products = jax.default_backend() == "cpu"
+def pack_bits(mask: jax.Array) -> jax.Array:
+    """A flat bool mask (A,) as ceil(A / 32) uint32 words; bit b of word w is ``mask[32 w + b]``."""
     size = mask.shape[-1]
-    width = next(w for w in range(math.isqrt(size - 1) + 1, size + 1) if size % w == 0) if size > 1 else 1
-    rows = size // width
-    grid = mask.reshape(rows, width)
-    per_row = _sums(grid, products).astype(jnp.int32)
-    ends = _prefix_sums(per_row, products).astype(jnp.int32)
+    rows = jnp.pad(mask, (0, -size % 32)).reshape(-1, 32)
+    return jnp.sum(jnp.where(rows, _u32(1) << jnp.arange(32, dtype=jnp.uint32), _u32(0)), axis=1, dtype=jnp.uint32)
+
+
+def _inclusive_sums(x: jax.Array) -> jax.Array:
+    """Inclusive prefix sums of a short vector by log2(len) shifted adds (elementwise only)."""
+    shift = 1
+    while shift < x.shape[0]:
+        x = x + jnp.concatenate([jnp.zeros(shift, x.dtype), x[:-shift]])
+        shift *= 2
+    return x
+
+
+def _nth_set_bit(word: jax.Array, n: jax.Array) -> jax.Array:
+    """Position of the set bit of rank ``n`` (0-based, from bit 0) of a uint32 word with more
+    than ``n`` set bits: a binary search on the population counts of its low halves."""
+    position = jnp.int32(0)
+    for width in (16, 8, 4, 2, 1):
+        low = lax.population_count(word & _u32((1 << width) - 1)).astype(jnp.int32)
+        up = n >= low
+        n = jnp.where(up, n - low, n)
+        word = jnp.where(up, word >> width, word)
+        position = position + jnp.where(up, width, 0)
+    return position
+
+
+def _rank(u: jax.Array, count: jax.Array) -> jax.Array:
+    """``floor(u * count)`` in [0, count) for a float ``u`` in [0, 1), or exactly
+    ``floor(bits * count / 2**32)`` for uint32 random ``bits`` (16-bit halves, no overflow for
+    count <= 2**16)."""
+    if jnp.issubdtype(u.dtype, jnp.unsignedinteger):
+        bits, n = u.astype(jnp.uint32), count.astype(jnp.uint32)
+        high = (bits >> 16) * n + (((bits & 0xFFFF) * n) >> 16)
+        return (high >> 16).astype(jnp.int32)
+    return jnp.minimum((u * count).astype(jnp.int32), jnp.maximum(count - 1, 0))
+
+
+def pick_legal(u: jax.Array, mask: jax.Array) -> jax.Array:
+    """The legal action of rank ``floor(u * count)`` in a flat mask (A,): uniform over the legal
+    actions when ``u`` is uniform. ``u`` is a float in [0, 1), or uint32 random bits for an
+    exact rank ``floor(bits * count / 2**32)``. Index 0 if none is legal.
+
+    Integer operations only and no gather, the same program on every backend: the mask packed
+    into 32-bit words, population counts, prefix sums by shifted adds over the words, the word
+    holding the rank chosen by comparisons, then the bit within it by binary search."""
+    if mask.shape[-1] > 2**16:
+        raise ValueError(f"pick_legal: at most 2**16 actions, got {mask.shape[-1]}")
+    words = pack_bits(mask)
+    counts = lax.population_count(words).astype(jnp.int32)
+    ends = _inclusive_sums(counts)
     count = ends[-1]
-    rank = jnp.minimum((u * count).astype(jnp.int32), jnp.maximum(count - 1, 0))
-    row = jnp.minimum(jnp.sum(ends <= rank), rows - 1)
-    within = rank - (ends[row] - per_row[row])
-    line = _prefix_sums(grid[row], products).astype(jnp.int32)
-    column = jnp.minimum(jnp.sum(line <= within), width - 1)
-    return jnp.where(count > 0, row * width + column, 0).astype(jnp.int32)
+    rank = _rank(jnp.asarray(u), count)
+    index = jnp.minimum(jnp.sum(ends <= rank, dtype=jnp.int32), words.shape[0] - 1)
+    hit = jnp.arange(words.shape[0]) == index
+    word = jnp.sum(jnp.where(hit, words, _u32(0)), dtype=jnp.uint32)
+    before = jnp.sum(jnp.where(hit, ends - counts, 0), dtype=jnp.int32)
+    return jnp.where(count > 0, index * 32 + _nth_set_bit(word, rank - before), 0).astype(jnp.int32)
+
+
+def argmax_legal(key: jax.Array, mask: jax.Array) -> jax.Array:
+    """A uniformly random legal action of a flat mask by the arg-max of independent 31-bit random
+    keys over the legal actions (the integer form of Gumbel-max; ties, at most about
+    A / 2**32 likely, go to the lowest index). Index 0 if none is legal. One elementwise pass
+    and one reduction, but A random words per draw: the alternative to ``pick_legal``."""
+    keys = (jax.random.bits(key, mask.shape, jnp.uint32) >> 1).astype(jnp.int32)
+    return jnp.argmax(jnp.where(mask, keys, -1)).astype(jnp.int32)
 
 
 def random_legal_action(key: jax.Array, mask: jax.Array) -> jax.Array:
     """A uniformly random legal action of a flat mask (index 0 if none is legal)."""
-    return pick_legal(jax.random.uniform(key), mask)
+    return pick_legal(jax.random.bits(key, (), jnp.uint32), mask)
 
 
-def random_rollout(env: Env, key: jax.Array, batch_size: int, n_steps: int):
+#: The action draws of ``random_rollout``: ``pick_legal`` on 32 random bits, or ``argmax_legal``.
+DRAWS = ("rank", "argmax")
+
+
+def draw_actions(key: jax.Array, masks: jax.Array, draw: str = "rank") -> jax.Array:
+    """One uniformly random legal action per row of ``masks`` (B, A), by ``draw`` (``DRAWS``)."""
+    if draw == "rank":
+        return jax.vmap(pick_legal)(jax.random.bits(key, masks.shape[:1], jnp.uint32), masks)
+    if draw == "argmax":
+        return jax.vmap(argmax_legal)(jax.random.split(key, masks.shape[0]), masks)
+    raise ValueError(f"draw: expected one of {DRAWS}, got {draw!r}")
+
+
+def draw_checks(env, states, masks: jax.Array, actions: jax.Array, illegal: jax.Array) -> dict:
+    """Counts over a batch that are zero when the draw, the carried mask and the env agree:
+    ``drawn_not_in_mask`` (the action is false in the mask the draw read, though some action is
+    legal), ``mask_not_fresh`` (that mask differs from one computed afresh from ``states``),
+    ``env_illegal_in_mask`` (the env judged a masked-legal action illegal); and
+    ``no_legal_action`` (states without a legal action, whose draw is illegal by necessity)."""
+    drawn = jnp.any(masks & (jnp.arange(masks.shape[-1]) == actions[:, None]), axis=-1)  # no gather
+    has_legal = jnp.any(masks, axis=-1)
+    fresh = jax.vmap(lambda s: env.observe(s).action_mask)(states)
+    return {
+        "drawn_not_in_mask": jnp.sum(has_legal & ~drawn, dtype=jnp.int32),
+        "mask_not_fresh": jnp.sum(jnp.any(masks != fresh, axis=-1), dtype=jnp.int32),
+        "env_illegal_in_mask": jnp.sum(illegal & drawn, dtype=jnp.int32),
+        "no_legal_action": jnp.sum(~has_legal, dtype=jnp.int32),
+    }
+
+
+def random_rollout(env: Env, key: jax.Array, batch_size: int, n_steps: int, *, draw: str = "rank",
+                   check_draws: bool = False):
     """Run ``batch_size`` auto-reset envs for ``n_steps`` random legal actions each (the mask
-    is computed every step). Returns the final states and per-step counts of illegal actions
-    and finished episodes, each (n_steps,). Jit it with static sizes."""
+    is computed every step; ``draw`` picks the draw, see ``DRAWS``). Returns the final states and
+    per-step counts of illegal actions and finished episodes, each (n_steps,); with
+    ``check_draws`` also the per-step ``draw_checks`` counts (dict of (n_steps,) int32). Jit it
+    with static sizes and options."""
     auto = AutoReset(env)
     key, first = jax.random.split(key)
     states, ts = batch_reset(auto, first, batch_size)
 
     def body(carry, step_key):
         states, mask = carry
-        actions = jax.vmap(pick_legal)(jax.random.uniform(step_key, (batch_size,)), mask)
-        states, ts = step_many(auto, states, actions)
-        counts = (jnp.sum(ts.extras["illegal"]), jnp.sum(ts.last()))
-        return (states, ts.observation.action_mask), counts
+        actions = draw_actions(step_key, mask, draw)
+        nxt, ts = step_many(auto, states, actions)
+        counts = {"illegal": jnp.sum(ts.extras["illegal"]), "finished": jnp.sum(ts.last())}
+        if check_draws:
+            counts["checks"] = draw_checks(auto, states, mask, actions, ts.extras["illegal"])
+        return (nxt, ts.observation.action_mask), counts
 
-    (states, _), (illegal, finished) = jax.lax.scan(
-        body, (states, ts.observation.action_mask), jax.random.split(key, n_steps)
-    )
-    return states, illegal, finished
+    (states, _), counts = jax.lax.scan(body, (states, ts.observation.action_mask), jax.random.split(key, n_steps))
+    if check_draws:
+        return states, counts["illegal"], counts["finished"], counts["checks"]
+    return states, counts["illegal"], counts["finished"]

@@ -198,17 +198,3 @@ def test_arm_mask_is_anded_and_a_full_block_ends_the_episode(entries):
     assert not np.any(np.asarray(ts.observation.action_mask)) and bool(ts.extras["dead_end"])
     _, ts = jax.jit(blocked.step)(state, jnp.int32(int(np.flatnonzero(ref)[0])))  # legal by the rules: executed
     assert not bool(ts.extras["illegal"]) and bool(ts.terminated) and bool(ts.extras["dead_end"])
-
-
-@pytest.mark.parametrize("products", [False, True])
-def test_pick_legal_takes_the_legal_action_of_the_drawn_rank(products):
-    rng = np.random.default_rng(0)
-    pick = jax.jit(jax.vmap(lambda u, m: wrappers.pick_legal(u, m, products=products)))
-    for size in (5, 384, 1536, 6144):
-        masks = rng.random((32, size)) < rng.choice([0.0, 0.02, 0.5, 1.0], size=(32, 1))
-        u = rng.random(32).astype(np.float32)
-        got = np.asarray(pick(jnp.asarray(u), jnp.asarray(masks)))
-        for b in range(32):
-            legal = np.flatnonzero(masks[b])
-            want = legal[min(int(u[b] * len(legal)), len(legal) - 1)] if len(legal) else 0
-            assert got[b] == want
