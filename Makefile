@@ -5,15 +5,21 @@ BIN := $(VENV)/bin
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 
-.PHONY: install test demo lint bench figures suites clean
+.PHONY: install system-deps test demo lint bench figures suites clean
+
+# System parts (venv, EGL/OSMesa, Chromium): installed with apt-get where possible, else reported.
+# `make install` always checks them; `make test`/`make demo` do when they create .venv.
+system-deps:
+	@PY=$(PY) tools/system-deps.sh install
 
 $(BIN)/reconfig: pyproject.toml
+	$(if $(filter install system-deps,$(MAKECMDGOALS)),,@PY=$(PY) tools/system-deps.sh install)
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $@
 
-install: $(BIN)/reconfig
+install: system-deps $(BIN)/reconfig
 
 test: $(BIN)/reconfig
 	$(BIN)/python -m pytest -n 2 tests

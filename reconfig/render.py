@@ -6,25 +6,29 @@ facing marked); the arm is drawn from the motion's joint angles at its foothold.
 gets a caption (move, module, from, to, distance to goal), a legend of types and a progress
 bar of the plan, drawn with Pillow. MP4 goes through imageio-ffmpeg's packaged ffmpeg.
 
-Headless rendering needs ``MUJOCO_GL=egl`` (or ``osmesa``) set before mujoco is imported.
+Headless rendering needs ``MUJOCO_GL=egl`` (or ``osmesa``) set before mujoco is imported
+(``reconfig.gl``); ``check_gl`` finds out in a child process whether it works here.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from reconfig import lattice
+from reconfig import gl, lattice
 from reconfig.motion import Motion
 from reconfig.playback import Frame, Playback, type_colours
-from reconfig.task import Plan, Task
+from reconfig.task import Plan, Task, check_output, temporary_sibling
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+gl.set_default()
 import mujoco  # noqa: E402  (MUJOCO_GL must be set first)
 
 FORMATS = (".mp4", ".gif", ".png")
@@ -185,14 +189,11 @@ class SceneRenderer:
 
 
 def check_gl() -> None:
-    """Create and free a tiny offscreen context; raises when this machine cannot render."""
-    model = mujoco.MjModel.from_xml_string(_SCENE_XML.format(w=16, h=16))
-    renderer = mujoco.Renderer(model, 16, 16)
-    try:
-        renderer.update_scene(mujoco.MjData(model))
-        renderer.render()
-    finally:
-        renderer.close()
+    """Raise RuntimeError (one line, why) when this process's ``MUJOCO_GL`` back end cannot
+    render here; probed in a child process (``reconfig.gl.probe``), so a GL abort cannot kill us."""
+    reason = gl.probe(os.environ["MUJOCO_GL"])
+    if reason is not None:
+        raise RuntimeError(gl.explain({os.environ["MUJOCO_GL"]: reason}))
 
 
 class Progress:
@@ -243,12 +244,31 @@ class _GifWriter:
                             duration=self.duration, loop=0, optimize=False)
 
 
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """While rendering in the main thread, SIGTERM raises KeyboardInterrupt, so that the partial
+    file is removed and ffmpeg is closed as on Ctrl-C."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def render(task: Task, plan: Plan, out, motion: Motion | None = None, *, width: int = 640, height: int = 480,
            fps: float = 20.0, frames_per_move: int = 16, max_frames: int = 900, frame: int | None = None,
            progress: bool = True) -> RenderResult:
     """Render the plan (executed by ``motion`` when given) to ``out`` (.mp4, .gif or .png).
 
-    A PNG holds one frame: ``frame`` (default the middle one). The file is written atomically.
+    A PNG holds one frame: ``frame`` (default the middle one). The file is written atomically
+    (a uniquely named partial file next to it, renamed at the end, removed on any failure).
     """
     out = Path(out)
     suffix = out.suffix.lower()
@@ -258,10 +278,10 @@ def render(task: Task, plan: Plan, out, motion: Motion | None = None, *, width: 
         raise ValueError(f"width and height must be multiples of 16, got {width}x{height}")
     pb = Playback(task, plan, motion, frames_per_move=frames_per_move, max_frames=max_frames)
     n = len(pb)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.partial{suffix}")
+    check_output(out)
+    tmp = temporary_sibling(out, f".partial{suffix}")
     try:
-        with SceneRenderer(pb, width, height) as scene:
+        with _terminate_as_interrupt(), SceneRenderer(pb, width, height) as scene:
             if suffix == ".png":
                 k = n // 2 if frame is None else frame
                 if not 0 <= k < n:

@@ -2,6 +2,7 @@
 
 import io
 import json
+import os
 
 from reconfig import generate, rules
 from reconfig.demo import main, run_demo
@@ -22,12 +23,16 @@ def test_demo_tiny_task_end_to_end(tmp_path):
     assert rules.check_plan(task, plan.actions).ok
     stages = {s.name: s for s in demo.stages}
     for name in ("task", "plan reference", "plan astar", "best plan", "handle", "validate", "frame", "viewer"):
+        if name == "frame" and "RECONFIG_GL_UNAVAILABLE" in os.environ:  # tests/conftest.py: no GL here
+            assert "offscreen rendering is not available" in stages[name].detail
+            continue
         assert stages[name].ok, (name, stages[name].detail)
     assert rules.check_plan(task, load_plan(tmp_path / "plan-astar.json").actions).ok
     assert len(plan.actions) == min(len(p.plan.actions) for p in demo.plans)
     assert (tmp_path / "motion.npz").exists() and (tmp_path / "validation.json").exists()
-    assert stages["frame"].detail.endswith("(arm motion)")
-    assert (tmp_path / "frame.png").stat().st_size > 1000
+    if "RECONFIG_GL_UNAVAILABLE" not in os.environ:
+        assert stages["frame"].detail.endswith("(arm motion)")
+        assert (tmp_path / "frame.png").stat().st_size > 1000
     assert (tmp_path / "viewer.html").stat().st_size > 100_000
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["best"] == demo.best_plan().planner

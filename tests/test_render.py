@@ -1,19 +1,29 @@
-"""Rendering: playback frames of plans and arm motions, MuJoCo offscreen pictures, MP4/GIF/PNG files."""
+"""Rendering: playback frames of plans and arm motions, MuJoCo offscreen pictures, MP4/GIF/PNG files.
+The GL back end is chosen by tests/conftest.py; tests that draw skip where none renders here."""
 
 import os
+import signal
+import subprocess
+import sys
+import time
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from PIL import Image
 
-import imageio.v3 as iio  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from PIL import Image  # noqa: E402
+from reconfig import generate, gl, handling, kinematics, lattice, rules
+from reconfig.cli import main
+from reconfig.playback import Playback, joint_frames
+from reconfig.render import SceneRenderer, render
+from reconfig.task import Plan, save_plan, save_task
 
-from reconfig import generate, handling, kinematics, lattice, rules  # noqa: E402
-from reconfig.cli import main  # noqa: E402
-from reconfig.playback import Playback, joint_frames  # noqa: E402
-from reconfig.render import SceneRenderer, render  # noqa: E402
-from reconfig.task import Plan, save_plan, save_task  # noqa: E402
+
+def cli_env(**changes) -> dict:
+    """This environment for a child ``reconfig`` with the session's GL choice forgotten."""
+    env = {k: v for k, v in os.environ.items() if k not in (gl.PROBED_ENV, "MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    env.update(changes)
+    return env
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +54,7 @@ def test_plan_playback_starts_and_ends_on_the_plan_states(tiny):
     assert not np.allclose(mid.transforms[i, :3, 3], pb.states[1].positions[i])
 
 
-def test_rendered_frames_are_not_empty_and_differ_between_moves(tiny):
+def test_rendered_frames_are_not_empty_and_differ_between_moves(tiny, gl_backend):
     task, plan = tiny
     pb = Playback(task, plan, frames_per_move=4, hold=1)
     with SceneRenderer(pb, 160, 128) as scene:
@@ -55,7 +65,7 @@ def test_rendered_frames_are_not_empty_and_differ_between_moves(tiny):
     assert np.abs(a - b).sum(axis=2).astype(bool).mean() > 0.005
 
 
-def test_mp4_gif_and_png_files(tiny, tmp_path):
+def test_mp4_gif_and_png_files(tiny, tmp_path, gl_backend):
     task, plan = tiny
     mp4 = render(task, plan, tmp_path / "a.mp4", width=160, height=128, frames_per_move=2, progress=False)
     frames = list(iio.imiter(mp4.path))
@@ -105,7 +115,7 @@ def test_motion_playback_carries_the_module_on_the_tool(tiny, motion):
     assert last.state == len(plan.actions) and pb.distances[last.state] == 0
 
 
-def test_motion_render_has_the_arm(tiny, motion, tmp_path):
+def test_motion_render_has_the_arm(tiny, motion, tmp_path, gl_backend):
     task, plan = tiny
     pb = Playback(task, plan, motion, max_frames=40, hold=0)
     assert len(pb) <= 41 and all(f.arm is not None for f in pb)
@@ -113,7 +123,7 @@ def test_motion_render_has_the_arm(tiny, motion, tmp_path):
     assert iio.imread(out.path).std() > 10
 
 
-def test_cli_render_and_errors(tiny, tmp_path, capsys):
+def test_cli_render_and_errors(tiny, tmp_path, capsys, gl_backend):
     task, plan = tiny
     save_task(task, tmp_path / "t.json")
     save_plan(plan, tmp_path / "p.json")
@@ -129,22 +139,89 @@ def test_cli_render_and_errors(tiny, tmp_path, capsys):
     assert "--size" in err and "use .mp4, .gif or .png" in err and "none.npz" in err
 
 
-def test_cli_render_falls_back_to_osmesa_when_egl_fails(tiny, tmp_path):
-    import subprocess
-    import sys
-
+def test_cli_render_falls_back_to_osmesa_when_egl_fails(tiny, tmp_path, osmesa):
     task, plan = tiny
     save_task(task, tmp_path / "t.json")
     save_plan(plan, tmp_path / "p.json")
     # no EGL vendor library: EGL cannot create a display, OSMesa still renders
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl",
-           "__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "none.json")}
+    env = cli_env(MUJOCO_GL="egl", PYOPENGL_PLATFORM="egl", __EGL_VENDOR_LIBRARY_FILENAMES=str(tmp_path / "none.json"))
     proc = subprocess.run([sys.executable, "-m", "reconfig", "render", str(tmp_path / "t.json"), str(tmp_path / "p.json"),
                            "--out", str(tmp_path / "f.png"), "--size", "160x128"],
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "retrying with MUJOCO_GL=osmesa" in proc.stderr
     assert iio.imread(tmp_path / "f.png").std() > 10
+
+
+def test_cli_render_in_a_plain_shell_picks_a_headless_back_end(tiny, tmp_path, gl_backend):
+    task, plan = tiny
+    save_task(task, tmp_path / "t.json")
+    save_plan(plan, tmp_path / "p.json")
+    proc = subprocess.run([sys.executable, "-m", "reconfig", "render", str(tmp_path / "t.json"), str(tmp_path / "p.json"),
+                           "--out", str(tmp_path / "f.png"), "--size", "160x128"],
+                          capture_output=True, text=True, env=cli_env(), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "GLFW" not in proc.stderr and iio.imread(tmp_path / "f.png").std() > 10
+
+
+def test_cli_render_without_gl_is_one_line(tiny, tmp_path):
+    task, plan = tiny
+    save_task(task, tmp_path / "t.json")
+    save_plan(plan, tmp_path / "p.json")
+    env = cli_env(MUJOCO_GL="glfw")
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    proc = subprocess.run([sys.executable, "-m", "reconfig", "render", str(tmp_path / "t.json"), str(tmp_path / "p.json"),
+                           "--out", str(tmp_path / "f.png"), "--size", "160x128"],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("reconfig render: error: offscreen rendering is not available: "
+                                                    "MUJOCO_GL=glfw"), proc.stderr
+    assert not (tmp_path / "f.png").exists() and sorted(os.listdir(tmp_path)) == ["p.json", "t.json"]
+
+
+def test_gl_probe_survives_an_abort_in_the_child(monkeypatch):
+    monkeypatch.setattr(gl, "_PROBE", "import os; os.abort()")
+    assert gl.probe("egl") == "the GL library killed the process (SIGABRT)"
+    monkeypatch.setattr(gl, "_PROBE", "raise SystemExit(3)")
+    assert gl.probe("egl") == "exit status 3"
+
+
+def test_killed_render_leaves_no_partial_file_and_no_ffmpeg(tiny, tmp_path, gl_backend):
+    task, plan = tiny
+    save_task(task, tmp_path / "t.json")
+    save_plan(plan, tmp_path / "p.json")
+    out = tmp_path / "v.mp4"
+    proc = subprocess.Popen([sys.executable, "-m", "reconfig", "render", str(tmp_path / "t.json"), str(tmp_path / "p.json"),
+                             "--out", str(out), "--size", "160x128", "--frames-per-move", "400"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ)
+    deadline = time.monotonic() + 60
+    while not (children := _children(proc.pid)):  # the GL probe, then ffmpeg
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(1.0)  # frames are being written
+    children = _children(proc.pid)
+    assert any(p.name.endswith(".partial.mp4") for p in tmp_path.iterdir())
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err, err
+    assert sorted(os.listdir(tmp_path)) == ["p.json", "t.json"]
+    for pid in children:
+        assert not os.path.exists(f"/proc/{pid}") or _state(pid) == "Z", f"child {pid} still runs"
+
+
+def _children(pid: int) -> list[int]:
+    with open(f"/proc/{pid}/task/{pid}/children") as f:
+        return [int(x) for x in f.read().split()]
+
+
+def _state(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return "gone"
 
 
 def test_motion_of_another_plan_is_refused(tiny, motion):

@@ -1,5 +1,6 @@
-"""The HTML viewer in headless Chromium (Debian's /usr/bin/chromium) through the DevTools protocol:
-it loads offline without console errors, has one mesh per module, and renders a non-blank picture."""
+"""The HTML viewer in headless Chromium (Debian's chromium) through the DevTools protocol: it
+loads offline without console errors, has one mesh per module, and renders a non-blank picture.
+Without Chromium the browser tests skip (tests/conftest.py ``chromium_path``)."""
 
 import base64
 import contextlib
@@ -20,7 +21,6 @@ from reconfig import generate
 from reconfig.task import Plan
 from reconfig.viewer import html_page, scene_data, write_viewer
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--remote-debugging-port=0",
          "--window-size=960,640"]
@@ -29,8 +29,8 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--dis
 class Page:
     """One Chromium tab driven over the DevTools protocol; collects console errors."""
 
-    def __init__(self, profile: Path):
-        self.proc = subprocess.Popen([CHROMIUM, *FLAGS, f"--user-data-dir={profile}", "about:blank"],
+    def __init__(self, chromium: str, profile: Path):
+        self.proc = subprocess.Popen([chromium, *FLAGS, f"--user-data-dir={profile}", "about:blank"],
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         port_file = profile / "DevToolsActivePort"
         deadline = time.monotonic() + 60
@@ -103,10 +103,8 @@ class Page:
 
 
 @pytest.fixture(scope="module")
-def page(tmp_path_factory):
-    if not Path(CHROMIUM).exists():
-        pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium package (.ci/run does)")
-    p = Page(tmp_path_factory.mktemp("chromium-profile"))
+def page(tmp_path_factory, chromium_path):
+    p = Page(chromium_path, tmp_path_factory.mktemp("chromium-profile"))
     yield p
     p.close()
 

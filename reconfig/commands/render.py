@@ -60,26 +60,30 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _gl_fallback(args) -> int | None:
-    """When EGL cannot render, rerun this command with OSMesa; None when GL works here."""
+    """None when this process's ``MUJOCO_GL`` back end renders here (probed in a child process,
+    ``reconfig.gl``); otherwise this command rerun in a child with the first back end that does
+    (EGL, then OSMesa), or InputError saying what is missing when none does."""
+    from reconfig import gl
     from reconfig.cli import InputError
 
-    try:
-        from reconfig.render import check_gl
-
-        check_gl()
+    current = os.environ["MUJOCO_GL"]
+    if os.environ.get(gl.PROBED_ENV) == current:
         return None
-    except Exception as err:  # any failure to load or create the GL context
-        backend = os.environ.get("MUJOCO_GL", "egl")
-        if backend != "egl":
-            raise InputError(f"offscreen rendering with MUJOCO_GL={backend} failed: {err}") from None
-        print(f"reconfig render: EGL failed ({err}); retrying with MUJOCO_GL=osmesa", file=sys.stderr)
+    backend, failures = gl.choose(current)
+    if backend == current:
+        return None
+    if backend is None:
+        raise InputError(gl.explain(failures))
+    print(f"reconfig render: MUJOCO_GL={current} cannot render ({failures[current]}); "
+          f"retrying with MUJOCO_GL={backend}", file=sys.stderr)
     argv = [sys.executable, "-m", "reconfig", "render", args.task, args.plan, "--out", args.out,
             "--size", args.size, "--frames-per-move", str(args.frames_per_move),
             "--max-frames", str(args.max_frames), "--fps", str(args.fps)]
     argv += ["--motion", args.motion] if args.motion else []
     argv += ["--frame", str(args.frame)] if args.frame is not None else []
     argv += ["--quiet"] if args.quiet else []
-    return subprocess.call(argv, env={**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"})
+    env = {**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend, gl.PROBED_ENV: backend}
+    return subprocess.call(argv, env=env)
 
 
 def run_render(args) -> int:
