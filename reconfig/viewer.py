@@ -7,6 +7,7 @@ as JSON: nothing is fetched at view time.
 
 from __future__ import annotations
 
+import html
 import json
 import re
 from importlib import resources
@@ -66,8 +67,11 @@ def scene_data(playback: Playback, fps: float = 20.0) -> dict:
 
 def html_page(data: dict) -> str:
     """The whole page as one string (data, three.js and viewer script inlined)."""
-    payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
-    title = f"{data['task']} ({data['planner']})".replace("&", "&amp;").replace("<", "&lt;")
+    # no "<", ">" or "&" inside the script element: "</script" or "<!--<script" in a name
+    # cannot end it early or keep it open (HTML "script data" states); JSON reads them back
+    payload = json.dumps(data, separators=(",", ":"))
+    payload = payload.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+    title = html.escape(f"{data['task']} ({data['planner']})")
     values = {"TITLE": title, "THREE": _asset("three.bundle.min.js"), "APP": _asset("viewer.js"), "DATA": payload}
     # one pass over the template: inserted text is never searched for placeholders
     return re.sub(r"__(TITLE|THREE|APP|DATA)__", lambda m: values[m.group(1)], _asset("viewer.html"))

@@ -4,6 +4,8 @@ Without Chromium the browser tests skip (tests/conftest.py ``chromium_path``).""
 
 import base64
 import contextlib
+import dataclasses
+import html
 import io
 import json
 import os
@@ -21,6 +23,8 @@ from reconfig import generate
 from reconfig.task import Plan
 from reconfig.viewer import html_page, scene_data, write_viewer
 
+#: A task name that ends or keeps open a script element unless the page escapes it.
+HOSTILE_NAME = "<!--<script>x</script><b>&amp;"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--remote-debugging-port=0",
          "--window-size=960,640"]
@@ -112,6 +116,7 @@ def page(tmp_path_factory, chromium_path):
 @pytest.fixture(scope="module")
 def viewer_file(tmp_path_factory):
     entry = generate.scrambled_task(5, 6, 4)
+    entry = dataclasses.replace(entry, task=dataclasses.replace(entry.task, name=HOSTILE_NAME))
     plan = Plan(entry.task.name, "reference", entry.reference_plan)
     out = write_viewer(entry.task, plan, tmp_path_factory.mktemp("viewer") / "view.html", frames_per_move=6)
     return entry, out
@@ -153,9 +158,14 @@ def test_html_page_escapes_script_end_in_data():
     from reconfig.playback import Playback
 
     data = scene_data(Playback(entry.task, Plan("x</script><b>", "p", entry.reference_plan), frames_per_move=2))
-    data["task"] = "evil</script><script>alert(1)</script>"
-    page = html_page(data)
-    assert page.count("</script>") == 3  # data, three.js, viewer: the task name cannot close a tag
+    for name in ("evil</script><script>alert(1)</script>", HOSTILE_NAME):
+        data["task"] = name
+        page = html_page(data)
+        assert page.count("</script>") == 3  # data, three.js, viewer: the task name cannot close a tag
+        assert page.count("<!--") == 0 and page.count("<script") == 3  # nor keep the data script open
+        payload = page.split('type="application/json">')[1].split("</script>")[0]
+        assert json.loads(payload) == data
+        assert f"<title>reconfig viewer: {html.escape(name)} (p)</title>" in page
 
 
 def test_viewer_with_arm_motion_in_chromium(page, tmp_path):
