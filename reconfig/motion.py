@@ -44,11 +44,14 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import os
+import zipfile
+import zlib
 
 import numpy as np
 
-from reconfig.task import FormatError, write_bytes_atomic
+from reconfig.task import FormatError, check_input_file, max_file_bytes, max_modules, write_bytes_atomic
 
 MOTION_FORMAT = "reconfig-motion/1"
 PHASES = ("idle", "walk", "approach", "grasp", "retreat", "carry", "dock", "release", "relay")
@@ -94,6 +97,12 @@ class Motion:
             raise FormatError(f"foothold_frames: expected shape ({f}, 4, 4), got {self.foothold_frames.shape}")
         if t and (self.foothold.min() < 0 or self.foothold.max() >= f):
             raise FormatError("foothold: index out of range of footholds")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise FormatError(f"dt: must be a positive finite time step in seconds, got {self.dt}")
+        for name in ("q", "foothold_frames"):
+            bad = np.argwhere(~np.isfinite(getattr(self, name)))
+            if len(bad):
+                raise FormatError(f"{name}: not finite at index {bad[0].tolist()}")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -149,23 +158,88 @@ def save_motion(motion: Motion, path: str | os.PathLike) -> None:
     write_bytes_atomic(path, buf.getvalue())
 
 
-def load_motion(path: str | os.PathLike) -> Motion:
-    """Read a motion NPZ; FormatError names the file and the missing or malformed field."""
+#: A motion's arrays may unpack to at most this many times the input file limit.
+UNPACKED_FACTOR = 8
+_INTEGER_ARRAYS = ("foothold", "footholds", "carried", "move", "phase", "positions", "rotations")
+
+
+def _check_archive(data) -> None:
+    """Cheap checks before any array is unpacked: format, fields, unpacked size."""
+    if "format" not in data or str(data["format"]) != MOTION_FORMAT:
+        raise FormatError(f"format: not a {MOTION_FORMAT} file")
+    missing = [k for k in (*_ARRAYS, "dt", "events", "report") if k not in data]
+    if missing:
+        raise FormatError(f"{missing[0]}: missing")
+    unpacked = sum(info.file_size for info in data.zip.infolist())
+    if unpacked > UNPACKED_FACTOR * max_file_bytes():
+        raise FormatError(f"its arrays unpack to {unpacked} bytes, more than {UNPACKED_FACTOR} times the input "
+                          "limit (set RECONFIG_MAX_FILE_BYTES to raise it)")
+
+
+def _check_arrays(arrays: dict, dt: np.ndarray) -> None:
+    """Dtypes and the structure's shape, before the arrays are trusted."""
+    for name, arr in arrays.items():
+        if arr.dtype.kind not in ("iu" if name in _INTEGER_ARRAYS else "iuf"):
+            raise FormatError(f"{name}: expected {'integers' if name in _INTEGER_ARRAYS else 'numbers'}, "
+                              f"got dtype {arr.dtype}")
+    if dt.shape != () or dt.dtype.kind not in "iuf":
+        raise FormatError("dt: expected one number")
+    positions, rotations = arrays["positions"], arrays["rotations"]
+    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[0] < 1 or rotations.shape != positions.shape[:2]:
+        raise FormatError(f"positions, rotations: expected shapes (M+1, N, 3) and (M+1, N), got "
+                          f"{positions.shape} and {rotations.shape}")
+    if positions.shape[1] > max_modules():
+        raise FormatError(f"positions: {positions.shape[1]} modules, more than the limit of {max_modules()} "
+                          "(set RECONFIG_MAX_MODULES to raise it)")
+
+
+def _json_list(text: str, name: str, keys: tuple[str, ...]) -> list:
     try:
+        items = json.loads(text)
+    except ValueError:
+        raise FormatError(f"{name}: not valid JSON") from None
+    if not isinstance(items, list):
+        raise FormatError(f"{name}: expected a JSON list")
+    for n, item in enumerate(items):
+        if not isinstance(item, dict) or any(k not in item for k in keys):
+            raise FormatError(f"{name}[{n}]: expected an object with {', '.join(keys)}")
+        for k in keys:
+            if k in ("sample", "move") and (isinstance(item[k], bool) or not isinstance(item[k], int)):
+                raise FormatError(f"{name}[{n}].{k}: expected an integer")
+    return items
+
+
+def load_motion(path: str | os.PathLike) -> Motion:
+    """Read a motion NPZ; FormatError names the file and the missing or malformed field (a
+    non-regular or oversized file, a damaged archive, non-finite angles, a time step <= 0)."""
+    try:
+        check_input_file(path)  # a regular file within the size limit, before numpy opens it
         with np.load(path, allow_pickle=False) as data:
-            if "format" not in data or str(data["format"]) != MOTION_FORMAT:
-                raise FormatError(f"format: not a {MOTION_FORMAT} file")
-            missing = [k for k in (*_ARRAYS, "dt", "events", "report") if k not in data]
-            if missing:
-                raise FormatError(f"{missing[0]}: missing")
+            _check_archive(data)
+            arrays = {name: np.array(data[name]) for name in _ARRAYS}
+            dt = data["dt"]
+            _check_arrays(arrays, dt)
             return Motion(
-                dt=float(data["dt"]),
-                events=json.loads(str(data["events"])),
-                report=json.loads(str(data["report"])),
+                dt=float(dt),
+                events=_json_list(str(data["events"]), "events", ("sample", "kind")),
+                report=_json_list(str(data["report"]), "report", ("move", "executable")),
                 task=str(data["task"]) if "task" in data else "",
-                **{name: np.array(data[name]) for name in _ARRAYS},
+                **arrays,
             )
     except FormatError as err:
+        if str(err).startswith(f"{path}:"):
+            raise
         raise FormatError(f"{path}: {err}") from None
-    except (OSError, ValueError) as err:
-        raise FormatError(f"{path}: cannot read motion file: {err}") from None
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as err:
+        raise FormatError(f"{path}: cannot read motion file: {type(err).__name__}: {err}") from None
+
+
+def mismatch(motion: Motion, task) -> str | None:
+    """Why ``motion`` was not made for ``task`` (its name, module count or start structure), or None."""
+    if motion.task and motion.task != task.name:
+        return f"the motion is of task {motion.task!r}, not {task.name!r}"
+    if motion.positions.shape[1] != task.n_modules:
+        return f"the motion moves {motion.positions.shape[1]} modules, the task has {task.n_modules}"
+    if not (np.array_equal(motion.positions[0], task.positions) and np.array_equal(motion.rotations[0], task.rotations)):
+        return "the motion does not start from the task's configuration"
+    return None

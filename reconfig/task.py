@@ -415,20 +415,30 @@ def parse_plan(data: Any) -> Plan:
 # Files
 
 
-def read_input(path: str | os.PathLike) -> bytes:
-    """The bytes of an input file: FormatError unless it is a regular file (not a FIFO, device
-    or folder, which could block or never end) of at most ``max_file_bytes()``."""
+def check_input_file(path: str | os.PathLike) -> None:
+    """FormatError unless ``path`` is a regular file (not a FIFO, device or folder, which could
+    block or never end) of at most ``max_file_bytes()``; checked without opening it."""
     path = Path(path)
     limit = max_file_bytes()
     try:
         info = os.stat(path)
-        if stat.S_ISDIR(info.st_mode):
-            raise FormatError(f"{path}: is a folder, not a file")
-        if not stat.S_ISREG(info.st_mode):
-            raise FormatError(f"{path}: not a regular file (a pipe, socket or device); give a file")
-        if info.st_size > limit:
-            raise FormatError(f"{path}: {info.st_size} bytes, more than the input limit of {limit} "
-                              "(set RECONFIG_MAX_FILE_BYTES to raise it)")
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read: {err.strerror}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise FormatError(f"{path}: is a folder, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        raise FormatError(f"{path}: not a regular file (a pipe, socket or device); give a file")
+    if info.st_size > limit:
+        raise FormatError(f"{path}: {info.st_size} bytes, more than the input limit of {limit} "
+                          "(set RECONFIG_MAX_FILE_BYTES to raise it)")
+
+
+def read_input(path: str | os.PathLike) -> bytes:
+    """The bytes of an input file that passes ``check_input_file``."""
+    path = Path(path)
+    limit = max_file_bytes()
+    check_input_file(path)
+    try:
         with open(path, "rb") as f:
             data = f.read(limit + 1)
     except OSError as err:

@@ -77,7 +77,10 @@ class Simulator:
         qvel = state[..., self._qvel0 + arm]
         prev_q = np.concatenate([states0[:, None, self._qpos0 + arm], qpos[:, :-1]], axis=1)
         prev_qd = np.concatenate([states0[:, None, self._qvel0 + arm], qvel[:, :-1]], axis=1)
-        return verdict.step_metrics(np, qpos, qvel, batch.q_ref, batch.qd_ref, prev_q, prev_qd, sensors)
+        # after a warning (divergence, bad controls) the rollout repeats the state: time stops
+        time = np.concatenate([states0[:, None, 0], state[..., 0]], axis=1)
+        stalled = np.diff(time, axis=1) < 0.5 * self.model.opt.timestep
+        return verdict.step_metrics(np, qpos, qvel, batch.q_ref, batch.qd_ref, prev_q, prev_qd, sensors, stalled)
 
     def reduce(self, batch: Batch, chunk: int = 64) -> dict:
         """Folded metrics (B,) of the whole batch, simulated ``chunk`` trajectories at a time,

@@ -3,7 +3,9 @@
 Per simulated step both back ends produce the same per-step metrics (``step_metrics``, written
 for NumPy or ``jax.numpy`` as ``xp``); ``reduce_metrics`` folds them over time, and
 ``verdicts`` turns the folded numbers into a ``Verdict`` per trajectory with the first reason
-it fails, checked in this order: joint limit, torque limit, collision, tracking.
+it fails, checked in this order: unstable simulation (a non-finite joint state or reference, or
+a rollout MuJoCo stopped after a warning: its time no longer advances), joint limit, torque
+limit, collision, tracking.
 
 Intended contacts (tool on a face at grasp, the carried module face to face with its new or
 old neighbours at dock and pick) sit at zero nominal distance, so only penetrations deeper
@@ -36,16 +38,18 @@ PENETRATION_TOL = 0.02
 #: The two back ends agree within these absolute differences (tested).
 AGREEMENT = {"max_error": 2e-3, "rms_error": 1e-3, "torque_ratio": 0.02, "penetration": 5e-3, "clearance": 5e-3}
 
-STEP_METRICS = ("error", "sq_error", "joint_excess", "torque_ratio", "penetration", "deepest", "clearance")
+STEP_METRICS = ("error", "sq_error", "joint_excess", "torque_ratio", "penetration", "deepest", "clearance",
+                "non_finite", "stalled")
 #: What each contact sensor probes, in sensor order (``Verdict.collider`` indexes it).
 COLLIDERS = (*mjmodel.PROBED_LINKS, "carried module")
 
 
-def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata) -> dict:
+def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata, stalled=None) -> dict:
     """Metrics of one step (any leading shape): joint arrays (..., 5), contact sensors (..., 2G).
 
     ``qpos_prev``/``qvel_prev`` is the state the servos saw when they applied ``q_ref``/``qd_ref``;
-    ``sensordata`` holds (found, dist) of each envelope's deepest contact.
+    ``sensordata`` holds (found, dist) of each envelope's deepest contact; ``stalled`` (...)
+    marks steps at which the simulation did not advance (C MuJoCo's rollout after a warning).
     """
     lo, hi = xp.asarray(JOINT_LIMITS[:, 0]), xp.asarray(JOINT_LIMITS[:, 1])
     error = xp.abs(qpos - q_ref)
@@ -63,12 +67,16 @@ def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata
         "penetration": xp.maximum(-xp.min(gap, axis=-1), 0.0),
         "deepest": xp.argmin(gap, axis=-1),
         "clearance": xp.maximum(xp.min(arm_gap, axis=-1), 0.0),
+        "non_finite": 1.0 - xp.all(xp.isfinite(xp.concatenate([qpos, qvel, q_ref, qd_ref], axis=-1)), axis=-1),
+        "stalled": xp.zeros_like(error[..., 0]) if stalled is None else xp.asarray(stalled, dtype=error.dtype),
     }
 
 
 def _failing(xp, m: dict):
     return (
-        (m["joint_excess"] > JOINT_TOL)
+        (m["non_finite"] > 0)
+        | (m["stalled"] > 0)
+        | (m["joint_excess"] > JOINT_TOL)
         | (m["torque_ratio"] > TORQUE_TOL)
         | (m["penetration"] > PENETRATION_TOL)
         | (m["error"] > TRACKING_TOL)
@@ -95,6 +103,8 @@ def reduce_metrics(xp, m: dict, valid, clearance_mask) -> dict:
         "collider": xp.take_along_axis(m["deepest"], worst[..., None], axis=-1)[..., 0],
         "clearance": xp.min(xp.where(valid & clearance_mask.astype(bool), m["clearance"], mjmodel.ENVELOPE), axis=-1),
         "first_failure": xp.where(first < m["error"].shape[-1], first, -1),
+        "non_finite": xp.max(xp.where(valid, m["non_finite"], zero), axis=-1),
+        "stalled": xp.max(xp.where(valid, m["stalled"], zero), axis=-1),
     }
 
 
@@ -114,12 +124,18 @@ class Verdict:
     clearance: float
     collider: int
     first_failure: int
+    non_finite: float = 0.0
+    stalled: float = 0.0
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
 def _reason(r: dict) -> str | None:
+    if r["non_finite"] > 0:
+        return "unstable simulation: non-finite joint angles or velocities (simulated or commanded)"
+    if r["stalled"] > 0:
+        return "unstable simulation: MuJoCo warned (NaN, Inf or huge value) and stopped the simulation"
     if r["joint_excess"] > JOINT_TOL:
         return f"joint limit: exceeded by {r['joint_excess']:.3f} rad"
     if r["torque_ratio"] > TORQUE_TOL:

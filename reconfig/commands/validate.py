@@ -10,7 +10,7 @@ from pathlib import Path
 
 from reconfig import handling, rules, verdict
 from reconfig import validate as val
-from reconfig.motion import load_motion
+from reconfig.motion import load_motion, mismatch
 from reconfig.task import load_plan, load_suite, load_task, write_json_atomic
 
 REPORT_FORMAT = "reconfig-validation/1"
@@ -51,7 +51,11 @@ def _motion_of(task, path: str, dt: float):
     from reconfig.cli import InputError
 
     if Path(path).suffix == ".npz":
-        return load_motion(path)
+        motion = load_motion(path)
+        reason = mismatch(motion, task)
+        if reason is not None:
+            raise InputError(f"{path}: {reason}")
+        return motion
     plan = load_plan(path)
     check = rules.check_plan(task, plan.actions)
     if check.bad_step is not None:
