@@ -141,6 +141,7 @@ CASES = {
     "handle dt": (["handle", "{d}/t.json", "{d}/p.json", "--out", "{d}/o.npz", "--dt", "nan"], {}, 2,
                   "--dt: must be positive"),
     "validate dt": (["validate", "{d}/t.json", "{d}/p.json", "--dt", "0"], {}, 2, "--dt: must be positive"),
+    "experts onto its suite": (["experts", "{d}/s.json", "--out", "{d}/s.json"], {}, 2, "is the input"),
     "render size": (["render", "{d}/t.json", "{d}/p.json", "--out", "{d}/r.png", "--size", "100x100"], {}, 2, "--size"),
 }
 
@@ -182,3 +183,16 @@ def test_closed_output_pipe_ends_quietly(files):
     proc.stdout.close()
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == cli.BROKEN_PIPE_STATUS and err == "", err
+
+
+def test_atomic_writes_use_unique_temporary_names(tmp_path):
+    from reconfig.task import temporary_sibling, write_bytes_atomic
+
+    out = tmp_path / "r.mp4"
+    a, b = temporary_sibling(out, ".partial.mp4"), temporary_sibling(out, ".partial.mp4")
+    assert a != b and a.parent == b.parent == tmp_path and a.name.startswith(".r.mp4.")
+    a.unlink()
+    b.unlink()
+    write_bytes_atomic(out, b"x")
+    write_bytes_atomic(out, b"yz")
+    assert out.read_bytes() == b"yz" and sorted(p.name for p in tmp_path.iterdir()) == ["r.mp4"]

@@ -9,7 +9,8 @@ set -uo pipefail
 mode="${1:-install}"
 PY="${PY:-python3}"
 
-has_lib() { ldconfig -p 2>/dev/null | grep -q "$1"; }
+LDCONFIG="$(command -v ldconfig || echo /sbin/ldconfig)"
+has_lib() { "$LDCONFIG" -p 2>/dev/null | grep -q "$1"; }
 present() {  # is part $1 on this machine?
   case "$1" in
     venv) "$PY" -c 'import ensurepip' >/dev/null 2>&1 ;;
