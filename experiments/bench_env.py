@@ -33,14 +33,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from benchlib import git_commit  # noqa: E402
 
+from envs.wrappers import DRAWS  # noqa: E402
 from reconfig import generate, rules  # noqa: E402
 from reconfig.task import write_json_atomic  # noqa: E402
 
-#: ``--preset gpu``: the rows of issue 14 on one GPU, the two draws side by side at 65536 and
-#: 262144, well inside one 10-minute device call.
+#: ``--preset gpu``: the rows of issue 14 on one GPU (N = 16, the rank draw at B = 4096 to 2**20
+#: with checks and parts) and the arg-max draw beside it at 65536 (``compare_draws``: checks, no
+#: parts); five row processes of at most 100 s each, inside one 10-minute device call.
 PRESETS = {
-    "gpu": {"n": [16], "batch": [4096, 65536, 262144, 1048576], "draw": ["rank"], "compare_draws": [65536, 262144],
-            "work": 2**24, "max_scan": 200, "repeats": 3, "ref_seconds": 2.0, "row_seconds": 110,
+    "gpu": {"n": [16], "batch": [4096, 65536, 262144, 1048576], "draw": ["rank"], "compare_draws": [65536],
+            "work": 2**24, "max_scan": 200, "repeats": 3, "ref_seconds": 2.0, "row_seconds": 100,
             "check_draws": True, "parts_from": 4096},
 }
 
@@ -181,7 +183,7 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", choices=sorted(PRESETS), help="a fixed set of rows (overrides the sizes below)")
     parser.add_argument("--n", type=int, nargs="+", default=[8, 16])
     parser.add_argument("--batch", type=int, nargs="+", default=[1, 16, 256, 4096, 65536])
-    parser.add_argument("--draw", nargs="+", default=["rank"], help="action draws (envs.wrappers.DRAWS)")
+    parser.add_argument("--draw", nargs="+", default=["rank"], choices=DRAWS, help="action draws")
     parser.add_argument("--roll", action="store_true", help="roll actions (A = N*N*6*4)")
     parser.add_argument("--work", type=int, default=2**16, help="env steps per timed call (per batch size)")
     parser.add_argument("--max-scan", type=int, default=500, help="longest scan per timed call")
@@ -213,11 +215,12 @@ def main(argv=None) -> int:
         ref = reference_steps_per_second(tasks, args.ref_seconds, 100)
         print(f"# N={n}: NumPy reference {ref:.1f} steps/s (this machine's CPU)", flush=True)
         for batch in args.batch:
-            draws = list(dict.fromkeys(args.draw + (["rank", "argmax"] if batch in compare else [])))
-            for draw in draws:
+            extra = [d for d in DRAWS if d not in args.draw] if batch in compare else []
+            for draw in args.draw + extra:
                 spec = {"n": n, "batch": batch, "steps": int(min(args.max_scan, max(8, args.work // batch))),
                         "draw": draw, "roll": args.roll, "repeats": args.repeats, "check_draws": args.check_draws,
-                        "parts": batch >= args.parts_from, "cost": not results or results[-1]["n"] != n}
+                        "parts": batch >= args.parts_from and draw not in extra,
+                        "cost": not results or results[-1]["n"] != n}
                 row = _run_row(spec, args.row_seconds)
                 row.update(reference_steps_per_second=ref)
                 if "steps_per_second" in row:
