@@ -1,85 +1,195 @@
-"""Training throughput: env steps per second of whole jitted training runs (compile excluded).
+"""Training throughput: env steps per second of whole jitted training programs (compile excluded).
 
-Each row compiles ``jax.vmap(make_train(config))`` over ``seeds`` seeds once, then times one
-complete run of the budget (imitation phase included when the config has one). Prints a table
-and writes JSON (default out/bench/train.json).
+Each row is one program ``jax.vmap(make_train(config))`` over ``seeds`` lanes (seeds or sweep
+members: the same program either way) running ``--updates`` updates of ``envs`` envs x the
+config's ``num_steps``; it is compiled ahead of time, then timed for one whole run. Every row runs
+in its own process under ``--row-timeout`` seconds, so one slow or out-of-memory row cannot take
+the others with it, and rows not started within ``--budget`` seconds are listed as not run.
+Prints a table as rows finish and writes JSON after each (default out/bench/train.json).
 
-    python experiments/bench_train.py                       # this CPU: small rows
-    python experiments/bench_train.py --preset gpu          # one GPU: N = 16, paper network
+Large batches: PPO keeps minibatches of at most ``--max-minibatch`` samples (more minibatches),
+and A2C/PPO gradients are accumulated over microbatches of at most ``--max-microbatch`` samples
+(per network), so memory stays bounded; both are ordinary config keys
+(``algo.num_minibatches``, ``algo.microbatch_size``) that any config can set.
+
+    python experiments/bench_train.py                       # this CPU: two small rows
+    python experiments/bench_train.py --preset gpu          # one GPU, N = 16, in priority order
+    python experiments/bench_train.py --preset grid         # the whole algorithm x network x envs x seeds grid
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
+import json
+import math
 import platform
+import subprocess
+import sys
 import time
 from pathlib import Path
 
-import jax
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "experiments"))
 
-from reconfig.task import write_json_atomic
-from train import config as train_config
-from train.loop import make_train
-
-#: (label, config file, overrides, seeds)
+#: Base config and overrides of each algorithm.
+ALGOS = {
+    "a2c": ("experiments/a3c.toml", []),
+    "ppo": ("experiments/ppo.toml", []),
+    "sac": ("experiments/sac.toml", ["algo.buffer_size=100000"]),
+    "gail": ("experiments/a3c.toml", ["algo.name=\"gail\"", "algo.policy=\"a2c\""]),
+    "gail-ppo": ("experiments/ppo.toml", ["algo.name=\"gail\"", "algo.policy=\"ppo\""]),
+    "bc": ("experiments/ppo.toml", ["algo.name=\"bc\"", "imitation.kind=\"none\"", "imitation.batch_size=4096"]),
+}
+NETWORKS = {
+    "paper": [],
+    "attention": ["network.kind=\"attention\"", "network.width=64", "network.layers=2", "network.heads=4",
+                  "network.hidden=[128]"],
+}
+MAX_MICROBATCH = {"paper": 32768, "attention": 4096}
+#: Overrides every row of a preset gets (before ``--set``).
+PRESET_SETS = {"cpu": ["env.suite=\"experiments/suites/train-n8.json\"", "env.max_steps=24"]}
+#: (algo, network, envs, seeds)
 PRESETS = {
-    "cpu": [
-        ("a2c n8 paper-net", "experiments/a3c.toml", ["env.suite=\"experiments/suites/train-n8.json\"",
-                                                      "train.total_steps=24576", "train.chunks=4"], 1),
-        ("ppo n8 paper-net", "experiments/ppo.toml", ["env.suite=\"experiments/suites/train-n8.json\"",
-                                                      "train.total_steps=24576", "train.chunks=4"], 1),
-    ],
+    "cpu": [("a2c", "paper", 16, 1), ("ppo", "attention", 16, 2)],
     "gpu": [
-        ("a2c (A3C) 400k", "experiments/a3c.toml", [], 1),
-        ("a2c (A3C) 400k", "experiments/a3c.toml", [], 128),
-        ("ppo 400k", "experiments/ppo.toml", [], 128),
-        ("sac 400k", "experiments/sac.toml", ["algo.buffer_size=100000"], 8),
-        ("IL+A3C (paper.toml)", "experiments/paper.toml", [], 4),
+        ("ppo", "attention", 1024, 1), ("ppo", "attention", 8192, 1), ("ppo", "attention", 16384, 1),
+        ("a2c", "paper", 32, 1), ("a2c", "paper", 1024, 1), ("a2c", "paper", 8192, 1),
+        ("a2c", "paper", 32, 16), ("a2c", "paper", 32, 128), ("a2c", "paper", 1024, 128),
+        ("ppo", "paper", 8192, 1), ("ppo", "paper", 1024, 16), ("ppo", "attention", 32, 128),
+        ("ppo", "attention", 1024, 16), ("gail", "paper", 1024, 1), ("gail-ppo", "attention", 1024, 1),
+        ("sac", "paper", 1024, 1), ("sac", "attention", 1024, 1), ("bc", "attention", 1024, 1),
     ],
+    "grid": list(itertools.product(("a2c", "ppo", "gail", "gail-ppo", "sac", "bc"), ("paper", "attention"),
+                                   (32, 1024, 8192), (1, 16, 128))),
 }
 
 
-def bench_row(label: str, path: str, overrides: list[str], seeds: int) -> dict:
-    config = train_config.load(path, overrides + [f"train.num_seeds={seeds}"])
+def _divisor_at_least(total: int, low: int) -> int:
+    return next(d for d in range(max(1, low), total + 1) if total % d == 0)
+
+
+def row_overrides(algo: str, network: str, envs: int, seeds: int, updates: int, num_steps: int,
+                  max_minibatch: int) -> tuple[str, list[str]]:
+    """The config file and ``--set`` overrides of one row."""
+    path, extra = ALGOS[algo]
+    per_update = envs * num_steps
+    sets = [*extra, *NETWORKS[network], f"algo.num_envs={envs}", f"train.num_seeds={seeds}", "train.chunks=1",
+            f"train.total_steps={per_update * updates}", "imitation.kind=\"none\""]
+    gradient_batch = per_update
+    if algo in ("ppo", "gail-ppo"):
+        minibatches = _divisor_at_least(per_update, max(4, math.ceil(per_update / max_minibatch)))
+        sets.append(f"algo.num_minibatches={minibatches}")
+        gradient_batch = per_update // minibatches
+    cap = MAX_MICROBATCH[network]
+    if algo in ("a2c", "ppo", "gail", "gail-ppo") and gradient_batch > cap:
+        pieces = _divisor_at_least(gradient_batch, math.ceil(gradient_batch / cap))
+        sets.append(f"algo.microbatch_size={gradient_batch // pieces}")
+    if algo == "bc":
+        sets.append(f"imitation.steps={updates}")
+    return path, sets
+
+
+def bench_row(algo: str, network: str, envs: int, seeds: int, updates: int, max_minibatch: int,
+              extra: list[str] = ()) -> dict:
+    """Compile and time one row in this process (``extra``: overrides applied first)."""
+    import jax
+
+    from train import config as train_config
+    from train.loop import make_train
+
+    probe = train_config.load(ALGOS[algo][0], list(extra))
+    path, sets = row_overrides(algo, network, envs, seeds, updates, probe.algo.num_steps, max_minibatch)
+    sets = [*extra, *sets]
+    config = train_config.load(path, sets)
+    t0 = time.perf_counter()
     trainer = make_train(config)
+    setup_s = time.perf_counter() - t0
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
     t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(trainer)).lower(keys).compile()
     compile_s = time.perf_counter() - t0
-    jax.block_until_ready(compiled(keys))  # warm-up run
     t0 = time.perf_counter()
     runner, metrics = jax.block_until_ready(compiled(keys))
     run_s = time.perf_counter() - t0
-    il_steps = config.imitation.steps if config.imitation.kind == "gail" else 0
-    steps = (trainer.total_steps + il_steps) * seeds
+    if algo == "bc":
+        steps, n_updates = config.imitation.steps * config.imitation.batch_size, config.imitation.steps
+    else:
+        steps, n_updates = trainer.total_steps, trainer.updates_per_chunk * config.train.chunks
+    success = float(jax.numpy.nanmean(metrics["success_rate"][:, -1])) if "success_rate" in metrics else float("nan")
     return {
-        "label": label, "config": path, "algo": config.algo.name, "imitation": config.imitation.kind,
-        "network": config.network.kind, "n_modules": trainer.env.n_modules, "seeds": seeds,
-        "num_envs": config.algo.num_envs, "steps_per_seed": trainer.total_steps + il_steps,
-        "compile_s": round(compile_s, 2), "run_s": round(run_s, 4), "env_steps_per_s": steps / run_s,
-        "final_mean_return": float(metrics["mean_return"][:, -1].mean()),
+        "algo": algo, "network": network, "n_modules": trainer.env.n_modules, "num_envs": envs, "seeds": seeds,
+        "num_steps": config.algo.num_steps, "updates": n_updates, "steps_per_seed": steps, "overrides": sets,
+        "setup_s": round(setup_s, 2), "compile_s": round(compile_s, 2), "run_s": round(run_s, 4),
+        "env_steps_per_s": steps * seeds / run_s, "updates_per_s": n_updates / run_s, "success_rate": success,
+        "unit": "expert samples" if algo == "bc" else "env steps",
     }
+
+
+def _run_isolated(spec: tuple, updates: int, max_minibatch: int, timeout: float, extra: list[str]) -> dict:
+    algo, network, envs, seeds = spec
+    cmd = [sys.executable, __file__, "--row", json.dumps([algo, network, envs, seeds]), "--updates", str(updates),
+           "--max-minibatch", str(max_minibatch), *(f"--set={x}" for x in extra)]
+    base = {"algo": algo, "network": network, "num_envs": envs, "seeds": seeds}
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    except subprocess.TimeoutExpired:
+        return {**base, "status": f"did not finish in {timeout:.0f} s"}
+    for line in reversed(proc.stdout.splitlines()):
+        if line.startswith("{"):
+            return {**json.loads(line), "status": "ok"}
+    tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+    return {**base, "status": f"failed (exit {proc.returncode}): {tail[:160]}"}
+
+
+def _print_row(row: dict) -> None:
+    head = f"{row['algo']:<9} {row['network']:<9} {row['num_envs']:>6} {row['seeds']:>5}"
+    if row.get("status") != "ok":
+        print(f"{head}  {row['status']}", flush=True)
+        return
+    print(f"{head} {row['steps_per_seed']:>11,d} {row['compile_s']:>9.1f} {row['run_s']:>8.3f} "
+          f"{row['env_steps_per_s']:>13,.0f} {row['updates_per_s']:>9.1f} {100 * row['success_rate']:>8.1f}%", flush=True)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="cpu")
+    parser.add_argument("--updates", type=int, default=8, help="updates per row (BC: gradient steps)")
+    parser.add_argument("--max-minibatch", type=int, default=8192, help="PPO: most samples per minibatch")
+    parser.add_argument("--row-timeout", type=float, default=150.0, help="seconds per row, compile included")
+    parser.add_argument("--budget", type=float, default=float("inf"), help="start no row after this many seconds")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override applied to every row (after the preset's own)")
+    parser.add_argument("--row", help=argparse.SUPPRESS)  # internal: one row, JSON [algo, network, envs, seeds]
     parser.add_argument("--out", default="out/bench/train.json")
     args = parser.parse_args(argv)
+    if args.row:
+        print(json.dumps(bench_row(*json.loads(args.row), args.updates, args.max_minibatch, args.overrides)))
+        return 0
+    import jax
+    from benchlib import git_commit
+
+    from reconfig.task import write_json_atomic
+
     device = jax.devices()[0]
     machine = f"{device.platform}: {getattr(device, 'device_kind', '')} ({platform.node()})"
-    print(f"bench_train ({args.preset}) on {machine}")
-    header = f"{'run':<22} {'N':>3} {'seeds':>5} {'envs':>5} {'steps/seed':>10} {'compile s':>9} {'run s':>8} {'env steps/s':>12}"
-    print(header)
-    rows = []
-    for label, path, overrides, seeds in PRESETS[args.preset]:
-        row = bench_row(label, path, overrides, seeds)
+    print(f"bench_train ({args.preset}) on {machine}, jax {jax.__version__}, {args.updates} updates per row")
+    print(f"{'algo':<9} {'network':<9} {'envs':>6} {'seeds':>5} {'steps/seed':>11} {'compile s':>9} {'run s':>8} "
+          f"{'env steps/s':>13} {'updates/s':>9} {'success':>9}", flush=True)
+    rows, start = [], time.perf_counter()
+    for spec in PRESETS[args.preset]:
+        if time.perf_counter() - start > args.budget:
+            row = {"algo": spec[0], "network": spec[1], "num_envs": spec[2], "seeds": spec[3],
+                   "status": f"not run (budget of {args.budget:.0f} s spent)"}
+        else:
+            row = _run_isolated(spec, args.updates, args.max_minibatch, args.row_timeout,
+                                PRESET_SETS.get(args.preset, []) + args.overrides)
         rows.append(row)
-        print(f"{label:<22} {row['n_modules']:>3} {seeds:>5} {row['num_envs']:>5} {row['steps_per_seed']:>10,d} "
-              f"{row['compile_s']:>9.1f} {row['run_s']:>8.3f} {row['env_steps_per_s']:>12,.0f}", flush=True)
-    out = Path(args.out)
-    write_json_atomic(out, {"preset": args.preset, "machine": machine, "jax": jax.__version__, "rows": rows})
-    print(f"wrote {out}")
+        _print_row(row)
+        write_json_atomic(Path(args.out), {"preset": args.preset, "machine": machine, "jax": jax.__version__,
+                                           "commit": git_commit(), "updates": args.updates, "rows": rows})
+    print(f"wrote {args.out}")
     return 0
 
 

@@ -1,20 +1,39 @@
 #!/usr/bin/env bash
-# All GPU benchmarks in one go (one machine start): env, training, physics (MJX), scaling.
-# Usage: bash experiments/gpu_benchmarks.sh OUT_DIR [SECONDS_PER_BENCH]
-# Each benchmark runs under a time limit so that one slow part cannot starve the others; each
-# prints its table as it goes and writes OUT_DIR/<name>.json.
+# GPU benchmarks in one machine start, each stage under its own time limit so one slow stage cannot
+# starve the others; each prints its table as it goes and writes OUT_DIR/<stage>.json (+ .log).
+# Usage: bash experiments/gpu_benchmarks.sh OUT_DIR [STAGE[:SECONDS] ...]
+#   stages: env profile train fig8 physics scaling (default: all, 150 s each)
+#   e.g.    bash experiments/gpu_benchmarks.sh "$OUT" profile:120 train:300
 set -u
 out=${1:-out/bench}
-limit=${2:-150}
+shift || true
+stages=${*:-env profile train fig8 physics scaling}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1 PYTHONPATH=${PYTHONPATH:-}:$PWD
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
 python -c 'import jax; print("jax", jax.__version__, jax.devices())'
-run() { name=$1; shift; echo "=== $name: $*"; timeout "$limit" "$@" || echo "=== $name ended with status $?"; }
-run env python experiments/bench_env.py --n 16 8 --batch 1 256 4096 65536 262144 --work 4194304 \
-    --max-scan 200 --repeats 3 --ref-seconds 2 --out "$out/env_gpu.json"
-run train python experiments/bench_train.py --preset gpu --out "$out/train_gpu.json"
-run physics python experiments/bench_physics.py --backends mjx --batches 1 256 4096 8192 16384 --reps 2 \
-    --out "$out/physics_gpu.json"
-run scaling python experiments/bench_scaling.py --devices 1 2 4 8 --n 16 --batch 65536 \
-    --out "$out/scaling_gpu.json"
+stage() {
+  name=$1; limit=$2
+  case $name in
+    env) set -- python experiments/bench_env.py --n 16 8 --batch 1 256 4096 65536 262144 --work 4194304 \
+           --max-scan 200 --repeats 3 --ref-seconds 2 --out "$out/env.json" ;;
+    profile) set -- bash -c "python experiments/profile_train.py --config experiments/a3c.toml --envs 32 1024 8192 \
+           --out $out/profile_a2c_paper.json && python experiments/profile_train.py --config experiments/ppo.toml \
+           --set network.kind='\"attention\"' --set network.hidden=[128] --set algo.num_minibatches=24 \
+           --envs 1024 8192 --inner 4 --out $out/profile_ppo_attention.json" ;;
+    train) set -- python experiments/bench_train.py --preset gpu --row-timeout 100 --budget $((limit - 100)) \
+           --out "$out/train.json" ;;
+    fig8) set -- python experiments/fig8.py --seeds 8 --out "$out/fig8.png" ;;
+    physics) set -- python experiments/bench_physics.py --backends mjx --batches 1 256 4096 8192 16384 --reps 2 \
+           --out "$out/physics.json" ;;
+    scaling) set -- python experiments/bench_scaling.py --devices 1 2 4 8 --n 16 --batch 65536 \
+           --out "$out/scaling.json" ;;
+    *) echo "unknown stage $name"; return ;;
+  esac
+  echo "=== $name (limit ${limit}s): $*"
+  timeout "$limit" "$@" 2>&1 | tee "$out/$name.log"
+  echo "=== $name ended with status ${PIPESTATUS[0]}"
+}
+for s in $stages; do
+  stage "${s%%:*}" "$( [ "${s#*:}" != "$s" ] && echo "${s#*:}" || echo 150 )"
+done

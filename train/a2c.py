@@ -13,9 +13,11 @@ import jax.numpy as jnp
 import optax
 
 from train.distributions import MaskedCategorical
+from train.grads import mean_grad
 
 
-def returns_and_advantages(rewards, values, next_values, terminated, episode_end, gamma: float, lam: float):
+def returns_and_advantages(rewards, values, next_values, terminated, episode_end, gamma: float, lam: float,
+                           unroll: int = 1):
     """GAE over a (T, ...) rollout; ``lam = 1`` gives the n-step returns of A3C.
 
     ``next_values[t]`` is the critic at the observation after step ``t`` before any auto-reset, so
@@ -34,6 +36,7 @@ def returns_and_advantages(rewards, values, next_values, terminated, episode_end
         jnp.zeros_like(values[0]),
         (rewards, values, next_values, terminated.astype(values.dtype), episode_end.astype(values.dtype)),
         reverse=True,
+        unroll=unroll,
     )
     return adv + values, adv
 
@@ -55,8 +58,11 @@ def loss(params, apply_fn, batch, *, ent_coef: float, vf_coef: float):
     return total, {"policy_loss": policy_loss, "value_loss": value_loss, "entropy": ent}
 
 
-def update(params, opt_state, optimizer, apply_fn, batch, *, ent_coef: float, vf_coef: float):
-    """One synchronous gradient step on the whole rollout (all workers, all steps)."""
-    grads, info = jax.grad(loss, has_aux=True)(params, apply_fn, batch, ent_coef=ent_coef, vf_coef=vf_coef)
+def update(params, opt_state, optimizer, apply_fn, batch, *, ent_coef: float, vf_coef: float,
+           microbatch_size: int = 0):
+    """One synchronous gradient step on the whole rollout (all workers, all steps), its gradient
+    accumulated over microbatches of ``microbatch_size`` (0: one pass)."""
+    grads, info = mean_grad(lambda p, b: loss(p, apply_fn, b, ent_coef=ent_coef, vf_coef=vf_coef), params, batch,
+                            microbatch_size)
     updates, opt_state = optimizer.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state, info

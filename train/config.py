@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from reconfig.task import FormatError
+from train import hyper
 
 ALGORITHMS = ("a2c", "ppo", "sac", "bc", "gail")
 NETWORKS = ("paper", "attention")
@@ -23,6 +24,10 @@ IMITATION = ("none", "bc", "gail")
 
 class ConfigError(FormatError):
     """A config file or override that is not valid; the message names the key."""
+
+
+#: ``train.sweep``: (key, values) pairs; in TOML and JSON a table ``{"algo.lr_actor" = [..]}``.
+Sweep = tuple[tuple[str, tuple[float, ...]], ...]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,6 +79,7 @@ class AlgoConfig:
     clip_eps: float = 0.2  # PPO
     update_epochs: int = 4  # PPO
     num_minibatches: int = 4  # PPO
+    microbatch_size: int = 0  # A2C, PPO: accumulate each gradient over microbatches this big (0: none; memory)
     batch_size: int = 64  # SAC minibatch
     buffer_size: int = 480_000  # SAC replay buffer (transitions per seed)
     tau: float = 1e-3  # SAC soft update of the target critics
@@ -108,6 +114,8 @@ class TrainConfig:
     out: str = "runs/default"  # checkpoints, TensorBoard and JSONL logs
     devices: int = 0  # devices of the mesh (0: all that JAX sees; docs/scaling.md)
     shard: str = "auto"  # layout over the devices: auto, seeds, envs or none (train.sharding)
+    unroll: int = 1  # env steps (and GAE steps) per trip of the compiled rollout loop; same results
+    sweep: Sweep = ()  # hyper-parameter sweep, one program: {"algo.lr_actor" = [1e-4, 3e-4]} (train.hyper)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,8 +128,13 @@ class Config:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (tuples as lists), as written next to checkpoints."""
+        def plain(key, value):
+            if key == "sweep":
+                return {k: list(v) for k, v in value}
+            return list(value) if isinstance(value, tuple) else value
+
         return {
-            f.name: {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(getattr(self, f.name)).items()}
+            f.name: {k: plain(k, v) for k, v in dataclasses.asdict(getattr(self, f.name)).items()}
             for f in dataclasses.fields(self)
         }
 
@@ -137,7 +150,7 @@ _POSITIVE = {
     ("env", "max_steps"), ("env", "min_depth"), ("env", "max_depth"), ("env", "bank_size"), ("algo", "num_envs"), ("algo", "num_steps"), ("algo", "update_epochs"),
     ("algo", "num_minibatches"), ("algo", "batch_size"), ("algo", "buffer_size"), ("algo", "updates_per_rollout"),
     ("algo", "disc_steps"), ("network", "width"), ("network", "layers"), ("network", "heads"),
-    ("imitation", "batch_size"), ("train", "total_steps"), ("train", "num_seeds"), ("train", "chunks"),
+    ("imitation", "batch_size"), ("train", "total_steps"), ("train", "num_seeds"), ("train", "chunks"), ("train", "unroll"),
 }
 _UNIT = {("algo", "gamma"), ("algo", "gae_lambda"), ("algo", "tau")}
 
@@ -164,6 +177,14 @@ def _coerce(value, annotation, key: str):
         if not isinstance(value, str):
             raise ConfigError(f"{key}: expected a string, got {_describe(value)}")
         return value
+    if annotation == Sweep:
+        if not isinstance(value, dict):
+            raise ConfigError(f'{key}: expected a table of key = [values], e.g. {{"algo.lr_actor" = [1e-4, 3e-4]}}')
+        try:
+            hyper.check(value, key)
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+        return tuple((k, tuple(float(v) for v in values)) for k, values in value.items())
     if typing.get_origin(annotation) is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{key}: expected a list of integers, got {_describe(value)}")
@@ -187,7 +208,7 @@ def _check_value(section: str, name: str, value) -> None:
         raise ConfigError(f"{key}: must be within [0, 1], got {value}")
     if isinstance(value, float) and value < 0:
         raise ConfigError(f"{key}: must be >= 0, got {value}")
-    if isinstance(value, tuple) and (not value or min(value) <= 0):
+    if isinstance(value, tuple) and name != "sweep" and (not value or min(value) <= 0):
         raise ConfigError(f"{key}: must be a non-empty list of positive integers, got {list(value)}")
 
 
@@ -224,6 +245,11 @@ def _check_consistent(config: Config) -> None:
     if a.name in ("bc", "gail") and config.imitation.kind != "none":
         raise ConfigError(f"imitation.kind: {a.name} is itself imitation; use imitation.kind = \"none\"")
     per_update = a.num_envs * a.num_steps
+    rule = a.policy if a.name == "gail" else a.name
+    gradient_batch = per_update // a.num_minibatches if rule == "ppo" else per_update
+    if a.microbatch_size < 0 or (a.microbatch_size and gradient_batch % a.microbatch_size):
+        raise ConfigError(f"algo.microbatch_size: {a.microbatch_size} must be 0 or divide the gradient batch "
+                          f"of {gradient_batch} samples")
     if a.name != "bc" and config.train.total_steps < per_update * config.train.chunks:
         raise ConfigError(
             f"train.total_steps: {config.train.total_steps} is less than one rollout "

@@ -39,17 +39,34 @@ class RunLogger:
         seconds = sum(s for _, s in timed)
         return sum(n for n, _ in timed) / seconds if seconds > 0 else float("nan")
 
-    def log(self, env_steps: int, chunk_steps: int, seconds: float, metrics: dict[str, float]) -> dict:
-        """Record one chunk of ``chunk_steps`` env steps (all seeds) that took ``seconds``."""
+    def log(self, env_steps: int, chunk_steps: int, seconds: float, metrics: dict[str, float], *,
+            lanes: dict[str, list[float]] | None = None, members: list[dict] | None = None) -> dict:
+        """Record one chunk of ``chunk_steps`` env steps (all lanes) that took ``seconds``.
+
+        ``metrics`` are means over all lanes; ``lanes`` each metric per lane (seed), ``members``
+        each sweep member's means (``{"member": label, metric: value}``); both go to the JSONL
+        record and to TensorBoard (``lane{L}/metric``, ``member/{label}/metric``).
+        """
         self.chunks.append((chunk_steps, seconds))
         rate = self.steps_per_second()
         eta = (self.total_steps - env_steps) / rate if rate > 0 else float("nan")
         record = {"env_steps": env_steps, "seconds": seconds, "steps_per_second": rate, "time": time.time(), **metrics}
+        if lanes is not None:
+            record["lanes"] = lanes
+        if members is not None:
+            record["members"] = members
         self.jsonl.write(json.dumps(record) + "\n")
         self.jsonl.flush()
         if self.tb is not None:
             for key, value in metrics.items():
                 self.tb.add_scalar(key, value, env_steps)
+            for key, values in (lanes or {}).items() if lanes and len(next(iter(lanes.values()))) > 1 else ():
+                for lane, value in enumerate(values):
+                    self.tb.add_scalar(f"lane{lane}/{key}", value, env_steps)
+            for member in members or ():
+                for key, value in member.items():
+                    if key != "member":
+                        self.tb.add_scalar(f"member/{member['member']}/{key}", value, env_steps)
             self.tb.add_scalar("steps_per_second", rate, env_steps)
             self.tb.flush()
         pct = 100.0 * env_steps / max(self.total_steps, 1)

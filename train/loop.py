@@ -1,11 +1,14 @@
 """The training loop, PureJaxRL style, driven by a Brax-style host loop.
 
-``make_train(config)`` returns a ``Trainer``: ``trainer(key)`` is ONE jittable function that
-runs the whole budget (imitation initialisation, then every update in ``lax.scan``) and can be
-``vmap``-ped over seeds. The host loop ``run`` uses its two halves, ``init(key, env, expert)``
-and ``chunk(runner, env, expert)`` (``budget / chunks`` updates), jitted and vmapped over
-``train.num_seeds`` seeds; after each chunk it prints progress, writes logs and saves an orbax
-checkpoint, and a restarted run resumes from the latest one with the same result.
+``make_train(config)`` returns a ``Trainer``: ``trainer(key, hyper)`` is ONE jittable function
+that runs the whole budget (imitation initialisation, then every update in ``lax.scan``) and can
+be ``vmap``-ped over seeds and over the float hyper-parameters ``hyper`` (``train.hyper``: a
+sweep is one program). The host loop ``run`` uses its two halves, ``init(key, env, expert,
+hyper)`` and ``chunk(runner, env, expert)`` (``budget / chunks`` updates), jitted and vmapped
+over the run's lanes (``train.sweep`` members x ``train.num_seeds`` seeds); after each chunk it
+prints progress, writes logs and saves an orbax checkpoint, and a restarted run resumes from the
+latest one with the same result. The runner carries its lane's hyper-parameters, so a chunk
+needs nothing else; all of a chunk's updates run inside one ``lax.scan`` with no host round trip.
 """
 
 from __future__ import annotations
@@ -26,8 +29,8 @@ from flax import struct
 from envs.env import Env, EnvParams, from_suite
 from envs.generator import WalkGenerator, from_generator, make_bank
 from reconfig import generate
-from reconfig.task import load_suite
-from train import a2c, bc, gail, ppo, sac, sharding
+from reconfig.task import load_suite, write_json_atomic
+from train import a2c, bc, gail, hyper, ppo, sac, sharding
 from train import expert as expert_data
 from train.checkpoint import Checkpointer, save_config, save_spec
 from train.config import Config, ConfigError, replace
@@ -49,6 +52,7 @@ class Runner:
     key: jax.Array
     updates: jax.Array
     extra: dict  # GAIL: discriminator, its optimiser, reward statistics; SAC: replay buffer
+    hyper: dict  # this lane's float hyper-parameters (train.hyper), () -> float32
 
 
 def make_env(config: Config) -> Env:
@@ -102,13 +106,13 @@ def make_expert(config: Config, env: Env) -> dict | None:
         raise ConfigError(f"env.suite: {config.env.suite}: {err}") from None
 
 
-def actor_critic_optimizer(config: Config, params: dict) -> optax.GradientTransformation:
-    """Adam with the actor's and the critic's learning rates (Table I), after global-norm clipping."""
-    a = config.algo
+def actor_critic_optimizer(h: dict, params: dict) -> optax.GradientTransformation:
+    """Adam with the actor's and the critic's learning rates (Table I), after global-norm clipping;
+    ``h`` holds the lane's hyper-parameters (``train.hyper``)."""
     labels = {k: ("critic" if k == "critic" else "actor") for k in params}
     return optax.chain(
-        optax.clip_by_global_norm(a.max_grad_norm),
-        optax.multi_transform({"actor": optax.adam(a.lr_actor), "critic": optax.adam(a.lr_critic)}, labels),
+        optax.clip_by_global_norm(h["max_grad_norm"]),
+        optax.multi_transform({"actor": optax.adam(h["lr_actor"]), "critic": optax.adam(h["lr_critic"])}, labels),
     )
 
 
@@ -123,7 +127,7 @@ class Trainer:
     config: Config
     env: Env
     expert: dict | None
-    init: Callable  # (key, env, expert) -> Runner
+    init: Callable  # (key, env, expert, hyper=None) -> Runner (hyper None: the config's values)
     chunk: Callable  # (runner, env, expert) -> (runner, metrics)
     policy_params: Callable  # runner -> params of the acting network (for planning, eval)
     logits: Callable  # (policy params, obs batch) -> logits
@@ -138,9 +142,10 @@ class Trainer:
     def total_steps(self) -> int:
         return self.steps_per_chunk * self.config.train.chunks
 
-    def __call__(self, key: jax.Array):
-        """The whole run for one seed: (final runner, per-chunk metrics)."""
-        runner = self.init(key, self.env, self.expert)
+    def __call__(self, key: jax.Array, h: dict | None = None):
+        """The whole run for one seed: (final runner, per-chunk metrics); ``h`` the float
+        hyper-parameters (default: the config's, ``train.hyper.constants``)."""
+        runner = self.init(key, self.env, self.expert, hyper.constants(self.config) if h is None else h)
         return jax.lax.scan(lambda r, _: self.chunk(r, self.env, self.expert), runner, None,
                             length=self.config.train.chunks)
 
@@ -167,19 +172,19 @@ def _example_obs(env):
     return ts.observation
 
 
-def _imitation_init(config: Config, env, expert, ac, params, key):
+def _imitation_init(config: Config, env, expert, ac, params, key, h: dict):
     """Actor (and shared-torso) parameters from a BC or GAIL run, critic as initialised."""
     kind = config.imitation.kind
     if kind == "none":
         return params
     if kind == "bc":
         i = config.imitation
-        trained, _ = bc.train(params, ac.logits, expert, key, steps=i.steps, batch_size=i.batch_size, lr=i.lr)
+        trained, _ = bc.train(params, ac.logits, expert, key, steps=i.steps, batch_size=i.batch_size, lr=h["lr"])
     else:
         sub = replace(config, algo={"name": "gail"}, imitation={"kind": "none"},
-                      train={"total_steps": config.imitation.steps, "chunks": 1})
+                      train={"total_steps": config.imitation.steps, "chunks": 1, "sweep": {}})
         gail_trainer = _make_on_policy(sub, env, expert)
-        runner, _ = gail_trainer(key)
+        runner, _ = gail_trainer(key, h)
         trained = runner.params
     return {k: (params[k] if k == "critic" else trained[k]) for k in params}
 
@@ -191,33 +196,35 @@ def _make_on_policy(config: Config, env, expert) -> Trainer:
     ac = make_actor_critic(config.network, spec)
     is_gail = a.name == "gail"
     rule = a.policy if is_gail else a.name
-    lam = 1.0 if rule == "a2c" else a.gae_lambda
     updates_per_chunk, per_update = _chunk_layout(config)
     example = _example_obs(env)
     disc_init, disc_apply = make_discriminator(config.network, spec)
-    disc_tx = optax.adam(a.disc_lr)
 
     def value_fn(params, obs):
         return ac.apply(params, obs)[1]
 
-    def init(key, env, expert):
+    def init(key, env, expert, h=None):
+        h = hyper.constants(config) if h is None else h
         k_net, k_il, k_env, k_disc, key = jax.random.split(key, 5)
         params = ac.init(k_net, example)
-        params = _imitation_init(config, env, expert, ac, params, k_il)
-        tx = actor_critic_optimizer(config, params)
+        params = _imitation_init(config, env, expert, ac, params, k_il, h)
+        tx = actor_critic_optimizer(h, params)
         env_state, obs = reset_batch(env, k_env, a.num_envs)
         extra = {}
         if is_gail:
             d = disc_init(k_disc, example, jnp.int32(0))
-            extra = {"disc": d, "disc_opt": disc_tx.init(d), "reward_stats": gail.RunningStats.create()}
+            extra = {"disc": d, "disc_opt": optax.adam(h["disc_lr"]).init(d), "reward_stats": gail.RunningStats.create()}
         return Runner(params, tx.init(params), env_state, obs, RunningEpisodes.create(a.num_envs), key,
-                      jnp.int32(0), extra)
+                      jnp.int32(0), extra, h)
 
     def iteration(runner: Runner, env, expert):
-        tx = actor_critic_optimizer(config, runner.params)
+        h = runner.hyper
+        tx = actor_critic_optimizer(h, runner.params)
+        disc_tx = optax.adam(h["disc_lr"])
         key, k_roll, k_upd, k_exp = jax.random.split(runner.key, 4)
         (env_state, obs, stats, _), traj = collect(
-            env, ac.apply, value_fn, runner.params, runner.env_state, runner.obs, runner.stats, k_roll, a.num_steps
+            env, ac.apply, value_fn, runner.params, runner.env_state, runner.obs, runner.stats, k_roll, a.num_steps,
+            unroll=config.train.unroll,
         )
         reward, extra, info = traj["reward"], runner.extra, {}
         if is_gail:
@@ -234,20 +241,23 @@ def _make_on_policy(config: Config, env, expert) -> Trainer:
             info = {**d_info, "gail_reward": jnp.mean(raw)}
         done = traj["terminated"] | traj["truncated"]
         targets, adv = a2c.returns_and_advantages(
-            reward, traj["value"], traj["next_value"], traj["terminated"], done, a.gamma, lam
+            reward, traj["value"], traj["next_value"], traj["terminated"], done, h["gamma"],
+            1.0 if rule == "a2c" else h["gae_lambda"], unroll=config.train.unroll,
         )
         batch = _flat({"obs": traj["obs"], "action": traj["action"], "logp": traj["logp"],
                        "value": traj["value"], "advantage": adv, "target": targets})
         if rule == "ppo":
             params, opt_state, upd = ppo.update(
                 runner.params, runner.opt_state, tx, ac.apply, batch, k_upd, epochs=a.update_epochs,
-                minibatches=a.num_minibatches, clip_eps=a.clip_eps, ent_coef=a.ent_coef, vf_coef=a.vf_coef,
+                minibatches=a.num_minibatches, clip_eps=h["clip_eps"], ent_coef=h["ent_coef"], vf_coef=h["vf_coef"],
+                microbatch_size=a.microbatch_size,
             )
         else:
             params, opt_state, upd = a2c.update(
-                runner.params, runner.opt_state, tx, ac.apply, batch, ent_coef=a.ent_coef, vf_coef=a.vf_coef
+                runner.params, runner.opt_state, tx, ac.apply, batch, ent_coef=h["ent_coef"], vf_coef=h["vf_coef"],
+                microbatch_size=a.microbatch_size,
             )
-        runner = Runner(params, opt_state, env_state, obs, stats, key, runner.updates + 1, extra)
+        runner = Runner(params, opt_state, env_state, obs, stats, key, runner.updates + 1, extra, h)
         return runner, {**upd, **info}
 
     return Trainer(
@@ -263,9 +273,12 @@ def _make_sac(config: Config, env, expert) -> Trainer:
     q_init, q_apply = make_q_network(config.network, spec)
     updates_per_chunk, per_update = _chunk_layout(config)
     example = _example_obs(env)
-    pi_tx = optax.chain(optax.clip_by_global_norm(a.max_grad_norm), optax.adam(a.lr_actor))
-    q_tx = optax.chain(optax.clip_by_global_norm(a.max_grad_norm), optax.adam(a.lr_critic))
-    alpha_tx = optax.adam(a.lr_actor)
+
+    def optimizers(h):
+        """(policy, twin critics, temperature) optimisers of a lane."""
+        clip = optax.clip_by_global_norm(h["max_grad_norm"])
+        return (optax.chain(clip, optax.adam(h["lr_actor"])), optax.chain(clip, optax.adam(h["lr_critic"])),
+                optax.adam(h["lr_actor"]))
 
     def pi_apply(pi, obs):
         return ac.logits({"actor": pi}, obs)
@@ -274,28 +287,29 @@ def _make_sac(config: Config, env, expert) -> Trainer:
         logits = pi_apply(pi, obs)
         return logits, jnp.zeros(logits.shape[:-1])
 
-    def init(key, env, expert):
+    def init(key, env, expert, h=None):
+        h = hyper.constants(config) if h is None else h
         k_net, k_q1, k_q2, k_il, k_env, key = jax.random.split(key, 6)
-        params = _imitation_init(config, env, expert, ac, ac.init(k_net, example), k_il)
-        state = sac.init_state(params["actor"], (q_init(k_q1, example), q_init(k_q2, example)), a.init_alpha,
-                               pi_tx, q_tx, alpha_tx)
+        params = _imitation_init(config, env, expert, ac, ac.init(k_net, example), k_il, h)
+        state = sac.init_state(params["actor"], (q_init(k_q1, example), q_init(k_q2, example)), h["init_alpha"],
+                               *optimizers(h))
         env_state, obs = reset_batch(env, k_env, a.num_envs)
         zero = {"obs": example, "action": jnp.int32(0), "reward": jnp.float32(0), "next_obs": example,
                 "terminated": jnp.float32(0)}
         extra = {"buffer": sac.buffer_init(zero, a.buffer_size)}
-        return Runner(state, (), env_state, obs, RunningEpisodes.create(a.num_envs), key, jnp.int32(0), extra)
+        return Runner(state, (), env_state, obs, RunningEpisodes.create(a.num_envs), key, jnp.int32(0), extra, h)
 
-    def sgd(s, key, buffer):
+    def sgd(s, key, buffer, h):
         batch = sac.buffer_sample(buffer, key, a.batch_size)
-        return sac.update(s, batch, pi_apply, q_apply, pi_tx, q_tx, alpha_tx, gamma=a.gamma, tau=a.tau,
-                          target_entropy_scale=a.target_entropy_scale)
+        return sac.update(s, batch, pi_apply, q_apply, *optimizers(h), gamma=h["gamma"], tau=h["tau"],
+                          target_entropy_scale=h["target_entropy_scale"])
 
     def iteration(runner: Runner, env, expert):
         key, k_roll, k_upd = jax.random.split(runner.key, 3)
         s = runner.params
         (env_state, obs, stats, _), traj = collect(
             env, policy, None, s.pi, runner.env_state, runner.obs, runner.stats, k_roll, a.num_steps,
-            with_next_obs=True,
+            with_next_obs=True, unroll=config.train.unroll,
         )
         buffer = sac.buffer_add(runner.extra["buffer"], _flat({
             "obs": traj["obs"], "action": traj["action"], "reward": traj["reward"], "next_obs": traj["next_obs"],
@@ -303,7 +317,8 @@ def _make_sac(config: Config, env, expert) -> Trainer:
         }))
 
         def learn(s):
-            s, info = jax.lax.scan(lambda s, k: sgd(s, k, buffer), s, jax.random.split(k_upd, a.updates_per_rollout))
+            s, info = jax.lax.scan(lambda s, k: sgd(s, k, buffer, runner.hyper), s,
+                                   jax.random.split(k_upd, a.updates_per_rollout))
             return s, jax.tree.map(jnp.mean, info)
 
         info_shape = jax.eval_shape(learn, s)[1]
@@ -311,7 +326,7 @@ def _make_sac(config: Config, env, expert) -> Trainer:
             buffer.size >= a.learning_starts, learn,
             lambda s: (s, jax.tree.map(lambda x: jnp.full(x.shape, jnp.nan, x.dtype), info_shape)), s,
         )
-        return Runner(s, (), env_state, obs, stats, key, runner.updates + 1, {"buffer": buffer}), info
+        return Runner(s, (), env_state, obs, stats, key, runner.updates + 1, {"buffer": buffer}, runner.hyper), info
 
     return Trainer(
         config, env, expert, init, _chunked(iteration, updates_per_chunk, config.env.bank_size), lambda r: {"actor": r.params.pi},
@@ -326,16 +341,17 @@ def _make_bc(config: Config, env, expert) -> Trainer:
     ac = make_actor_critic(config.network, env_spec(env))
     example = _example_obs(env)
     steps_per_chunk = max(1, math.ceil(i.steps / config.train.chunks))
-    tx = optax.adam(i.lr)
 
-    def init(key, env, expert):
+    def init(key, env, expert, h=None):
+        h = hyper.constants(config) if h is None else h
         k_net, k_env, key = jax.random.split(key, 3)
         params = ac.init(k_net, example)
         env_state, obs = reset_batch(env, k_env, a.num_envs)
-        return Runner(params, tx.init(params), env_state, obs, RunningEpisodes.create(a.num_envs), key,
-                      jnp.int32(0), {})
+        return Runner(params, optax.adam(h["lr"]).init(params), env_state, obs, RunningEpisodes.create(a.num_envs),
+                      key, jnp.int32(0), {}, h)
 
     def chunk(runner: Runner, env, expert):
+        tx = optax.adam(runner.hyper["lr"])
         env = train_env(env, jax.random.fold_in(runner.key, 1), config.env.bank_size)
         key, k_fit, k_roll = jax.random.split(runner.key, 3)
 
@@ -351,7 +367,8 @@ def _make_bc(config: Config, env, expert) -> Trainer:
             env, ac.apply, None, params, runner.env_state, runner.obs, runner.stats.cleared(), k_roll, a.num_steps,
             greedy=True,
         )
-        runner = Runner(params, opt_state, env_state, obs, stats, key, runner.updates + steps_per_chunk, {})
+        runner = Runner(params, opt_state, env_state, obs, stats, key, runner.updates + steps_per_chunk, {},
+                        runner.hyper)
         return runner, {**jax.tree.map(jnp.mean, info), **stats.summary()}
 
     return Trainer(config, env, expert, init, chunk, lambda r: r.params, ac.logits, 1, a.num_envs * a.num_steps)
@@ -373,16 +390,38 @@ def _chunked(iteration: Callable, updates: int, bank_size: int) -> Callable:
 # Host loop
 
 
-def _seed0(tree):
-    return jax.tree.map(lambda x: np.asarray(x[0]), tree)
+def _lane(tree, lane: int):
+    return jax.tree.map(lambda x: np.asarray(x[lane]), tree)
+
+
+def member_metrics(info: dict, n_members: int) -> list[dict[str, float]]:
+    """Per sweep member: each metric's mean over the member's seeds (lanes ``m * S .. m * S + S - 1``)."""
+    out = [{} for _ in range(n_members)]
+    for k, v in info.items():
+        per = np.asarray(v, dtype=np.float64).reshape(n_members, -1)
+        for m in range(n_members):
+            row = per[m]
+            out[m][k] = float(np.nanmean(row)) if np.isfinite(row).any() else float("nan")
+    return out
+
+
+def best_member(members: list[dict[str, float]]) -> int:
+    """The member with the highest success rate, then the highest mean return (NaN counts lowest)."""
+    def score(m):
+        return tuple(v if np.isfinite(v) else -np.inf for v in (m.get("success_rate", np.nan), m.get("mean_return", np.nan)))
+
+    return max(range(len(members)), key=lambda i: score(members[i]))
 
 
 def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume: bool = True,
         stop_after: int | None = None) -> dict:
-    """Train ``config`` with the host loop; returns the last chunk's metrics (mean over seeds).
+    """Train ``config`` with the host loop; returns the last chunk's metrics (mean over all lanes).
 
-    The run lives on a mesh of ``train.devices`` devices in the ``train.shard`` layout
-    (``train.sharding``; one device: no layout at all); only process 0 prints and logs.
+    The lanes are ``train.sweep`` members x ``train.num_seeds`` seeds, one vmapped program. The
+    run lives on a mesh of ``train.devices`` devices in the ``train.shard`` layout
+    (``train.sharding``; one device: no layout at all); only process 0 prints and logs. Logs hold
+    every lane's and every member's metrics; the checkpoint's policy is the first seed of the best
+    member of the last chunk, and ``sweep.json`` ranks the members.
 
     ``stop_after`` ends after that many chunks of this call (used to test resuming).
     """
@@ -391,31 +430,36 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
     print_fn = print_fn if main else (lambda *a, **k: None)
     trainer = make_train(config)
     t = config.train
-    keys = jax.random.split(jax.random.PRNGKey(t.seed), t.num_seeds)
-    init = jax.vmap(trainer.init, in_axes=(0, None, None))
+    members = hyper.members(config)
+    n_lanes = len(members) * t.num_seeds
+    seeds = jax.random.split(jax.random.PRNGKey(t.seed), t.num_seeds)
+    lanes = (jnp.tile(seeds, (len(members), 1)), hyper.lanes(config))  # lane m * S + s: member m, seed s
+    init = jax.vmap(lambda lane, env, expert: trainer.init(lane[0], env, expert, lane[1]), in_axes=(0, None, None))
     chunk = jax.vmap(trainer.chunk, in_axes=(0, None, None))
     args = (trainer.env, trainer.expert)
     mesh = sharding.data_mesh(t.devices)
     try:
-        mode = sharding.choose_mode(t.shard, t.num_seeds, config.algo.num_envs, mesh.devices.size)
+        mode = sharding.choose_mode(t.shard, n_lanes, config.algo.num_envs, mesh.devices.size)
     except ValueError as err:
         raise ConfigError(str(err)) from None
-    program = sharding.shard_program(init, chunk, keys, args, mesh, mode, config.algo.num_envs)
+    program = sharding.shard_program(init, chunk, lanes, args, mesh, mode, config.algo.num_envs)
     if main:
         save_config(out, config)
         save_spec(out, trainer.env.n_modules, trainer.env.n_rolls, trainer.env.type_names)
     ckpt = Checkpointer(out)
     start = (ckpt.latest() or 0) if resume else 0
     if start:
-        runner = sharding.place(ckpt.restore(start, jax.eval_shape(init, keys, *args)), program.shardings)
+        runner = sharding.place(ckpt.restore(start, jax.eval_shape(init, lanes, *args)), program.shardings)
         print_fn(f"resumed {out} at chunk {start}/{t.chunks}")
     else:
         t0 = time.perf_counter()
-        runner = jax.block_until_ready(program.init(keys, *args))
-        print_fn(f"initialised {t.num_seeds} seed(s) of {config.algo.name} in {time.perf_counter() - t0:.1f} s "
-                 f"(imitation: {config.imitation.kind}); {trainer.total_steps:,} env steps per seed; "
+        runner = jax.block_until_ready(program.init(lanes, *args))
+        sweep = f" x {len(members)} sweep members" if t.sweep else ""
+        print_fn(f"initialised {t.num_seeds} seed(s){sweep} of {config.algo.name} in {time.perf_counter() - t0:.1f} s "
+                 f"(imitation: {config.imitation.kind}); {trainer.total_steps:,} env steps per lane; "
                  f"{mesh.devices.size} device(s), layout {mode}")
-    logger = RunLogger(out, trainer.total_steps * t.num_seeds, print_fn=print_fn) if main else None
+    labels = [hyper.label(m, config) for m in members]
+    logger = RunLogger(out, trainer.total_steps * n_lanes, print_fn=print_fn) if main else None
     metrics: dict = {}
     try:
         for c in range(start, t.chunks):
@@ -423,16 +467,35 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
                 break
             t0 = time.perf_counter()
             runner, info = program.chunk(runner, *args)
-            info = jax.block_until_ready(info)
+            info = jax.tree.map(np.asarray, jax.block_until_ready(info))
             seconds = time.perf_counter() - t0
-            metrics = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
-                       for k, v in jax.tree.map(np.asarray, info).items()}
+            metrics = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in info.items()}
+            per_member = member_metrics(info, len(members))
+            best = best_member(per_member)
             if logger is not None:
-                logger.log((c + 1) * trainer.steps_per_chunk * t.num_seeds, trainer.steps_per_chunk * t.num_seeds,
-                           seconds, metrics)
-            ckpt.save(c + 1, runner, {"params": _seed0(trainer.policy_params(runner))})
+                logger.log((c + 1) * trainer.steps_per_chunk * n_lanes, trainer.steps_per_chunk * n_lanes, seconds,
+                           metrics, lanes={k: v.tolist() for k, v in info.items()},
+                           members=[{"member": labels[m], **per_member[m]} for m in range(len(members))] if t.sweep else None)
+            ckpt.save(c + 1, runner, {"params": _lane(trainer.policy_params(runner), best * t.num_seeds)})
+            if main and t.sweep:
+                write_json_atomic(out / "sweep.json", {
+                    "chunk": c + 1, "env_steps_per_lane": (c + 1) * trainer.steps_per_chunk, "best": best,
+                    "members": [{"member": labels[m], "hyper": members[m], **per_member[m]} for m in range(len(members))],
+                })
     finally:
         if logger is not None:
             logger.close()
         ckpt.close()
+    if main and t.sweep and metrics:
+        _print_sweep(print_fn, labels, per_member, best)
     return metrics
+
+
+def _print_sweep(print_fn, labels: list[str], per_member: list[dict], best: int) -> None:
+    width = max(len(x) for x in labels)
+    print_fn(f"{'member':<{width}}  {'success':>8}  {'return':>8}")
+    for m, label in enumerate(labels):
+        row = per_member[m]
+        mark = "  <- best" if m == best else ""
+        print_fn(f"{label:<{width}}  {100 * row.get('success_rate', float('nan')):>7.1f}%  "
+                 f"{row.get('mean_return', float('nan')):>8.3f}{mark}")

@@ -7,14 +7,19 @@ import jax.numpy as jnp
 import optax
 
 from train.a2c import policy_terms
+from train.grads import mean_grad
 
 
-def loss(params, apply_fn, batch, *, clip_eps: float, ent_coef: float, vf_coef: float):
-    """Clipped PPO loss; the mask stored with each transition is applied again here."""
+def normalised(adv):
+    return (adv - adv.mean()) / (adv.std() + 1e-8)
+
+
+def loss(params, apply_fn, batch, *, clip_eps: float, ent_coef: float, vf_coef: float, normalise: bool = True):
+    """Clipped PPO loss; the mask stored with each transition is applied again here. The advantages
+    are normalised over ``batch`` unless ``normalise`` is False (already normalised by the caller)."""
     logits, value = apply_fn(params, batch["obs"])
     logp, entropy = policy_terms(logits, batch["obs"].action_mask, batch["action"])
-    adv = batch["advantage"]
-    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    adv = normalised(batch["advantage"]) if normalise else batch["advantage"]
     ratio = jnp.exp(logp - batch["logp"])
     policy_loss = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * adv))
     v_clipped = batch["value"] + jnp.clip(value - batch["value"], -clip_eps, clip_eps)
@@ -26,14 +31,18 @@ def loss(params, apply_fn, batch, *, clip_eps: float, ent_coef: float, vf_coef: 
 
 
 def update(params, opt_state, optimizer, apply_fn, batch, key, *, epochs: int, minibatches: int,
-           clip_eps: float, ent_coef: float, vf_coef: float):
-    """``epochs`` passes over the flat batch in ``minibatches`` shuffled minibatches."""
+           clip_eps: float, ent_coef: float, vf_coef: float, microbatch_size: int = 0):
+    """``epochs`` passes over the flat batch in ``minibatches`` shuffled minibatches; each
+    minibatch's gradient is accumulated over microbatches of ``microbatch_size`` (0: none), with
+    the advantages normalised over the whole minibatch."""
     size = batch["action"].shape[0]
 
     def minibatch_step(carry, mb):
         params, opt_state = carry
-        grads, info = jax.grad(loss, has_aux=True)(
-            params, apply_fn, mb, clip_eps=clip_eps, ent_coef=ent_coef, vf_coef=vf_coef
+        mb = {**mb, "advantage": normalised(mb["advantage"])}
+        grads, info = mean_grad(
+            lambda p, b: loss(p, apply_fn, b, clip_eps=clip_eps, ent_coef=ent_coef, vf_coef=vf_coef, normalise=False),
+            params, mb, microbatch_size,
         )
         updates, opt_state = optimizer.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), info

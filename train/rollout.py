@@ -66,12 +66,13 @@ def reset_batch(env, key: jax.Array, num_envs: int):
 
 
 def collect(env, policy: Callable, value_fn: Callable | None, params, state, obs, stats: RunningEpisodes,
-            key: jax.Array, num_steps: int, *, greedy: bool = False, with_next_obs: bool = False):
+            key: jax.Array, num_steps: int, *, greedy: bool = False, with_next_obs: bool = False, unroll: int = 1):
     """``num_steps`` steps of all envs. ``policy(params, obs) -> (logits, value)``; ``value_fn(params,
     obs) -> value`` evaluates the pre-reset next observation (None: no critic, zeros).
 
     Returns ``(state, obs, stats, key), traj`` with traj fields of shape (T, B, ...); ``next_obs``
-    (the pre-reset next observation) only ``with_next_obs`` (replay buffers need it).
+    (the pre-reset next observation) only ``with_next_obs`` (replay buffers need it). ``unroll``
+    steps share one iteration of the compiled loop (same results, fewer loop trips).
     """
 
     def one(carry, _):
@@ -93,4 +94,4 @@ def collect(env, policy: Callable, value_fn: Callable | None, params, state, obs
             traj["next_obs"] = final_obs
         return (state, ts.observation, stats, key), traj
 
-    return jax.lax.scan(one, (state, obs, stats, key), None, length=num_steps)
+    return jax.lax.scan(one, (state, obs, stats, key), None, length=num_steps, unroll=unroll)

@@ -95,7 +95,8 @@ def shard_program(init: Callable, chunk: Callable, keys: jax.Array, args: tuple,
         runner, metrics = chunk(runner, *args)
         return jax.lax.with_sharding_constraint(runner, shardings), metrics
 
-    return ShardedProgram(jax.jit(init_laid_out), jax.jit(chunk_laid_out), mesh, mode, shardings)
+    # The runner is donated: a chunk updates it in place (the host loop keeps only the new one).
+    return ShardedProgram(jax.jit(init_laid_out), jax.jit(chunk_laid_out, donate_argnums=0), mesh, mode, shardings)
 
 
 def place(tree: Any, shardings: Any) -> Any:

@@ -1,0 +1,159 @@
+"""Where the time of one training update goes: its parts jitted alone at the update's own shapes.
+
+For a config (A2C or PPO) and a number of envs, times per update (median of ``--reps`` runs, each
+part repeated ``--inner`` times inside one ``lax.scan`` so launch overhead is amortised as it is
+in training): the env steps alone (``num_steps`` steps of ``AutoReset`` with uniformly random
+legal actions), the policy forward alone (logits and value on one step's observations, times
+``num_steps``), the whole rollout (env plus network, as ``train.rollout.collect`` runs it), the
+returns (GAE), the gradient step(s) with the optimiser (``a2c.update`` / ``ppo.update`` on a
+rollout-sized batch), and the whole iteration as the training chunk runs it. Also XLA's cost
+analysis (flops, bytes accessed) of the whole iteration. Prints a table, writes JSON.
+
+    python experiments/profile_train.py --config experiments/a3c.toml --envs 32 8192
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from benchlib import git_commit  # noqa: E402
+
+from reconfig.task import write_json_atomic  # noqa: E402
+from train import a2c, hyper, loop, ppo  # noqa: E402
+from train import config as train_config  # noqa: E402
+from train.rollout import collect  # noqa: E402
+
+PARTS = ("env steps", "policy forward", "rollout", "returns (GAE)", "gradient + optimiser", "whole update")
+
+
+def _timed(fn, args, reps: int) -> float:
+    compiled = jax.jit(fn).lower(*args).compile()
+    jax.block_until_ready(compiled(*args))
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _repeat(body, inner: int):
+    """``body(carry) -> carry`` ``inner`` times in one scan (the carry keeps each pass live)."""
+    def run(carry):
+        return jax.lax.scan(lambda c, _: (body(c), None), carry, None, length=inner)[0]
+    return run
+
+
+def profile(config, inner: int, reps: int) -> dict:
+    trainer = loop.make_train(config)
+    a, env = config.algo, trainer.env
+    ac = loop.make_actor_critic(config.network, loop.env_spec(env))
+    h = hyper.constants(config)
+    runner = jax.jit(trainer.init)(jax.random.PRNGKey(0), env, trainer.expert, h)
+    uniform = lambda p, obs: (jnp.zeros(obs.action_mask.shape), jnp.zeros(obs.action_mask.shape[0]))  # noqa: E731
+    value_fn = lambda p, obs: ac.apply(p, obs)[1]  # noqa: E731
+
+    def rollout(policy, vf):
+        def body(c):
+            state, obs, stats, key = c
+            return collect(env, policy, vf, runner.params, state, obs, stats, key, a.num_steps)[0]
+        return body
+
+    start = (runner.env_state, runner.obs, runner.stats, runner.key)
+    _, traj = jax.jit(lambda s: collect(env, ac.apply, value_fn, runner.params, *s, a.num_steps))(start)
+    done = traj["terminated"] | traj["truncated"]
+    lam = 1.0 if a.name == "a2c" else a.gae_lambda
+    targets, adv = a2c.returns_and_advantages(traj["reward"], traj["value"], traj["next_value"], traj["terminated"],
+                                              done, a.gamma, lam)
+    batch = loop._flat({"obs": traj["obs"], "action": traj["action"], "logp": traj["logp"], "value": traj["value"],
+                        "advantage": adv, "target": targets})
+    tx = loop.actor_critic_optimizer(h, runner.params)
+
+    def grad_step(c):
+        params, opt_state = c
+        if a.name == "ppo":
+            out = ppo.update(params, opt_state, tx, ac.apply, batch, runner.key, epochs=a.update_epochs,
+                             minibatches=a.num_minibatches, clip_eps=a.clip_eps, ent_coef=a.ent_coef,
+                             vf_coef=a.vf_coef, microbatch_size=a.microbatch_size)
+        else:
+            out = a2c.update(params, opt_state, tx, ac.apply, batch, ent_coef=a.ent_coef, vf_coef=a.vf_coef,
+                             microbatch_size=a.microbatch_size)
+        return out[0], out[1]
+
+    def gae(c):
+        t, _ = a2c.returns_and_advantages(traj["reward"] + c[0, 0] * 0, traj["value"], traj["next_value"],
+                                          traj["terminated"], done, a.gamma, lam)
+        return c + t[:1, :1] * 0
+
+    obs0 = runner.obs
+
+    def forward(c):  # the float carry enters the params, so the forward cannot be hoisted out of the loop
+        logits, value = ac.apply(jax.tree.map(lambda p: p + c * 0, runner.params), obs0)
+        return c + jnp.sum(logits[:, :1]) * 0 + jnp.sum(value) * 0
+
+    one_update = loop.make_train(train_config.replace(config, train={
+        "total_steps": a.num_envs * a.num_steps * inner, "chunks": 1}))
+
+    rows = {
+        "env steps": _timed(_repeat(rollout(uniform, None), inner), (start,), reps),
+        "policy forward": _timed(_repeat(forward, inner * a.num_steps), (jnp.float32(0),), reps) / a.num_steps,
+        "rollout": _timed(_repeat(rollout(ac.apply, value_fn), inner), (start,), reps),
+        "returns (GAE)": _timed(_repeat(gae, inner), (jnp.zeros((1, 1)),), reps),
+        "gradient + optimiser": _timed(_repeat(grad_step, inner), ((runner.params, runner.opt_state),), reps),
+        "whole update": _timed(lambda r: one_update.chunk(r, env, trainer.expert)[0], (runner,), reps),
+    }
+    per_update = {k: 1e3 * v / inner for k, v in rows.items()}
+    per_update["policy forward"] *= a.num_steps  # the rollout's num_steps forwards
+    compiled = jax.jit(lambda r: one_update.chunk(r, env, trainer.expert)[0]).lower(runner).compile()
+    cost = compiled.cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    steps = a.num_envs * a.num_steps
+    return {"algo": a.name, "network": config.network.kind, "n_modules": env.n_modules, "num_envs": a.num_envs,
+            "num_steps": a.num_steps, "inner": inner, "ms_per_update": per_update,
+            "env_steps_per_s": steps / (per_update["whole update"] / 1e3),
+            "flops_per_update": float(cost.get("flops", float("nan"))) / inner,
+            "bytes_per_update": float(cost.get("bytes accessed", float("nan"))) / inner}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="experiments/a3c.toml")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--envs", type=int, nargs="+", default=[32])
+    parser.add_argument("--inner", type=int, default=20, help="updates per timed program")
+    parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--out", default="out/bench/profile_train.json")
+    args = parser.parse_args(argv)
+    device = jax.devices()[0]
+    machine = f"{device.platform}: {getattr(device, 'device_kind', '')} ({platform.node()})"
+    print(f"profile_train {args.config} on {machine}, jax {jax.__version__}")
+    print(f"{'envs':>6} " + " ".join(f"{p:>21}" for p in PARTS) + f" {'env steps/s':>12} {'GFLOP/upd':>10} {'MB/upd':>8}")
+    rows = []
+    for envs in args.envs:
+        config = train_config.load(args.config, args.overrides + [f"algo.num_envs={envs}", "train.num_seeds=1",
+                                                                  "imitation.kind=\"none\""])
+        row = profile(config, args.inner, args.reps)
+        rows.append(row)
+        ms = row["ms_per_update"]
+        print(f"{envs:>6} " + " ".join(f"{ms[p]:>18.3f} ms" for p in PARTS)
+              + f" {row['env_steps_per_s']:>12,.0f} {row['flops_per_update'] / 1e9:>10.2f} {row['bytes_per_update'] / 1e6:>8.1f}",
+              flush=True)
+    write_json_atomic(Path(args.out), {"machine": machine, "jax": jax.__version__, "commit": git_commit(),
+                                       "config": args.config, "overrides": args.overrides, "rows": rows})
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
