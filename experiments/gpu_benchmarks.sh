@@ -2,12 +2,12 @@
 # GPU benchmarks in one machine start, each stage under its own time limit so one slow stage cannot
 # starve the others; each prints its table as it goes and writes OUT_DIR/<stage>.json (+ .log).
 # Usage: bash experiments/gpu_benchmarks.sh OUT_DIR [STAGE[:SECONDS] ...]
-#   stages: env profile train fig8 physics scaling (default: all, 150 s each)
+#   stages: illegal env profile train fig8 physics scaling (default: all, 150 s each)
 #   e.g.    bash experiments/gpu_benchmarks.sh "$OUT" profile:120 train:300
 set -u
 out=${1:-out/bench}
 shift || true
-stages=${*:-env profile train fig8 physics scaling}
+stages=${*:-illegal env profile train fig8 physics scaling}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1 PYTHONPATH=${PYTHONPATH:-}:$PWD
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
@@ -15,8 +15,8 @@ python -c 'import jax; print("jax", jax.__version__, jax.devices())'
 stage() {
   name=$1; limit=$2
   case $name in
-    env) set -- python experiments/bench_env.py --n 16 8 --batch 1 256 4096 65536 262144 --work 4194304 \
-           --max-scan 200 --repeats 3 --ref-seconds 2 --out "$out/env.json" ;;
+    illegal) set -- python experiments/repro_illegal_draw.py --batch 65536 262144 --out "$out/illegal.json" ;;
+    env) set -- python experiments/bench_env.py --preset gpu --out "$out/env.json" ;;
     profile) set -- bash -c "python experiments/profile_train.py --config experiments/a3c.toml --envs 32 1024 8192 \
            --out $out/profile_a2c_paper.json && python experiments/profile_train.py --config experiments/ppo.toml \
            --set network.kind='\"attention\"' --set network.hidden=[128] --set algo.num_minibatches=24 \
