@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -45,8 +46,16 @@ def run_curve(name: str, overrides: list[str], seeds: int, seed: int) -> dict:
     success = np.asarray(metrics["success_rate"])
     steps = trainer.steps_per_chunk * (1 + np.arange(returns.shape[1]))
     return {"name": name, "label": LABELS[name], "steps": steps.tolist(), "returns": returns.tolist(),
-            "success": success.tolist(), "seconds_with_compile": seconds, "n_modules": trainer.env.n_modules,
+            "success": success.tolist(), **_spread("return", returns), **_spread("success", success),
+            "seconds_with_compile": seconds, "n_modules": trainer.env.n_modules, "network": config.network.kind,
             "imitation_steps": config.imitation.steps if config.imitation.kind != "none" else 0}
+
+
+def _spread(name: str, values: np.ndarray) -> dict:
+    """Mean and standard deviation over seeds per chunk (NaN where no seed finished an episode)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return {f"{name}_mean": np.nanmean(values, axis=0).tolist(), f"{name}_std": np.nanstd(values, axis=0).tolist()}
 
 
 def plot(curves: list[dict], path: Path, title: str) -> None:
