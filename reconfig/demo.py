@@ -12,10 +12,14 @@ a stage that fails or runs out of time says why and the demo goes on with the ne
 4. ``validate``: ``reconfig validate`` checks the motion in physics (C MuJoCo back end):
    ``validation.json``.
 5. ``video``, ``frame``, ``viewer``: ``demo.mp4``, ``frame.png`` and ``viewer.html``.
-6. ``train policy`` and ``plan policy``: ``reconfig train`` with ``experiments/demo.toml`` on
-   the spot (an 8-module policy over the catalogue types: 16 modules of 16 functions are out of
-   its vocabulary and too slow to train here), then ``reconfig plan --planner policy`` on the
-   8-module variant task in ``policy/``, next to its reference and A* plans.
+   With a shipped 16-module policy (``experiments/checkpoints/n16/``, trained on a GPU by
+   ``experiments/ship_policy.py``) ``reconfig plan --planner policy`` plans the task too, greedy
+   and with ``--beam 16``, so the policy rows never wait for training.
+6. ``train policy`` and ``plan policy``: the 8-module variant task in ``policy/`` is planned by
+   its reference, A* and the shipped 8-module policy (``--beam 16``); then ``reconfig train``
+   with ``experiments/demo.toml`` trains a short run on the spot (an 8-module policy over the
+   catalogue types) and ``reconfig plan --planner policy`` plans the variant with it (row
+   ``policy-trained``; from its last saved chunk when training was cut off at its time limit).
 7. ``figures``: the other issues' quick figure scripts (``experiments/figures.py --quick
    --scripts-only``; fig9 from the policy just trained) into ``figures/``.
 
@@ -42,6 +46,7 @@ from types import SimpleNamespace
 
 from reconfig import generate, rules
 from reconfig.commands import task as task_command
+from reconfig.planners import shipped_policy
 from reconfig.task import (
     FormatError,
     Plan,
@@ -62,6 +67,8 @@ LIMITS = {"plan": 45, "train": 330, "handle": 90, "validate": 120, "video": 150,
           "viewer": 60, "figures": 90}
 #: Seconds of the budget a stage leaves to the stages after it, unless it says otherwise.
 RESERVE = 20
+#: Beam width of the demo's shipped-policy rows.
+BEAM = 16
 
 
 class StageError(RuntimeError):
@@ -181,15 +188,18 @@ class Demo:
             raise StageError(f"plan is not a solution: {check.message}")
         return f"{len(plan.actions)} moves, {check.message}"
 
-    def plan_with_cli(self, task: Task, planner: str, extra: list[str] = (), folder: Path | None = None) -> str:
+    def plan_with_cli(self, task: Task, planner: str, extra: list[str] = (), folder: Path | None = None,
+                      row: str | None = None) -> str:
+        """``reconfig plan`` with ``planner``; the plan is recorded as ``row`` (default the planner)."""
         folder = folder or self.out
-        path = folder / f"plan-{planner}.json"
+        row = row or planner
+        path = folder / f"plan-{row}.json"
         path.unlink(missing_ok=True)
         start = time.perf_counter()
-        label = f"plan {planner}" + ("" if folder == self.out else f" ({folder.name})")
+        label = f"plan {row}" + ("" if folder == self.out else f" ({folder.name})")
         self.run(label, ["plan", str(folder / "task.json"), "--planner", planner,
                                                    *extra, "--out", str(path)], LIMITS["plan"])
-        return self.add_plan(task, planner, load_plan(path), time.perf_counter() - start, folder)
+        return self.add_plan(task, row, load_plan(path), time.perf_counter() - start, folder)
 
     def best_plan(self) -> PlanResult | None:
         """The shortest legal, solving plan of the demo task."""
@@ -230,8 +240,14 @@ class Demo:
         return f"{passed} of {len(moves)} moves pass physics validation{reason}"
 
     def train(self, config: str, run_dir: Path) -> str:
-        last = self.run("train policy", ["train", "--config", config, "--out", str(run_dir), "--fresh"],
-                        LIMITS["train"], reserve=40)
+        try:
+            last = self.run("train policy", ["train", "--config", config, "--out", str(run_dir), "--fresh"],
+                            LIMITS["train"], reserve=40)
+        except StageError as err:
+            chunks = _saved_chunks(run_dir)
+            saved = f"cut off after {chunks[-1]} saved chunk(s)" if chunks else "cut off before its first chunk"
+            self.facts["policy_training"] = f"training {saved}: {err}"
+            raise StageError(f"training {saved} ({err})") from None
         heldout = run_dir / "heldout.json"
         if not heldout.exists():
             return last
@@ -268,13 +284,35 @@ class Demo:
             self.say(f"{p.plan.task:<22s} {p.planner:<10s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  "
                      f"{p.check.message}")
         for key, label in (("executable_moves", "executable moves"), ("validation", "physics validation"),
-                           ("policy_heldout", "policy")):
+                           ("policy_shipped", "shipped policies"), ("policy_heldout", "policy trained here"),
+                           ("policy_training", "policy training")):
             self.say(f"{label}: {self.facts.get(key, 'not available (see stages)')}")
         self.say(f"\n{'stage':<24s} {'result':<7s} {'time':>7s}  detail")
         for s in self.stages:
             detail = s.detail if len(s.detail) <= 100 else s.detail[:97] + "..."
             self.say(f"{s.name:<24s} {'ok' if s.ok else 'FAILED':<7s} {s.seconds:6.1f}s  {detail}")
         self.say(f"{'total':<24s} {'':<7s} {sum(s.seconds for s in self.stages):6.1f}s")
+
+
+def _saved_chunks(run_dir: Path) -> list[int]:
+    """Chunks of a training run saved so far (orbax step folders)."""
+    folder = Path(run_dir) / "checkpoints"
+    return sorted(int(p.name) for p in folder.iterdir() if p.name.isdigit()) if folder.is_dir() else []
+
+
+def _plan_shipped(demo: Demo, task: Task, folder: Path, widths) -> None:
+    """Rows of the shipped policy for the task's N: greedy (width 1) and ``--beam W``."""
+    ckpt = shipped_policy(task.n_modules)
+    found = demo.facts.setdefault("policy_shipped", "")
+    if ckpt is None:
+        demo.facts["policy_shipped"] = (found + "; " if found else "") + f"none for {task.n_modules} modules"
+        return
+    demo.facts["policy_shipped"] = (found + "; " if found else "") + f"n{task.n_modules} ({ckpt})"
+    for w in widths:
+        row = "policy" if w == 1 else f"policy-beam{w}"
+        args = ["--checkpoint", str(ckpt)] + ([] if w == 1 else ["--beam", str(w)])
+        demo.stage(f"plan {row}" + ("" if folder == demo.out else f" ({folder.name})"),
+                   lambda row=row, args=args: demo.plan_with_cli(task, "policy", args, folder, row))
 
 
 def _validated_moves(report) -> list[dict]:
@@ -301,6 +339,8 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
     start = time.perf_counter()
     if demo.stage("task", lambda: demo.write_task(task)):
         _plan_all(demo, entry, planners, demo.out)
+        if policy_entry is not None:
+            _plan_shipped(demo, task, demo.out, (1, BEAM))
         if demo.stage("best plan", demo.write_best):
             if demo.stage("handle", demo.handle):
                 demo.stage("validate", demo.validate)
@@ -314,9 +354,10 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
         ckpt = folder / "run"
         if demo.stage("policy task", lambda: demo.write_task(policy_entry.task, folder)):
             _plan_all(demo, policy_entry, planners[:1], folder)
-            if demo.stage("train policy", lambda: demo.train(train_config, ckpt)):
-                demo.stage("plan policy", lambda: demo.plan_with_cli(
-                    policy_entry.task, "policy", ["--checkpoint", str(ckpt)], folder))
+            _plan_shipped(demo, policy_entry.task, folder, (BEAM,))
+            if demo.stage("train policy", lambda: demo.train(train_config, ckpt)) or _saved_chunks(ckpt):
+                demo.stage("plan policy-trained", lambda: demo.plan_with_cli(
+                    policy_entry.task, "policy", ["--checkpoint", str(ckpt)], folder, "policy-trained"))
     if figures:
         demo.stage("figures", lambda: demo.run("figures", [
             sys.executable, "-m", "experiments.figures", "--quick", "--scripts-only", "--out", str(demo.out / "figures"),

@@ -37,7 +37,9 @@ def test_plan_reports_its_budget_and_writes_nothing(task_file, tmp_path, capsys)
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--planner", "policy"], "needs --checkpoint"),
+    (["--planner", "policy", "--beam", "0"], "--beam: must be >= 1"),
+    (["--planner", "policy", "--beam", "2", "--samples", "2"], "choose one"),
+    (["--planner", "astar", "--beam", "4"], "does not take beam"),
     (["--planner", "policy", "--checkpoint", "/no/such/dir"], "no such directory"),
     (["--planner", "wastar", "--weight", "0.5"], "--weight: must be >= 1"),
     (["--planner", "greedy", "--weight", "2"], "does not take weight"),
@@ -47,6 +49,14 @@ def test_bad_input_is_one_line_and_exit_2(args, message, task_file, capsys):
     assert main(["plan", str(task_file), *args]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_policy_without_checkpoint_names_the_shipped_ones(tmp_path, capsys):
+    path = tmp_path / "n6.json"
+    save_task(generate.scrambled_task(2, 6, 4).task, path)
+    assert main(["plan", str(path), "--planner", "policy"]) == 2
+    err = capsys.readouterr().err
+    assert "no shipped policy for 6 modules" in err and "n8" in err and len(err.strip().splitlines()) == 1
 
 
 def test_planners_do_not_import_train_until_the_policy_is_asked_for():

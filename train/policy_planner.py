@@ -1,4 +1,6 @@
-"""Plan with a trained policy: greedy rollout of the checkpoint's actor on one task."""
+"""Plan with a trained policy: greedy rollout, beam search or best-of-K sampling (``train.beam``)
+of a checkpoint's network on one task or a suite; the shipped checkpoints of
+``experiments/checkpoints/nN/`` when no checkpoint is named."""
 
 from __future__ import annotations
 
@@ -8,10 +10,21 @@ from pathlib import Path
 from envs.bank import bank_from_tasks
 from envs.env import EnvParams, from_bank
 from reconfig import rules
+from reconfig.planners import SHIPPED_POLICIES, shipped_policy
 from reconfig.task import FormatError, Plan, Task
+from train.beam import SearchOptions, run_search
 from train.checkpoint import load_policy, load_spec
-from train.evaluate import evaluate
 from train.networks import EnvSpec, make_actor_critic
+
+
+def shipped_checkpoint(n_modules: int) -> Path:
+    """The shipped checkpoint for ``n_modules`` modules; FormatError naming those that exist."""
+    folder = shipped_policy(n_modules)
+    if folder is not None:
+        return folder
+    have = sorted(p.name for p in SHIPPED_POLICIES.glob("n*") if (p / "config.json").is_file())
+    raise FormatError(f"no shipped policy for {n_modules} modules in {SHIPPED_POLICIES} (there are: "
+                      f"{', '.join(have) or 'none'}); name one with --checkpoint DIR")
 
 
 @functools.lru_cache(maxsize=4)
@@ -20,11 +33,16 @@ def _load(checkpoint_dir: str):
     return config, policy, load_spec(checkpoint_dir)
 
 
-def policy_env(task_list, checkpoint_dir: str | Path, max_steps: int | None = None):
-    """(env over ``task_list`` in the checkpoint's type vocabulary, logits function, params)."""
-    config, policy, spec = _load(str(checkpoint_dir))
+@functools.lru_cache(maxsize=8)
+def _network(checkpoint_dir: str, n_modules: int):
+    """The checkpoint's ActorCritic for N modules (one object per N, so jitted searches are reused)."""
+    config, _policy, spec = _load(checkpoint_dir)
+    return make_actor_critic(config.network, EnvSpec(n_modules, spec["n_rolls"], len(spec["type_names"])))
+
+
+def _checked(task_list, checkpoint_dir: str):
+    config, _policy, spec = _load(checkpoint_dir)
     names = tuple(spec["type_names"])
-    n = task_list[0].n_modules
     for task in task_list:
         unknown = sorted(set(task.types) - set(names))
         if unknown:
@@ -35,22 +53,54 @@ def policy_env(task_list, checkpoint_dir: str | Path, max_steps: int | None = No
         if config.network.kind == "paper" and task.n_modules != spec["n_modules"]:
             raise FormatError(f"{task.name}: {task.n_modules} modules, but the paper network was trained for "
                               f"{spec['n_modules']} (the attention network works for any N)")
+    return config, names
+
+
+def policy_env(task_list, checkpoint_dir: str | Path, max_steps: int | None = None):
+    """(env over ``task_list`` in the checkpoint's type vocabulary, logits function, params)."""
+    env, ac, params = policy_network(task_list, checkpoint_dir, max_steps)
+    return env, ac.logits, params
+
+
+def policy_network(task_list, checkpoint_dir: str | Path, max_steps: int | None = None):
+    """(env over ``task_list``, the checkpoint's ``ActorCritic``, its params); FormatError when a
+    task does not fit the policy (unknown type names, roll setting, N of a paper network)."""
+    checkpoint_dir = str(checkpoint_dir)
+    config, names = _checked(task_list, checkpoint_dir)
+    _config, policy, spec = _load(checkpoint_dir)
+    n = task_list[0].n_modules
     params = EnvParams(max_steps=max_steps or config.env.max_steps)
     env = from_bank(bank_from_tasks(task_list, names), n_modules=n, roll_actions=spec["n_rolls"] == 4,
                     type_names=names, params=params)
-    ac = make_actor_critic(config.network, EnvSpec(n, spec["n_rolls"], len(names)))
-    return env, ac.logits, policy["params"]
+    return env, _network(checkpoint_dir, n), policy["params"]
 
 
-def plan_with_policy(task: Task, checkpoint_dir: str | Path, max_steps: int | None = None) -> Plan:
-    """The greedy policy's moves on ``task`` as a ``Plan`` (planner ``policy``).
+def search_options(checkpoint_dir: str | Path, max_steps: int | None = None, **options) -> SearchOptions:
+    """``SearchOptions`` with the checkpoint's training episode length as the default step limit."""
+    config, _policy, _spec = _load(str(checkpoint_dir))
+    return SearchOptions(max_steps=max_steps or config.env.max_steps, **options)
 
-    ``extra`` holds ``solved`` and ``checkpoint``; an unsolved plan (the policy ran out of steps
-    or reached a dead end) is returned with ``solved: false`` so callers can report it.
+
+def search_suite(task_list, checkpoint_dir: str | Path, opt: SearchOptions, seed: int = 0):
+    """``train.beam.run_search`` of the checkpoint on a list of same-size tasks (host arrays)."""
+    env, ac, params = policy_network(task_list, checkpoint_dir, opt.max_steps)
+    return run_search(env.replace(source=None), ac, params, task_list, opt, seed)
+
+
+def plan_with_policy(task: Task, checkpoint_dir: str | Path | None = None, max_steps: int | None = None,
+                     **options) -> Plan:
+    """The policy's plan for ``task`` as a ``Plan`` (planner ``policy``): the greedy rollout, or
+    with ``width``/``samples`` (and ``rank``, ``value_weight``, ``temperature``) the search of
+    ``train.beam``. ``checkpoint_dir`` None takes the shipped checkpoint for the task's N.
+
+    ``extra`` holds ``solved``, ``checkpoint`` and ``nodes``; an unsolved plan (the step limit or
+    a dead end) is returned with ``solved: false`` so callers can report it.
     """
-    env, logits, params = policy_env([task], checkpoint_dir, max_steps)
-    out = evaluate(env, logits, params, [task])
+    checkpoint_dir = str(shipped_checkpoint(task.n_modules) if checkpoint_dir is None else checkpoint_dir)
+    opt = search_options(checkpoint_dir, max_steps, **options)
+    out = search_suite([task], checkpoint_dir, opt)
     moves = int(out["moves"][0])
     actions = tuple(rules.unflatten(task, int(a)) for a in out["actions"][0][:moves])
     check = rules.check_plan(task, actions)
-    return Plan(task.name, "policy", actions, {"solved": bool(check.solved), "checkpoint": str(checkpoint_dir)})
+    return Plan(task.name, "policy", actions,
+                {"solved": bool(check.solved), "checkpoint": checkpoint_dir, "nodes": int(out["nodes"][0])})

@@ -1,14 +1,20 @@
-"""``reconfig eval --checkpoint DIR --suite FILE``: a trained policy on a whole suite, in one
-vmapped batch; optionally against A* and the greedy planner (``--astar``, ``--greedy``)."""
+"""``reconfig eval [--checkpoint DIR] --suite FILE [--beam W | --samples K]``: a trained policy on a
+whole suite, in one vmapped batch (greedy rollout, beam search or best-of-K sampling; the shipped
+policy for the suite's N by default); optionally against A* and the greedy planner (``--astar``,
+``--greedy``)."""
 
 from __future__ import annotations
 
 import math
+import time
 
 
 def register(sub) -> None:
     parser = sub.add_parser("eval", help="evaluate a trained policy on a task suite")
-    parser.add_argument("--checkpoint", required=True, help="training run directory")
+    from reconfig.commands.plan import add_search_arguments
+
+    parser.add_argument("--checkpoint", default=None,
+                        help="training run directory (default: the shipped policy for the suite's module count)")
     parser.add_argument("--suite", required=True, help="task suite (reconfig-suite/1)")
     parser.add_argument("--max-steps", type=int, default=None, help="episode limit (default: the training one)")
     parser.add_argument("--astar", type=int, default=0, metavar="NODES",
@@ -17,6 +23,7 @@ def register(sub) -> None:
     parser.add_argument("--allow-revisits", action="store_true",
                         help="plain greedy policy: do not mask moves back to configurations already visited")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
+    add_search_arguments(parser)
     parser.set_defaults(run=run)
 
 
@@ -30,18 +37,32 @@ def _baseline(entries, solve) -> list[int | None]:
 
 def run(args) -> int:
     from reconfig.cli import InputError
+    from reconfig.commands.plan import search_options
     from reconfig.task import load_suite, write_json_atomic
+    from train.beam import describe
     from train.evaluate import evaluate, reward_curve, summary
-    from train.policy_planner import policy_env
+    from train.policy_planner import policy_env, shipped_checkpoint
 
     if args.max_steps is not None and args.max_steps < 1:
         raise InputError(f"--max-steps: must be >= 1, got {args.max_steps}")
     name, entries = load_suite(args.suite)
-    env, logits, params = policy_env([e.task for e in entries], args.checkpoint, args.max_steps)
-    result = evaluate(env, logits, params, entries, no_revisit=not args.allow_revisits)
-    report = {"suite": name, "checkpoint": args.checkpoint, "no_revisit": not args.allow_revisits,
+    tasks = [e.task for e in entries]
+    checkpoint = args.checkpoint or str(shipped_checkpoint(tasks[0].n_modules))
+    options = search_options(args)
+    searching = options.get("beam", 1) > 1 or "samples" in options
+    start = time.perf_counter()
+    if searching:
+        result, opt = _search(tasks, checkpoint, args.max_steps, options)
+        planner = describe(opt)
+    else:
+        env, logits, params = policy_env(tasks, checkpoint, args.max_steps)
+        result = evaluate(env, logits, params, entries, no_revisit=not args.allow_revisits)
+        planner = "greedy"
+    seconds = time.perf_counter() - start
+    report = {"suite": name, "checkpoint": checkpoint, "search": planner, "no_revisit": not args.allow_revisits,
+              "seconds": seconds, "mean_nodes": float(result["nodes"].mean()) if "nodes" in result else None,
               **summary(result, [len(e.reference_plan) if e.reference_plan else None for e in entries])}
-    rows = [("policy", report["success_rate"], report["mean_moves"])]
+    rows = [(f"policy ({planner})", report["success_rate"], report["mean_moves"])]
     if args.astar:
         from reconfig.search import astar
 
@@ -58,23 +79,42 @@ def run(args) -> int:
         report["greedy"] = {k: s[k] for k in s if k not in ("tasks", "success_rate", "mean_moves")}
         report["greedy"]["solved"] = sum(m is not None for m in ref)
         rows.append(("greedy", report["greedy"]["solved"] / len(entries), _mean([m for m in ref if m is not None])))
-    curve = reward_curve(result)
-    report["reward_curve"] = [None if math.isnan(x) else round(float(x), 5) for x in curve]
+    curve = reward_curve(result) if "rewards" in result else None
+    if curve is not None:
+        report["reward_curve"] = [None if math.isnan(x) else round(float(x), 5) for x in curve]
     report["moves"] = [int(m) if s else None for m, s in zip(result["moves"], result["solved"])]
-    print(f"{name}: {len(entries)} tasks, checkpoint {args.checkpoint}")
-    print(f"{'planner':<8} {'solved':>8} {'mean moves':>11}")
-    for planner, rate, moves in rows:
-        print(f"{planner:<8} {100 * rate:>7.1f}% {moves:>11.2f}")
+    print(f"{name}: {len(entries)} tasks, checkpoint {checkpoint}, {planner} in {seconds:.2f} s"
+          + (f", {report['mean_nodes']:.1f} states expanded per task" if searching else ""))
+    width = max(len(r[0]) for r in rows)
+    print(f"{'planner':<{width}} {'solved':>8} {'mean moves':>11}")
+    for label, rate, moves in rows:
+        print(f"{label:<{width}} {100 * rate:>7.1f}% {moves:>11.2f}")
     for key in ("astar", "greedy"):
         if key in report and "gap" in report[key]:
             print(f"policy vs {key} on {report[key]['reference_tasks']} tasks both solved: "
                   f"{report[key]['mean_policy_moves_on_those']:.2f} vs {report[key]['mean_reference_moves']:.2f} "
                   f"moves ({100 * report[key]['gap']:+.1f}%)")
-    finite = [f"{x:.3f}" for x in curve[: 25] if not math.isnan(x)]
-    print("per-step reward:", " ".join(finite))
+    if curve is not None:
+        print("per-step reward:", " ".join(f"{x:.3f}" for x in curve[: 25] if not math.isnan(x)))
     if args.out:
         write_json_atomic(args.out, report)
     return 0
+
+
+def _search(tasks, checkpoint: str, max_steps, options: dict):
+    """Beam search or sampling of the policy on every task (one vmapped program); each plan is
+    checked with the rules and counts as solved only when the check says so."""
+    from reconfig import rules
+    from train.policy_planner import search_options, search_suite
+
+    options = {("width" if k == "beam" else k): v for k, v in options.items()}
+    opt = search_options(checkpoint, max_steps, **options)
+    result = search_suite(tasks, checkpoint, opt)
+    for m, task in enumerate(tasks):
+        if result["solved"][m]:
+            actions = [rules.unflatten(task, int(a)) for a in result["actions"][m][: result["moves"][m]]]
+            result["solved"][m] = rules.check_plan(task, actions).ok
+    return result, opt
 
 
 def _mean(values) -> float:

@@ -20,8 +20,41 @@ def register(sub) -> None:
                         help="A* heuristic (default assignment; both are admissible)")
     parser.add_argument("--node-budget", type=int, default=None, help="stop after this many expansions")
     parser.add_argument("--time-budget", type=float, default=None, help="stop after this many seconds")
-    parser.add_argument("--checkpoint", default=None, help="policy checkpoint directory (--planner policy)")
+    parser.add_argument("--checkpoint", default=None,
+                        help="policy checkpoint directory (--planner policy; default the shipped one for the task's N)")
+    add_search_arguments(parser)
+    parser.add_argument("--max-steps", type=int, default=None,
+                        help="policy: step limit of the rollout or search (default: the training episode length)")
     parser.set_defaults(run=run)
+
+
+def add_search_arguments(parser) -> None:
+    """The policy planner's search options (``train.beam``), shared with ``reconfig eval``."""
+    parser.add_argument("--beam", type=int, default=None, metavar="W",
+                        help="policy: beam search keeping the W best distinct states per depth (1: greedy)")
+    parser.add_argument("--samples", type=int, default=None, metavar="K",
+                        help="policy: best of K sampled rollouts (slot 0 greedy), shortest solved plan")
+    parser.add_argument("--rank", choices=("logp", "logp+value"), default=None,
+                        help="policy beam ranking: path log-probability, optionally + value-weight x critic")
+    parser.add_argument("--value-weight", type=float, default=None, help="policy: weight of the value (default 1)")
+    parser.add_argument("--temperature", type=float, default=None, help="policy: sampling temperature (default 1)")
+
+
+def search_options(args) -> dict:
+    """Policy search options given on the command line; InputError for values out of range."""
+    from reconfig.cli import InputError
+
+    given = {"beam": args.beam, "samples": args.samples, "rank": args.rank, "value_weight": args.value_weight,
+             "temperature": args.temperature, "max_steps": getattr(args, "max_steps", None)}
+    options = {k: v for k, v in given.items() if v is not None}
+    for flag, key in (("--beam", "beam"), ("--samples", "samples"), ("--max-steps", "max_steps")):
+        if key in options and options[key] < 1:
+            raise InputError(f"{flag}: must be >= 1, got {options[key]}")
+    if "temperature" in options and options["temperature"] <= 0:
+        raise InputError(f"--temperature: must be > 0, got {options['temperature']}")
+    if "beam" in options and "samples" in options:
+        raise InputError("--beam and --samples: choose one")
+    return options
 
 
 def _options(args) -> dict:
@@ -32,8 +65,7 @@ def _options(args) -> dict:
         "time_budget": args.time_budget, "checkpoint": args.checkpoint,
     }
     options = {k: v for k, v in given.items() if v is not None}
-    if args.planner == "policy" and "checkpoint" not in options:
-        raise InputError("--planner policy needs --checkpoint DIR")
+    options.update(search_options(args))
     if "weight" in options and options["weight"] < 1:
         raise InputError(f"--weight: must be >= 1, got {options['weight']}")
     for name in ("node_budget", "time_budget"):
@@ -48,7 +80,7 @@ def run(args) -> int:
     task = load_task(args.task)
     try:
         result = plan(task, args.planner, **_options(args))
-    except ValueError as err:
+    except ValueError as err:  # FormatError too: a checkpoint or task the policy cannot take
         raise InputError(str(err)) from None
     for s, (i, j, k, r) in enumerate(result.actions):
         roll = f", roll {r}" if task.roll_actions else ""

@@ -1,0 +1,135 @@
+"""Policy planners against search on held-out suites: the policy's greedy rollout, beam search of
+several widths and best-of-K sampling, next to exact A* and the greedy planner, per suite.
+
+    python experiments/bench_beam.py [--checkpoint DIR] [--suites experiments/suites/heldout-n8.json ...]
+        [--widths 1 4 16 64] [--samples 16] [--astar 20000] [--out out/bench/beam.json]
+
+For every policy search the program is compiled once on the first task (``compile_s``), then
+every task is planned on its own, as ``reconfig plan`` would, and timed (``time_per_task_s``).
+Every plan is checked with ``rules.check_plan``. ``moves_vs_astar`` is the mean of ``moves /
+optimal`` over the tasks both solved; ``lower_bound`` the mean assignment bound of the starts.
+Prints a table and writes JSON (read by experiments/fig_beam.py). Default checkpoint: the
+shipped one for each suite's module count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from benchlib import git_commit  # noqa: E402
+
+from reconfig import rules  # noqa: E402
+from reconfig.greedy import greedy  # noqa: E402
+from reconfig.search import astar  # noqa: E402
+from reconfig.task import load_suite, write_json_atomic  # noqa: E402
+
+
+def _row(label: str, lengths: list[int | None], seconds: list[float], optimal: list[int | None], **extra) -> dict:
+    solved = [m for m in lengths if m is not None]
+    ratios = [m / o for m, o in zip(lengths, optimal) if m is not None and o]
+    return {"planner": label, "tasks": len(lengths), "success_rate": len(solved) / len(lengths),
+            "mean_moves": statistics.fmean(solved) if solved else None,
+            "moves_vs_astar": statistics.fmean(ratios) if ratios else None, "both_solved": len(ratios),
+            "time_per_task_s": statistics.fmean(seconds), "moves": lengths, **extra}
+
+
+def baselines(tasks, node_budget: int) -> tuple[list[dict], list[int | None]]:
+    """Exact A* (``node_budget`` expansions a task; 0 skips it) and the greedy planner."""
+    rows, optimal = [], [None] * len(tasks)
+    if node_budget:
+        runs = [astar(t, node_budget=node_budget) for t in tasks]
+        optimal = [len(r.actions) if r.solved else None for r in runs]
+        rows.append(_row("A*", optimal, [r.time_s for r in runs], optimal))
+    runs = [greedy(t) for t in tasks]
+    rows.append(_row("greedy planner", [len(r.actions) if r.solved else None for r in runs],
+                     [r.time_s for r in runs], optimal))
+    return rows, optimal
+
+
+def policy_row(tasks, checkpoint: str, optimal, **options) -> dict:
+    """One policy search (``train.beam`` options) on every task, one task per call, timed after a
+    compiling first call; every plan checked with the rules."""
+    from train.beam import describe
+    from train.policy_planner import search_options, search_suite
+
+    opt = search_options(checkpoint, **options)
+    t0 = time.perf_counter()
+    search_suite(tasks[:1], checkpoint, opt)
+    compile_s = time.perf_counter() - t0
+    lengths, seconds, nodes = [], [], []
+    for task in tasks:
+        t0 = time.perf_counter()
+        out = search_suite([task], checkpoint, opt)
+        seconds.append(time.perf_counter() - t0)
+        actions = [rules.unflatten(task, int(a)) for a in out["actions"][0][: out["moves"][0]]]
+        ok = bool(out["solved"][0]) and rules.check_plan(task, actions).ok
+        lengths.append(len(actions) if ok else None)
+        nodes.append(int(out["nodes"][0]))
+    return _row(f"policy {describe(opt)}", lengths, seconds, optimal, compile_s=compile_s,
+                mean_nodes=statistics.fmean(nodes), width=opt.width, samples=opt.samples)
+
+
+def bench_suite(path: str, checkpoint: str | None, widths, samples: int, node_budget: int) -> dict:
+    from train.policy_planner import shipped_checkpoint
+
+    name, entries = load_suite(path)
+    tasks = [e.task for e in entries]
+    checkpoint = checkpoint or str(shipped_checkpoint(tasks[0].n_modules))
+    rows, optimal = baselines(tasks, node_budget)
+    lower = [astar(t, node_budget=0).lower_bound for t in tasks]
+    for w in widths:
+        rows.append(policy_row(tasks, checkpoint, optimal, width=w))
+    if samples:
+        rows.append(policy_row(tasks, checkpoint, optimal, samples=samples))
+    return {"suite": name, "path": path, "n_modules": tasks[0].n_modules, "checkpoint": checkpoint,
+            "lower_bound": statistics.fmean(lower), "rows": rows}
+
+
+def print_suite(result: dict, print_fn=print) -> None:
+    print_fn(f"\n{result['suite']} ({len(result['rows'][0]['moves'])} tasks, N = {result['n_modules']}, "
+             f"mean assignment lower bound {result['lower_bound']:.2f}; checkpoint {result['checkpoint']})")
+    print_fn(f"{'planner':<28} {'solved':>7} {'moves':>6} {'vs A*':>6} {'s/task':>7} {'nodes':>7} {'compile':>8}")
+    for r in result["rows"]:
+        ratio = "-" if r["moves_vs_astar"] is None else f"{r['moves_vs_astar']:.3f}"
+        moves = "-" if r["mean_moves"] is None else f"{r['mean_moves']:.2f}"
+        nodes = f"{r['mean_nodes']:.0f}" if "mean_nodes" in r else "-"
+        comp = f"{r['compile_s']:.1f}s" if "compile_s" in r else "-"
+        print_fn(f"{r['planner']:<28} {100 * r['success_rate']:>6.1f}% {moves:>6} {ratio:>6} "
+                 f"{r['time_per_task_s']:>7.3f} {nodes:>7} {comp:>8}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--checkpoint", default=None, help="policy run directory (default: the shipped one per N)")
+    parser.add_argument("--suites", nargs="+", default=["experiments/suites/heldout-n8.json",
+                                                        "experiments/suites/heldout-n8-independent.json"])
+    parser.add_argument("--widths", type=int, nargs="+", default=[1, 4, 16, 64])
+    parser.add_argument("--samples", type=int, default=16, help="best-of-K sampling row (0: none)")
+    parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task (0: no A*)")
+    parser.add_argument("--out", default="out/bench/beam.json")
+    args = parser.parse_args(argv)
+    import jax
+
+    results = []
+    for path in args.suites:
+        results.append(bench_suite(path, args.checkpoint, args.widths, args.samples, args.astar))
+        print_suite(results[-1])
+    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
+              "device": str(jax.devices()[0]), "commit": git_commit(), "command": " ".join(sys.argv),
+              "suites": results}
+    write_json_atomic(args.out, record)
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,130 @@
+"""Policy-guided beam search and best-of-K sampling (train.beam) with a tiny trained checkpoint."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs import state as st
+from reconfig import generate, planners, rules
+from reconfig.search import astar
+from train.beam import SearchOptions, state_hash
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A 4-module attention policy (it works for any N) after a few behaviour cloning steps on the
+    tiny suite's reversed walks, saved as ``reconfig train`` saves it."""
+    from train_helpers import tiny_config, tiny_suite
+
+    from train import bc, loop
+    from train.checkpoint import Checkpointer, save_config, save_spec
+    from train.networks import make_actor_critic
+
+    folder = tmp_path_factory.mktemp("beam")
+    suite = tiny_suite(folder)
+    run = folder / "run"
+    config = tiny_config(suite, run, network={"kind": "attention"}, imitation={"kind": "bc"},
+                         env={"suite": str(suite), "max_steps": 12})
+    env = loop.make_env(config)
+    ac = make_actor_critic(config.network, loop.env_spec(env))
+    _, ts = env.reset(jax.random.PRNGKey(0))
+    params = ac.init(jax.random.PRNGKey(1), ts.observation)
+    params, _ = bc.train(params, ac.logits, loop.make_expert(config, env), jax.random.PRNGKey(2), steps=16,
+                         batch_size=16, lr=3e-3)
+    save_config(run, config)
+    save_spec(run, env.n_modules, env.n_rolls, env.type_names)
+    ckpt = Checkpointer(run)
+    ckpt.save(1, {"params": params}, {"params": params})
+    ckpt.close()
+    return run
+
+
+def _tasks(n, count=4, depth=3, seed=0):
+    return [generate.scrambled_task(seed + s, n, depth).task for s in range(count)]
+
+
+def test_hash_merges_interchangeable_modules_and_nothing_else():
+    task = generate.random_goal_task(3, 6, types={"core": None, "structure": None, "camera": 0},
+                                     module_types=["core", "structure", "structure", "camera", "camera", "structure"])
+    arrays = st.task_arrays(task)
+    p, q = arrays.positions, arrays.rotations
+    base = state_hash(arrays, p, q)
+    swap = np.array([0, 2, 1, 3, 4, 5])  # modules 1 and 2 are both orientation-free structure
+    assert np.array_equal(state_hash(arrays, p[swap], q[swap]), base)
+    # two cameras swap cells: equal only when their facings are equal after the swap
+    cams = np.array([0, 1, 2, 4, 3, 5])
+    same_facing = int(st.facing(arrays, q)[3]) == int(st.facing(arrays, q)[4])
+    assert np.array_equal(state_hash(arrays, p[cams], q), state_hash(arrays, p, q)) == same_facing
+    assert np.array_equal(state_hash(arrays, p[cams], q[cams]), base)  # camera and its pose move together
+    # a structure module and a camera swapping cells is a different configuration
+    assert not np.array_equal(state_hash(arrays, p[np.array([0, 3, 2, 1, 4, 5])], q), base)
+    moved = p.at[5].set(p[5] + jnp.array([0, 0, 5]))
+    assert not np.array_equal(state_hash(arrays, moved, q), base)
+
+
+def test_beam_1_is_the_greedy_rollout(checkpoint):
+    from train.evaluate import evaluate
+    from train.policy_planner import policy_env, search_options, search_suite
+
+    tasks = _tasks(4, count=6, depth=4) + _tasks(5, count=0)
+    env, logits, params = policy_env(tasks, checkpoint)
+    greedy = evaluate(env, logits, params, tasks)
+    out = search_suite(tasks, checkpoint, search_options(checkpoint, width=1))
+    np.testing.assert_array_equal(out["solved"], greedy["solved"])
+    np.testing.assert_array_equal(out["moves"], greedy["moves"])
+    for m in range(len(tasks)):
+        np.testing.assert_array_equal(out["actions"][m][: out["moves"][m]], greedy["actions"][m][: greedy["moves"][m]])
+
+
+@pytest.mark.parametrize("options", [{"beam": 1}, {"beam": 8}, {"beam": 8, "rank": "logp+value"},
+                                     {"samples": 8}])
+def test_every_plan_passes_check_plan_and_reports_like_astar(checkpoint, options):
+    for task in _tasks(4, count=3, depth=4, seed=20):
+        result = planners.plan(task, "policy", checkpoint=checkpoint, **options)
+        check = rules.check_plan(task, result.actions)
+        assert check.steps == len(result.actions)  # every move legal
+        assert result.solved == check.solved and result.status in ("solved", "failed")
+        assert result.nodes >= len(result.actions) and result.time_s > 0
+        assert 1 <= result.lower_bound <= len(astar(task).actions)
+        assert result.plan is None or result.plan.extra["nodes"] == result.nodes
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_a_wide_beam_finds_the_optimal_length(checkpoint, n):
+    tasks = _tasks(n, count=3, depth=4, seed=40)
+    for task in tasks:
+        result = planners.plan(task, "policy", checkpoint=checkpoint, beam=256, max_steps=8)
+        optimum = astar(task)
+        assert optimum.solved and result.solved
+        assert len(result.actions) == len(optimum.actions)
+
+
+def test_more_samples_never_do_worse_than_the_deterministic_slot(checkpoint):
+    from train.policy_planner import search_options, search_suite
+
+    tasks = _tasks(4, count=6, depth=4, seed=60)
+    one = search_suite(tasks, checkpoint, search_options(checkpoint, samples=1))  # slot 0 only: no noise
+    many = search_suite(tasks, checkpoint, search_options(checkpoint, samples=16))
+    assert np.all(many["solved"] >= one["solved"])
+    assert np.all(many["moves"][one["solved"]] <= one["moves"][one["solved"]])
+    assert np.all(many["nodes"] >= one["nodes"])
+
+
+def test_bad_options_are_errors():
+    with pytest.raises(ValueError, match="not both"):
+        SearchOptions(width=4, samples=4)
+    with pytest.raises(ValueError, match="unknown ranking"):
+        SearchOptions(rank="value")
+    with pytest.raises(ValueError, match="beam width"):
+        SearchOptions(width=0)
+
+
+def test_unknown_type_names_are_one_clear_error(checkpoint):
+    from reconfig.task import FormatError
+
+    task = generate.paper_task(0, 4).task  # the paper's 16 functions: not in the catalogue vocabulary
+    with pytest.raises(FormatError, match=r"types \[.*'lidar'.*\] were not seen in training"):
+        planners.plan(task, "policy", checkpoint=checkpoint, beam=4)
