@@ -56,7 +56,8 @@ def plot(paths, out: str) -> None:
         if col == 0:
             top.legend(fontsize=7)
             bottom.legend(fontsize=7)
-    fig.suptitle(f"Policy beam search vs greedy planner and A* ({suites[0][1] if suites else ''})", fontsize=10)
+    device = suites[0][1] if suites else ""
+    fig.suptitle("Policy beam search vs greedy planner and A*" + (f" ({device})" if device else ""), fontsize=10)
     fig.tight_layout()
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)

@@ -121,8 +121,13 @@ def main(argv=None) -> int:
                                    args.widths, args.samples, args.astar))
         results[-1]["path"] = path
         print_suite(results[-1])
-    command = " ".join(["python experiments/ship_policy.py", args.config, *[f"--set {o}" for o in args.overrides]])
-    write_json_atomic(run / "ship-results.json", {"command": command, "suites": results})
+    sets = [f"--set '{o}'" for o in args.overrides]
+    command = " ".join(["reconfig train --config", args.config, *sets, "--out", str(run)] if args.skip_train
+                       else ["python experiments/ship_policy.py", args.config, *sets])
+    import jax
+
+    write_json_atomic(run / "ship-results.json", {"command": command, "device": str(jax.devices()[0]),
+                                                   "suites": results})
     if args.no_install:
         return 0
     dest = Path(args.dest) / f"n{n}"

@@ -84,6 +84,8 @@ def search_options(checkpoint_dir: str | Path, max_steps: int | None = None, **o
 def search_suite(task_list, checkpoint_dir: str | Path, opt: SearchOptions, seed: int = 0):
     """``train.beam.run_search`` of the checkpoint on a list of same-size tasks (host arrays)."""
     env, ac, params = policy_network(task_list, checkpoint_dir, opt.max_steps)
+    if opt.rank == "logp+value" and not {"critic", "shared"} & set(params):
+        raise FormatError(f"{checkpoint_dir}: the policy has no value head (trained with SAC?); use --rank logp")
     return run_search(env.replace(source=None), ac, params, task_list, opt, seed)
 
 
