@@ -35,6 +35,8 @@ class _Tiebreak:
         self.model = model
         self.h = h
         self.origin = model.encode((0, 0, 0))
+        self.goal_cells = [c for c in model.goal if c != self.origin]
+        self.goal_set = set(self.goal_cells)
 
     def movers(self, cells, key) -> set[int]:
         """Modules worth moving in a lookahead: the misplaced ones, and the placed ones next to a
@@ -48,47 +50,70 @@ class _Tiebreak:
         near = {index[n] for c in spots for n in model.neighbours[c] if n in index}
         return misplaced | (near - {0})
 
+    def at(self, key) -> dict[int, int]:
+        """Cell -> identity code of the module on it (module 0 left out, as in keys)."""
+        return {self.model.split_element(e)[2]: e for e in key}
+
+    def _poor(self, cell, at) -> int:
+        """1 if goal cell ``cell`` holds a wrong module, or is empty with no module next to it."""
+        if cell in at:
+            return 1 - self.h.satisfies(at[cell])
+        return int(not any(n in at or n == self.origin for n in self.model.neighbours[cell]))
+
+    def _pinned(self, cells, at) -> int:
+        return sum(1 for m in self.model.immovable(cells) if m and not self.h.satisfies(at[cells[m]]))
+
     def __call__(self, cells, key) -> tuple[int, int]:
-        model, h = self.model, self.h
-        at = {model.split_element(e)[2]: e for e in key}
-        pinned = sum(1 for m in model.immovable(cells) if m and not h.satisfies(at[cells[m]]))
-        poor = 0
-        for cell in model.goal:
-            if cell == self.origin:
-                continue
-            if cell in at:
-                poor += 1 - h.satisfies(at[cell])
-            elif not any(n in at or n == self.origin for n in model.neighbours[cell]):
-                poor += 1
-        return pinned, poor
+        at = self.at(key)
+        return self._pinned(cells, at), self.poor(at)
+
+    def poor(self, at) -> int:
+        return sum(self._poor(c, at) for c in self.goal_cells)
+
+    def after_move(self, cells, at, poor: int, i: int, cell: int, element: int) -> tuple[int, int]:
+        """The scores after module ``i`` moves to ``cell`` (identity code ``element``), from the
+        state's ``at`` and ``poor``: only goal cells next to the two cells change their share."""
+        old = cells[i]
+        child_at = dict(at)
+        del child_at[old]
+        child_at[cell] = element
+        nb = self.model.neighbours
+        near = self.goal_set.intersection((old, cell, *nb[old], *nb[cell]))
+        poor += sum(self._poor(c, child_at) - self._poor(c, at) for c in near)
+        return self._pinned(cells[:i] + (cell,) + cells[i + 1:], child_at), poor
 
 
 class _Greedy:
     """One greedy run: the options of each state and the backtracking loop."""
 
-    def __init__(self, task: Task, lookahead: int, local_budget: int, sideways: int, escapes: int, deadline, rng):
+    def __init__(self, task: Task, lookahead: int, local_budget: int, sideways: int, escapes: int, deadline, rng,
+                 rank_limit: int):
         self.model = MoveModel(task)
         self.h = Assignment(self.model)
         self.tiebreak = _Tiebreak(self.model, self.h)
         self.lookahead, self.local_budget, self.deadline = lookahead, local_budget, deadline
-        self.sideways, self.escapes, self.rng = sideways, escapes, rng
+        self.sideways, self.escapes, self.rng, self.rank_limit = sideways, escapes, rng, rank_limit
         self.visited: set[tuple[int, ...]] = set()
+        self.goal_cells: dict[int, list[int]] = {}
+        for cell, (type_id, _facing) in self.model.goal.items():
+            self.goal_cells.setdefault(type_id, []).append(cell)
         self.expansions = self.generated = 0
 
     def options(self, cells, rots, key, value):
         """Paths to try from a state, best first, made as they are asked for (module docstring)."""
         model, h = self.model, self.h
         self.expansions += 1
-        children = []
-        for action, cell, rot in model.successors(cells, rots):
+        scored = []
+        # Without sideways moves only the moves that may lower h are needed (_may_lower).
+        for action, cell, rot in model.successors(cells, rots, None if self.sideways else self._may_lower(cells)):
             i = action[0]
             old, new = model.element(i, cells[i], rots[i]), model.element(i, cell, rot)
-            ckey = MoveModel.replace_element(key, old, new)
-            if ckey not in self.visited:
-                children.append((h.child_value(key, value, old, new), action))
-        self.generated += len(children)
+            scored.append((h.child_value(key, value, old, new), action, old, new))
+        self.generated += len(scored)
+        children = [(hc, action) for hc, action, old, new in scored
+                    if (hc < value or self.sideways) and MoveModel.replace_element(key, old, new) not in self.visited]
         better = [c for c in children if c[0] < value]
-        yield from ((a,) for a in self._ranked(cells, rots, better))
+        yield from ((a,) for a in self._ranked(cells, rots, key, better))
         for _escape in range(self.escapes if self.lookahead > 1 else 0):
             out = best_first(model, h, (cells, rots, key), target=value - 1, node_budget=self.local_budget,
                              deadline=self.deadline, max_depth=self.lookahead, avoid=self.visited,
@@ -101,19 +126,43 @@ class _Greedy:
         level = [c for c in children if c[0] >= value]
         if level:
             best_h = min(c[0] for c in level)
-            yield from ((a,) for a in self._ranked(cells, rots, [c for c in level if c[0] == best_h])[: self.sideways])
+            yield from ((a,) for a in self._ranked(cells, rots, key, [c for c in level if c[0] == best_h])[: self.sideways])
 
-    def _ranked(self, cells, rots, scored_actions):
+    def _may_lower(self, cells):
+        """``wanted(i)`` for ``MoveModel.moves``: the targets where moving module ``i`` may lower
+        ``h`` (``search.Assignment``): the goal cells of its type, or, with rolls, every target
+        when it sits on one of them (it may leave a cell it faces wrongly on). Without rolls a
+        module that leaves for a cell off its type's goal cells raises its costs or keeps them."""
+        goal, types, by_type = self.model.goal, self.model.type_ids, self.goal_cells
+        roll = self.model.n_rolls > 1
+
+        def wanted(i):
+            here = goal.get(cells[i]) if roll else None
+            return None if here is not None and here[0] == types[i] else by_type.get(types[i], ())
+
+        return wanted
+
+    def _ranked(self, cells, rots, key, scored_actions):
         """Actions by their ``h``, then by the tiebreak scores of their results, then at random
-        (restarts) or in generation order (first attempt)."""
-        model = self.model
+        (restarts) or in generation order (first attempt). Tiebreak scores cost O(N) each, so
+        past ``rank_limit`` actions only the first ``rank_limit`` by ``h`` (then generation
+        order) get them, and the rest follow in that order."""
+        model, tiebreak = self.model, self.tiebreak
+        at = tiebreak.at(key)
+        poor = tiebreak.poor(at)
 
         def order(item):
             child_cells, child_rots = model.apply(cells, rots, item[1])
+            i = item[1][0]
             noise = 0.0 if self.rng is None else self.rng.random()
-            return item[0], self.tiebreak(child_cells, model.key(child_cells, child_rots)), noise
+            element = model.element(i, child_cells[i], child_rots[i])
+            return item[0], tiebreak.after_move(cells, at, poor, i, child_cells[i], element), noise
 
-        return [a for _h, a in sorted(scored_actions, key=order)]
+        if len(scored_actions) <= self.rank_limit:
+            return [a for _h, a in sorted(scored_actions, key=order)]
+        items = sorted(scored_actions, key=lambda item: item[0])
+        head, tail = items[: self.rank_limit], items[self.rank_limit:]
+        return [a for _h, a in sorted(head, key=order)] + [a for _h, a in tail]
 
 
 def greedy(
@@ -124,6 +173,7 @@ def greedy(
     restarts: int = 4,
     sideways: int = 0,
     escapes: int = 3,
+    rank_limit: int = 32,
     seed: int = 0,
     move_budget: int | None = None,
     node_budget: int | None = None,
@@ -133,8 +183,8 @@ def greedy(
     fails, up to ``restarts`` more attempts break them at random (``seed``), each with at most
     ``10 * local_budget`` expansions, the last one also allowed one sideways move per state. ``move_budget`` defaults to ``4 * N + 2 * h(start)``;
     ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``."""
-    if lookahead < 1 or sideways < 0 or restarts < 0:
-        raise ValueError("lookahead must be >= 1, sideways >= 0 and restarts >= 0")
+    if lookahead < 1 or sideways < 0 or restarts < 0 or rank_limit < 1:
+        raise ValueError("lookahead must be >= 1, sideways >= 0, restarts >= 0 and rank_limit >= 1")
     start = time.perf_counter()
     deadline = None if time_budget is None else start + time_budget
     nodes = node_budget if node_budget is not None else 10 * local_budget * (restarts + 1)
@@ -143,7 +193,7 @@ def greedy(
     for attempt in range(restarts + 1):
         last = attempt == restarts
         run = _Greedy(task, lookahead, local_budget, max(sideways, 1) if last and attempt else sideways, escapes,
-                      deadline, rng if attempt else None)
+                      deadline, rng if attempt else None, rank_limit)
         share = nodes - expansions if last else min(nodes - expansions, 10 * local_budget)
         status, plan, h0 = _attempt(run, task, move_budget, share)
         expansions += run.expansions

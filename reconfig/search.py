@@ -136,29 +136,46 @@ class Assignment(Misplaced):
             t for t, entries in self._entries.items()
             if task.types[names[t]] is not None and any(f >= 0 for _cell, f in entries)
         }
-        self._cost: dict[tuple[int, ...], float] = {}
+        # A module off every goal cell of its type costs the same wherever it is: 1 on every entry
+        # with rolls, 1 or excluded by its facing (which never changes) without. So a type's cost
+        # depends only on the modules on its goal cells and the facings of the others (the cache
+        # key), and a move between two such cells leaves it unchanged (``child_value``).
+        self._goal_cells = {t: {cell for cell, _f in entries} for t, entries in self._entries.items()}
+        self._entry_arrays = {t: (np.array([c for c, _f in entries]), np.array([f for _c, f in entries]))
+                              for t, entries in self._entries.items()}
+        self._cost: dict[tuple, float] = {}
+        self._canon: dict[tuple[int, ...], tuple[tuple[int, int], ...]] = {}
+        self._parent_key: tuple[int, ...] | None = None
+        self._parent: dict[int, tuple] = {}
 
-    def _type_cost(self, elements: tuple[int, ...]) -> float:
-        cost = self._cost.get(elements)
+    def _canonical(self, elements: tuple[int, ...]) -> tuple[tuple[int, int], ...]:
+        """Sorted ``(facing, cell)`` of a type's modules, the cells off its goal cells as -1."""
+        canon = self._canon.get(elements)
+        if canon is None:
+            goal = self._goal_cells[self.model.split_element(elements[0])[0]]
+            canon = tuple(sorted((f, cell if cell in goal else -1)
+                                 for _t, f, cell in map(self.model.split_element, elements)))
+            self._canon[elements] = canon
+        return canon
+
+    def _cost_of(self, type_id: int, canon: tuple[tuple[int, int], ...]) -> float:
+        cost = self._cost.get((type_id, canon))
         if cost is not None:
             return cost
-        split = [self.model.split_element(e) for e in elements]
-        entries = self._entries[split[0][0]]
-        roll = self.model.n_rolls > 1
-        matrix = np.empty((len(split), len(entries)), dtype=np.int64)
-        for a, (_t, f, cell) in enumerate(split):
-            for b, (gcell, gf) in enumerate(entries):
-                if gf < 0 or gf == f:
-                    matrix[a, b] = 0 if cell == gcell else 1
-                elif roll:
-                    matrix[a, b] = 2 if cell == gcell else 1
-                else:
-                    matrix[a, b] = _EXCLUDED
+        cells, needs = self._entry_arrays[type_id]
+        facing = np.array([f for f, _cell in canon])[:, None]
+        here = np.array([cell for _f, cell in canon])[:, None] == cells[None, :]
+        fits = (needs[None, :] < 0) | (needs[None, :] == facing)
+        wrong = np.where(here, 2, 1) if self.model.n_rolls > 1 else _EXCLUDED
+        matrix = np.where(fits, np.where(here, 0, 1), wrong)
         rows, cols = linear_sum_assignment(matrix)
         total = int(matrix[rows, cols].sum())
         cost = math.inf if total >= _EXCLUDED else float(total)
-        self._cost[elements] = cost
+        self._cost[(type_id, canon)] = cost
         return cost
+
+    def _type_cost(self, elements: tuple[int, ...]) -> float:
+        return self._cost_of(self.model.split_element(elements[0])[0], self._canonical(elements))
 
     def _slice(self, key, type_id: int) -> tuple[int, ...]:
         low, high = self.model.type_range(type_id)
@@ -169,12 +186,28 @@ class Assignment(Misplaced):
         return free + sum(self._type_cost(self._slice(key, t)) for t in self._oriented if self._slice(key, t))
 
     def child_value(self, key, value: float, old: int, new: int) -> float:
-        t = self.model.split_element(old)[0]
+        t, old_facing, old_cell = self.model.split_element(old)
         if t not in self._oriented:
             return super().child_value(key, value, old, new)
-        before = self._slice(key, t)
-        after = MoveModel.replace_element(before, old, new)
-        return value - self._type_cost(before) + self._type_cost(after)
+        _t, new_facing, new_cell = self.model.split_element(new)
+        goal = self._goal_cells[t]
+        if old_cell not in goal and new_cell not in goal and (old_facing == new_facing or self.model.n_rolls > 1):
+            return value
+        if key is not self._parent_key:  # the children of one state share its type costs
+            self._parent_key, self._parent = key, {}
+        parent = self._parent.get(t)
+        if parent is None:
+            canon = self._canonical(self._slice(key, t))
+            parent = self._parent[t] = (canon, self._cost_of(t, canon), {})
+        canon, cost, after = parent
+        change = (old_facing, old_cell if old_cell in goal else -1, new_facing, new_cell if new_cell in goal else -1)
+        child = after.get(change)
+        if child is None:
+            items = list(canon)
+            del items[bisect.bisect_left(items, change[:2])]
+            bisect.insort(items, change[2:])
+            child = after[change] = self._cost_of(t, tuple(items))
+        return value - cost + child
 
 
 def make_heuristic(name: str, model: MoveModel) -> Misplaced:

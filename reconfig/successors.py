@@ -169,10 +169,12 @@ class MoveModel:
         """Modules that no action can move now (R1, R5 or R6)."""
         return self._immovable(cells, {c: m for m, c in enumerate(cells)})
 
-    def moves(self, cells):
+    def moves(self, cells, wanted=None):
         """Legal (module, target cell) pairs with their anchors: yields ``(i, t, [(j, d), ...])``
         where module ``j`` touches ``t`` along world direction ``d`` (so ``k`` is the face of
-        ``j`` pointing along ``d``). Rules R1..R7 hold for every anchor; R8 is the roll range."""
+        ``j`` pointing along ``d``). Rules R1..R7 hold for every anchor; R8 is the roll range.
+        ``wanted(i)``, if given, returns None (every target of module ``i``) or the only cells
+        worth trying for it; the pairs come in the same order either way."""
         nb = self.neighbours
         occupied = {c: m for m, c in enumerate(cells)}
         stuck = self._immovable(cells, occupied)
@@ -183,14 +185,17 @@ class MoveModel:
                     targets.setdefault(t, []).append((j, d))
         # R7: out-of-bounds neighbours count as empty, as in rules.has_free_neighbour.
         open_targets = {t: any(c not in occupied for c in nb[t]) for t in targets}
+        rank = None if wanted is None else {t: r for r, t in enumerate(targets)}
         for i in range(1, self.n):  # R1
             if i in stuck:
                 continue
             own = cells[i]
-            for t, anchors in targets.items():  # R3, R4 by construction
+            only = None if wanted is None else wanted(i)
+            chosen = targets if only is None else sorted((t for t in only if t in rank), key=rank.__getitem__)
+            for t in chosen:  # R3, R4 by construction
                 if not open_targets[t] and own not in nb[t]:  # R7
                     continue
-                usable = [a for a in anchors if a[0] != i]  # R2
+                usable = [a for a in targets[t] if a[0] != i]  # R2
                 if usable:
                     yield i, t, usable
 
@@ -210,11 +215,11 @@ class MoveModel:
         rot = _ROLL[d][r][rotations[i]]
         return cells[:i] + (cell,) + cells[i + 1:], rotations[:i] + (rot,) + rotations[i + 1:]
 
-    def successors(self, cells, rotations):
+    def successors(self, cells, rotations, wanted=None):
         """One legal action per distinct successor identity: yields ``(action, cell, rotation)``,
-        the moved module's new cell and rotation."""
+        the moved module's new cell and rotation (``wanted`` as in ``moves``)."""
         roll = self.n_rolls > 1
-        for i, t, anchors in self.moves(cells):
+        for i, t, anchors in self.moves(cells, wanted):
             face = self.faces[i]
             if not roll or face < 0:
                 j, d = anchors[0]

@@ -37,3 +37,39 @@ def test_large_suites_are_regenerated_not_edited():
         assert made.task.to_dict() == entries[first].task.to_dict()
         assert made.reference_plan == entries[first].reference_plan
         first += count
+
+
+def test_greedy_plans_check_at_64_modules():
+    """Greedy solves a scramble and an independent pair of heldout-n64 with legal plans."""
+    from reconfig.task import load_suite
+
+    entries = load_suite("experiments/suites/heldout-n64.json")[1]
+    for entry in (entries[0], entries[15]):
+        result = planners.plan(entry.task, "greedy", time_budget=60)
+        assert result.solved and rules.check_plan(entry.task, result.actions).ok
+        assert len(result.actions) >= result.lower_bound
+
+
+@pytest.mark.parametrize("roll", [False, True])
+def test_greedy_candidate_filter_keeps_every_lowering_move(roll):
+    """Every successor that lowers the assignment bound is among the moves greedy generates."""
+    from reconfig.greedy import _Greedy
+    from reconfig.successors import MoveModel
+
+    for seed in range(3):
+        entry = generate.scrambled_task(seed, 10, 6, bounds=4, roll_actions=roll)
+        run = _Greedy(entry.task, 3, 300, 0, 3, None, None, 32)
+        model, h = run.model, run.h
+        cells, rots = model.start()
+        for action in entry.reference_plan:
+            key = model.key(cells, rots)
+            value = h.value(key)
+            lowering = set()
+            for a, cell, rot in model.successors(cells, rots):
+                new_key = MoveModel.replace_element(key, model.element(a[0], cells[a[0]], rots[a[0]]),
+                                                    model.element(a[0], cell, rot))
+                if h.value(new_key) < value:
+                    lowering.add(a)
+            kept = {a for a, _c, _r in model.successors(cells, rots, run._may_lower(cells))}
+            assert lowering <= kept
+            cells, rots = model.apply(cells, rots, action)
