@@ -23,6 +23,7 @@ import argparse
 import itertools
 import json
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -50,7 +51,9 @@ NETWORKS = {
 MAX_MICROBATCH = {"paper": 32768, "attention": 4096}
 #: Overrides every row of a preset gets (before ``--set``).
 PRESET_SETS = {"cpu": ["env.suite=\"experiments/suites/train-n8.json\"", "env.max_steps=24"]}
-#: (algo, network, envs, seeds)
+#: Program-layout variants of the latency preset: (label, overrides, XLA_FLAGS added).
+CUDA_GRAPH_LOOPS = "--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL"
+#: (algo, network, envs, seeds[, variant label, overrides, XLA flags])
 PRESETS = {
     "cpu": [("a2c", "paper", 16, 1), ("ppo", "attention", 16, 2)],
     "gpu": [
@@ -60,6 +63,12 @@ PRESETS = {
         ("ppo", "paper", 8192, 1), ("ppo", "paper", 1024, 16), ("ppo", "attention", 32, 128),
         ("ppo", "attention", 1024, 16), ("gail", "paper", 1024, 1), ("gail-ppo", "attention", 1024, 1),
         ("sac", "paper", 1024, 1), ("sac", "attention", 1024, 1), ("bc", "attention", 1024, 1),
+    ],
+    "latency": [
+        ("a2c", "paper", 32, 1, "plain", [], ""),
+        ("a2c", "paper", 32, 1, "unroll 24", ["train.unroll=24"], ""),
+        ("a2c", "paper", 32, 1, "loops as CUDA graphs", [], CUDA_GRAPH_LOOPS),
+        ("a2c", "paper", 32, 1, "both", ["train.unroll=24"], CUDA_GRAPH_LOOPS),
     ],
     "grid": list(itertools.product(("a2c", "ppo", "gail", "gail-ppo", "sac", "bc"), ("paper", "attention"),
                                    (32, 1024, 8192), (1, 16, 128))),
@@ -128,23 +137,27 @@ def bench_row(algo: str, network: str, envs: int, seeds: int, updates: int, max_
 
 
 def _run_isolated(spec: tuple, updates: int, max_minibatch: int, timeout: float, extra: list[str]) -> dict:
-    algo, network, envs, seeds = spec
+    algo, network, envs, seeds = spec[:4]
+    variant, overrides, xla_flags = spec[4:] if len(spec) > 4 else ("", [], "")
     cmd = [sys.executable, __file__, "--row", json.dumps([algo, network, envs, seeds]), "--updates", str(updates),
-           "--max-minibatch", str(max_minibatch), *(f"--set={x}" for x in extra)]
-    base = {"algo": algo, "network": network, "num_envs": envs, "seeds": seeds}
+           "--max-minibatch", str(max_minibatch), *(f"--set={x}" for x in [*extra, *overrides])]
+    base = {"algo": algo, "network": network, "num_envs": envs, "seeds": seeds, "variant": variant}
+    env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {xla_flags}".strip()}
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env)
     except subprocess.TimeoutExpired:
         return {**base, "status": f"did not finish in {timeout:.0f} s"}
     for line in reversed(proc.stdout.splitlines()):
         if line.startswith("{"):
-            return {**json.loads(line), "status": "ok"}
+            return {**json.loads(line), "variant": variant, "xla_flags": xla_flags, "status": "ok"}
     tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
     return {**base, "status": f"failed (exit {proc.returncode}): {tail[:160]}"}
 
 
 def _print_row(row: dict) -> None:
     head = f"{row['algo']:<9} {row['network']:<9} {row['num_envs']:>6} {row['seeds']:>5}"
+    if row.get("variant"):
+        head += f" [{row['variant']}]"
     if row.get("status") != "ok":
         print(f"{head}  {row['status']}", flush=True)
         return
@@ -181,6 +194,7 @@ def main(argv=None) -> int:
     for spec in PRESETS[args.preset]:
         if time.perf_counter() - start > args.budget:
             row = {"algo": spec[0], "network": spec[1], "num_envs": spec[2], "seeds": spec[3],
+                   "variant": spec[4] if len(spec) > 4 else "",
                    "status": f"not run (budget of {args.budget:.0f} s spent)"}
         else:
             row = _run_isolated(spec, args.updates, args.max_minibatch, args.row_timeout,

@@ -2,12 +2,12 @@
 # GPU benchmarks in one machine start, each stage under its own time limit so one slow stage cannot
 # starve the others; each prints its table as it goes and writes OUT_DIR/<stage>.json (+ .log).
 # Usage: bash experiments/gpu_benchmarks.sh OUT_DIR [STAGE[:SECONDS] ...]
-#   stages: illegal env profile train fig8 physics scaling (default: all, 150 s each)
+#   stages: illegal env profile train latency fig8 physics scaling (default: all, 150 s each)
 #   e.g.    bash experiments/gpu_benchmarks.sh "$OUT" profile:120 train:300
 set -u
 out=${1:-out/bench}
 shift || true
-stages=${*:-illegal env profile train fig8 physics scaling}
+stages=${*:-illegal env profile train latency fig8 physics scaling}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1 PYTHONPATH=${PYTHONPATH:-}:$PWD
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
@@ -23,6 +23,8 @@ stage() {
            --envs 1024 8192 --inner 4 --out $out/profile_ppo_attention.json" ;;
     train) set -- python experiments/bench_train.py --preset gpu --row-timeout 100 --budget $((limit - 100)) \
            --out "$out/train.json" ;;
+    latency) set -- python experiments/bench_train.py --preset latency --updates 521 --row-timeout 120 \
+           --out "$out/latency.json" ;;
     fig8) set -- python experiments/fig8.py --seeds 8 --out "$out/fig8.png" ;;
     physics) set -- python experiments/bench_physics.py --backends mjx --batches 1 256 4096 8192 16384 --reps 2 \
            --out "$out/physics.json" ;;
