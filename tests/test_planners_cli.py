@@ -59,6 +59,16 @@ def test_policy_without_checkpoint_names_the_shipped_ones(tmp_path, capsys):
     assert "no shipped policy for 6 modules" in err and "n8" in err and len(err.strip().splitlines()) == 1
 
 
+def test_policy_refuses_type_names_outside_its_vocabulary_in_one_line(tmp_path, capsys):
+    from reconfig.planners import shipped_policy
+
+    path = tmp_path / "paper.json"
+    save_task(generate.paper_task(0, 4).task, path)  # 16 functions; the shipped n8 policy knows 7
+    assert main(["plan", str(path), "--planner", "policy", "--checkpoint", str(shipped_policy(8))]) == 2
+    err = capsys.readouterr().err
+    assert "were not seen in training" in err and "'lidar'" in err and len(err.strip().splitlines()) == 1
+
+
 def test_planners_do_not_import_train_until_the_policy_is_asked_for():
     import subprocess
     import sys
