@@ -128,3 +128,16 @@ def test_unknown_type_names_are_one_clear_error(checkpoint):
     task = generate.paper_task(0, 4).task  # the paper's 16 functions: not in the catalogue vocabulary
     with pytest.raises(FormatError, match=r"types \[.*'lidar'.*\] were not seen in training"):
         planners.plan(task, "policy", checkpoint=checkpoint, beam=4)
+
+
+def test_the_minimal_shipped_copy_plans_like_the_run(checkpoint, tmp_path):
+    from experiments.ship_policy import install, minimal_copy
+
+    staging = tmp_path / ".n4.staging"
+    minimal_copy(checkpoint, staging)
+    install(staging, tmp_path / "n4")
+    assert not (tmp_path / "n4" / "checkpoints" / "1" / "state").exists() and not staging.exists()
+    task = _tasks(4, count=1, seed=80)[0]
+    here = planners.plan(task, "policy", checkpoint=checkpoint, beam=4)
+    shipped = planners.plan(task, "policy", checkpoint=tmp_path / "n4", beam=4)
+    assert shipped.actions == here.actions
