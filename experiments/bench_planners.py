@@ -3,12 +3,15 @@ length, gap to the optimum where exact A* finishes, expansions and time, per N a
 
     python experiments/bench_planners.py [--n 6 8 10 12 16] [--depths 4 8 16 indep] [--seeds 5]
         [--node-budget 20000] [--time-budget 10] [--out PATH]
-    python experiments/bench_planners.py --suites experiments/suites/heldout-*.json [--out PATH]
+    python experiments/bench_planners.py --suites experiments/suites/heldout-*.json [--planners greedy ...]
+        [--out PATH]
 
 CPU only (search is host work). Prints a table and writes JSON (default out/bench/planners.json)
 with every run and every cell's summary. ``walk`` is the reversed random walk of the scramble
 (the paper's expert); ``gap`` is the mean of ``length / optimal - 1`` over the tasks that both
-the planner and exact A* solved.
+the planner and exact A* solved; ``lower`` is the mean proven lower bound on the optimal length
+(the assignment bound, or more from A*) and ``<=gap`` the mean of ``length / lower - 1``, which
+bounds the gap to the optimum where A* cannot finish (large N).
 """
 
 from __future__ import annotations
@@ -46,12 +49,16 @@ def _entries(n: int, depth: str, seeds: int):
     return generate.make_suite("scramble", n, seeds, seed=1000, depth=int(depth))
 
 
-def run_cell(n: int, depth: str, seeds: int, node_budget: int, time_budget: float) -> list[dict]:
-    """Every planner on every task of one (N, depth) cell; each plan is checked with the rules."""
+def run_cell(n: int, depth: str, seeds: int, node_budget: int, time_budget: float,
+             labels: list[str] | None = None) -> list[dict]:
+    """Every planner (or those in ``labels``) on every task of one (N, depth) cell; each plan is
+    checked with the rules."""
     runs = []
     for entry in _entries(n, depth, seeds):
         task = entry.task
         for label, (name, options) in PLANNER_RUNS.items():
+            if labels is not None and label not in labels:
+                continue
             budgets = {"time_budget": time_budget} if name == "greedy" else {"node_budget": node_budget,
                                                                                 "time_budget": time_budget}
             result = planners.plan(task, name, **options, **budgets)
@@ -83,6 +90,9 @@ def summarise(runs: list[dict]) -> list[dict]:
             "n": n, "depth": depth, "planner": label, "tasks": len(cell), "success": len(solved) / len(cell),
             "moves": statistics.mean(r["moves"] for r in solved) if solved else None,
             "gap": statistics.mean(gaps) if gaps else None, "gap_tasks": len(gaps),
+            "lower_bound": statistics.mean(r["lower_bound"] for r in solved) if solved else None,
+            "gap_bound": statistics.mean(r["moves"] / r["lower_bound"] - 1 for r in solved if r["lower_bound"])
+            if any(r["lower_bound"] for r in solved) else None,
             "nodes": statistics.mean(r["nodes"] for r in cell), "time_s": statistics.mean(r["time_s"] for r in cell),
             "max_time_s": max(r["time_s"] for r in cell),
             "walk": statistics.mean(walks) if walks else None,
@@ -96,11 +106,11 @@ def _fmt(value, spec):
 
 def print_table(rows: list[dict]) -> None:
     print(f"{'N':>3} {'depth':>5} {'planner':16} {'success':>7} {'moves':>6} {'walk':>5} {'gap':>6} "
-          f"{'nodes':>8} {'time s':>8} {'max s':>7}")
+          f"{'lower':>6} {'<=gap':>6} {'nodes':>8} {'time s':>8} {'max s':>7}")
     for r in rows:
         print(f"{r['n']:3d} {r['depth']:>5} {r['planner']:16} {r['success']:7.0%} {_fmt(r['moves'], '6.2f')} "
-              f"{_fmt(r['walk'], '5.1f')} {_fmt(r['gap'], '6.1%')} {r['nodes']:8.0f} {r['time_s']:8.3f} "
-              f"{r['max_time_s']:7.2f}")
+              f"{_fmt(r['walk'], '5.1f')} {_fmt(r['gap'], '6.1%')} {_fmt(r['lower_bound'], '6.2f')} "
+              f"{_fmt(r['gap_bound'], '6.1%')} {r['nodes']:8.0f} {r['time_s']:8.3f} {r['max_time_s']:7.2f}")
 
 
 def main(argv=None) -> int:
@@ -113,6 +123,8 @@ def main(argv=None) -> int:
     parser.add_argument("--time-budget", type=float, default=10.0, help="seconds per task and planner")
     parser.add_argument("--suites", nargs="+", default=None,
                         help="suite files to run instead of generated cells (the depth column names the suite)")
+    parser.add_argument("--planners", nargs="+", choices=tuple(PLANNER_RUNS), default=None,
+                        help="planner labels to run (default all)")
     parser.add_argument("--out", default="out/bench/planners.json")
     args = parser.parse_args(argv)
     if args.suites:
@@ -121,7 +133,7 @@ def main(argv=None) -> int:
         cells = [(n, depth) for n in args.n for depth in args.depths]
     runs = []
     for n, depth in cells:
-        cell = run_cell(n, depth, args.seeds, args.node_budget, args.time_budget)
+        cell = run_cell(n, depth, args.seeds, args.node_budget, args.time_budget, args.planners)
         runs.extend(cell)
         solved = sum(r["status"] == "solved" for r in cell)
         print(f"N={n} depth={depth}: {solved}/{len(cell)} runs solved, "

@@ -50,6 +50,18 @@ class _Tiebreak:
         near = {index[n] for c in spots for n in model.neighbours[c] if n in index}
         return misplaced | (near - {0})
 
+    def targets(self, cells, key) -> set[int]:
+        """Cells a lookahead on a large structure may move modules to: the unsatisfied goal cells
+        and the cells next to them or to a pinned misplaced module (to make way, bridge a gap
+        or free a module)."""
+        model, h = self.model, self.h
+        at = self.at(key)
+        spots = [c for c in self.goal_cells if not (c in at and self.h.satisfies(at[c]))]
+        out = set(spots)
+        spots += [cells[m] for m in model.immovable(cells) if m and not h.satisfies(at[cells[m]])]
+        out.update(n for c in spots for n in model.neighbours[c] if n >= 0)
+        return out
+
     def at(self, key) -> dict[int, int]:
         """Cell -> identity code of the module on it (module 0 left out, as in keys)."""
         return {self.model.split_element(e)[2]: e for e in key}
@@ -87,12 +99,13 @@ class _Greedy:
     """One greedy run: the options of each state and the backtracking loop."""
 
     def __init__(self, task: Task, lookahead: int, local_budget: int, sideways: int, escapes: int, deadline, rng,
-                 rank_limit: int):
+                 rank_limit: int, focus_above: int):
         self.model = MoveModel(task)
         self.h = Assignment(self.model)
         self.tiebreak = _Tiebreak(self.model, self.h)
         self.lookahead, self.local_budget, self.deadline = lookahead, local_budget, deadline
         self.sideways, self.escapes, self.rng, self.rank_limit = sideways, escapes, rng, rank_limit
+        self.focus_above = focus_above
         self.visited: set[tuple[int, ...]] = set()
         self.goal_cells: dict[int, list[int]] = {}
         for cell, (type_id, _facing) in self.model.goal.items():
@@ -117,7 +130,8 @@ class _Greedy:
         for _escape in range(self.escapes if self.lookahead > 1 else 0):
             out = best_first(model, h, (cells, rots, key), target=value - 1, node_budget=self.local_budget,
                              deadline=self.deadline, max_depth=self.lookahead, avoid=self.visited,
-                             movers=self.tiebreak.movers)
+                             movers=self.tiebreak.movers,
+                             targets=self.tiebreak.targets if model.n > self.focus_above else None)
             self.expansions += out.expansions
             self.generated += out.generated
             if out.status != "solved":
@@ -174,6 +188,7 @@ def greedy(
     sideways: int = 0,
     escapes: int = 3,
     rank_limit: int = 32,
+    focus_above: int = 64,
     seed: int = 0,
     move_budget: int | None = None,
     node_budget: int | None = None,
@@ -193,7 +208,7 @@ def greedy(
     for attempt in range(restarts + 1):
         last = attempt == restarts
         run = _Greedy(task, lookahead, local_budget, max(sideways, 1) if last and attempt else sideways, escapes,
-                      deadline, rng if attempt else None, rank_limit)
+                      deadline, rng if attempt else None, rank_limit, focus_above)
         share = nodes - expansions if last else min(nodes - expansions, 10 * local_budget)
         status, plan, h0 = _attempt(run, task, move_budget, share)
         expansions += run.expansions

@@ -244,13 +244,15 @@ def best_first(
     max_depth: int | None = None,
     avoid: set | frozenset = frozenset(),
     movers: Callable[[tuple, tuple[int, ...]], set[int]] | None = None,
+    targets: Callable[[tuple, tuple[int, ...]], set[int]] | None = None,
 ) -> SearchOutcome:
     """Partial-expansion best-first search from ``start_state = (cells, rotations, key)`` for the
     nearest state with ``h <= target``, with priority ``g + weight * max(0, h - target)``.
 
     Identities in ``avoid`` are never entered; paths longer than ``max_depth`` are cut;
     ``movers(cells, key)``, if given, names the modules allowed to move from a state (a
-    restriction for local searches: the result is then no longer optimal); ``deadline`` is a
+    restriction for local searches: the result is then no longer optimal), ``targets(cells,
+    key)`` likewise the cells they may move to; ``deadline`` is a
     ``time.perf_counter()`` value.
     """
     cells0, rots0, key0 = start_state
@@ -305,10 +307,11 @@ def best_first(
         low, done[nid] = done[nid], f
         next_f = math.inf
         allowed = None if movers is None else movers(state_cells, key)
-        for action, cell, rot in model.successors(state_cells, state_rots):
+        cells_to = None if targets is None else targets(state_cells, key)
+        wanted = None if allowed is None and cells_to is None else (
+            lambda i, allowed=allowed, cells_to=cells_to: cells_to if allowed is None or i in allowed else ())
+        for action, cell, rot in model.successors(state_cells, state_rots, wanted):
             i = action[0]
-            if allowed is not None and i not in allowed:
-                continue
             old = model.element(i, state_cells[i], state_rots[i])
             new = model.element(i, cell, rot)
             hc = h.child_value(key, hv, old, new)

@@ -58,7 +58,7 @@ def test_greedy_candidate_filter_keeps_every_lowering_move(roll):
 
     for seed in range(3):
         entry = generate.scrambled_task(seed, 10, 6, bounds=4, roll_actions=roll)
-        run = _Greedy(entry.task, 3, 300, 0, 3, None, None, 32)
+        run = _Greedy(entry.task, 3, 300, 0, 3, None, None, 32, 64)
         model, h = run.model, run.h
         cells, rots = model.start()
         for action in entry.reference_plan:
