@@ -69,17 +69,15 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     return cut.at[0].set(root_children > 1)
 
 
-def _words(positions: jax.Array, bounds: jax.Array):
+def _parts(positions: jax.Array, bounds: jax.Array):
+    """``(words, open_, free, movable)``: the pair words and target words of ``envs.mask``, and
+    R1, R5, R6 per module, (N,) bool."""
+    n = positions.shape[0]
     words = masks.offset_words(positions)
     open_, free, hood = masks.target_words(positions, bounds, words)
-    return words, open_, free, hood
-
-
-def _movable(positions: jax.Array, hood: jax.Array) -> jax.Array:
-    """R1, R5, R6 per module, (N,) bool."""
-    n = positions.shape[0]
     grip = (hood & tables.FACE_MASK) != tables.FACE_MASK
-    return (jnp.arange(n) != 0) & grip & ~cut_vertices(module_neighbours(positions))
+    movable = (jnp.arange(n) != 0) & grip & ~cut_vertices(module_neighbours(positions))
+    return words, open_, free, movable
 
 
 def _target_words(words, open_, free, i) -> jax.Array:
@@ -90,38 +88,45 @@ def _target_words(words, open_, free, i) -> jax.Array:
     return jnp.where(jnp.arange(n) != i, free | vacated, 0)
 
 
+def _modules(words, open_, free, movable) -> jax.Array:
+    n = words.shape[0]
+    vacated = (words.T >> 24) & open_[None, :]  # [i, j]
+    reach = jnp.where(jnp.eye(n, dtype=bool), 0, free[None, :] | vacated)
+    return movable & jnp.any(reach != 0, axis=1)
+
+
+def _targets(words, open_, free, movable, rotations, i) -> jax.Array:
+    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d
+    ok = _target_words(words, open_, free, i)
+    return movable[i] & (((ok[:, None] >> direction) & 1) != 0)
+
+
 def module_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> jax.Array:
     """(N,) bool: modules that have at least one legal move (R1..R7)."""
     del rotations  # which modules can move does not depend on the poses
-    words, open_, free, hood = _words(positions, bounds)
-    n = positions.shape[0]
-    vacated = (words.T >> 24) & open_[None, :]  # [i, j]
-    reach = jnp.where(jnp.eye(n, dtype=bool), 0, free[None, :] | vacated)
-    return _movable(positions, hood) & jnp.any(reach != 0, axis=1)
+    return _modules(*_parts(positions, bounds))
 
 
 def target_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i) -> jax.Array:
     """(N, 6) bool: ``[j, k]`` when module ``i`` may dock onto body face ``k`` of module ``j``
     (all False when ``i`` cannot move)."""
-    words, open_, free, hood = _words(positions, bounds)
-    ok = _target_words(words, open_, free, i)
-    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d
-    return _movable(positions, hood)[i] & (((ok[:, None] >> direction) & 1) != 0)
+    return _targets(*_parts(positions, bounds), rotations, i)
 
 
 def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:
     """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N."""
-    words, open_, free, hood = _words(positions, bounds)
+    words, open_, free, movable = _parts(positions, bounds)
     ok = _target_words(words, open_, free, i)[j]
     d = jnp.asarray(tables.FACE_DIRECTION)[rotations[j], k]
-    return _movable(positions, hood)[i] & (((ok >> d) & 1) != 0)
+    return movable[i] & (((ok >> d) & 1) != 0)
 
 
 def dense_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int) -> jax.Array:
     """The two masks composed into the dense (N, N, 6, R) form (for checks at small N)."""
     n = positions.shape[0]
-    rows = jax.vmap(lambda i: target_mask(positions, rotations, bounds, i))(jnp.arange(n))
-    full = module_mask(positions, rotations, bounds)[:, None, None] & rows
+    parts = _parts(positions, bounds)
+    rows = jax.vmap(lambda i: _targets(*parts, rotations, i))(jnp.arange(n))
+    full = _modules(*parts)[:, None, None] & rows
     return jnp.broadcast_to(full[..., None], (n, n, 6, n_rolls))
 
 
@@ -130,9 +135,10 @@ def random_move(key: jax.Array, positions: jax.Array, rotations: jax.Array, boun
     ``(i, j, k, r)`` int32, and whether any move was legal."""
     n = positions.shape[0]
     pick_module, pick_target, pick_roll = jax.random.split(key, 3)
-    movable = module_mask(positions, rotations, bounds)
+    parts = _parts(positions, bounds)
+    movable = _modules(*parts)
     i = jax.random.categorical(pick_module, jnp.where(movable, 0.0, -jnp.inf))
-    targets = target_mask(positions, rotations, bounds, i).reshape(-1)
+    targets = _targets(*parts, rotations, i).reshape(-1)
     t = jax.random.categorical(pick_target, jnp.where(targets, 0.0, -jnp.inf))
     r = jax.random.randint(pick_roll, (), 0, n_rolls)
     return (i.astype(jnp.int32), (t // 6).astype(jnp.int32), (t % 6).astype(jnp.int32), r), jnp.any(movable) & (n > 1)

@@ -1,0 +1,200 @@
+"""Env cost against the module count N: random legal steps per second (mask every step) and
+bytes per state, dense action form (N <= 32, ``envs.mask``) and factorised form (any N,
+``envs.factored``), and the log-log plots of every layer's scaling.
+
+    python experiments/bench_scaling_n.py [--n 8 16 32 64 128 256] [--batch 16] [--steps 20]
+        [--out PATH] [--plot docs/figures/scaling_env.png]
+    python experiments/bench_scaling_n.py --preset gpu [--out PATH]
+    python experiments/bench_scaling_n.py --plot-planners out/bench/planners-large-greedy.json \\
+        --plot docs/figures/scaling_planners.png
+
+A step is: the mask(s) of the current state, a uniformly random legal move drawn from them, the
+move, and the goal distance (``envs.state.distance``), for ``--batch`` envs at once (vmap) over
+``--steps`` steps of a ``lax.scan``, compiled once and timed over ``--repeats`` runs (best).
+Structures are random typed polycubes (``reconfig.generate.random_goal_task``). Bytes per state:
+the env state (task arrays and configuration) and the action mask of its observation (dense:
+N*N*6*R booleans; factorised: N + 6N). Prints a table and writes JSON (default
+out/bench/scaling_n.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from benchlib import git_commit  # noqa: E402
+
+from envs import factored  # noqa: E402
+from envs import mask as masks  # noqa: E402
+from envs import state as st  # noqa: E402
+from envs.wrappers import pick_legal  # noqa: E402
+from reconfig import generate  # noqa: E402
+from reconfig.task import write_json_atomic  # noqa: E402
+
+#: ``--preset gpu``: one GPU, batches large enough to fill it, every N.
+PRESETS = {"gpu": {"n": [8, 16, 32, 64, 128, 256], "batch": 4096, "steps": 50, "repeats": 3}}
+
+
+def _task(n: int):
+    bounds = max(4, round(2 * n ** (1 / 3)) + 2)
+    return st.task_arrays(generate.random_goal_task(n, n, bounds=bounds))
+
+
+def _rollout(form: str, n_rolls: int, steps: int):
+    """``run(keys, task_batch) -> final distances`` for one action form, jitted."""
+
+    def dense_move(key, task, p, q):
+        legal = masks.legal_mask(p, q, task.bounds, n_rolls).reshape(-1)
+        flat = pick_legal(jax.random.bits(key, (), jnp.uint32), legal)
+        i, j, k, r, _ok = st.decode_action(flat, p.shape[0], n_rolls)
+        return i, j, k, r
+
+    def factored_move(key, task, p, q):
+        move, _any = factored.random_move(key, p, q, task.bounds, n_rolls)
+        return move
+
+    draw = dense_move if form == "dense" else factored_move
+
+    def one(key, task):
+        def step(carry, key):
+            p, q, _d = carry
+            i, j, k, r = draw(key, task, p, q)
+            p, q = st.apply_move(p, q, i, j, k, r)
+            return (p, q, st.distance(task, p, q)), None
+
+        (p, q, d), _ = jax.lax.scan(step, (task.positions, task.rotations, jnp.int32(0)), jax.random.split(key, steps))
+        return d
+
+    return jax.jit(jax.vmap(one))
+
+
+def _nbytes(tree) -> int:
+    return sum(x.nbytes for x in jax.tree.leaves(tree))
+
+
+def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
+    task = _task(n)
+    tasks = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), task)
+    run = _rollout(form, 1, steps)
+    keys = jax.random.split(jax.random.key(n), batch)
+    start = time.perf_counter()
+    run(keys, tasks).block_until_ready()
+    compile_s = time.perf_counter() - start
+    best = float("inf")
+    for rep in range(repeats):
+        keys = jax.random.split(jax.random.key(n + 1000 * (rep + 1)), batch)
+        start = time.perf_counter()
+        run(keys, tasks).block_until_ready()
+        best = min(best, time.perf_counter() - start)
+    state = _nbytes(task) + task.positions.nbytes + task.rotations.nbytes + 4 * 3  # task, config, steps etc.
+    mask = n * n * 6 if form == "dense" else n + 6 * n
+    return {"n": n, "form": form, "batch": batch, "steps": steps, "steps_per_s": batch * steps / best,
+            "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
+
+
+def print_table(rows) -> None:
+    print(f"{'N':>4} {'form':9} {'batch':>6} {'steps/s':>11} {'compile s':>9} {'state B':>8} {'mask B':>8}")
+    for r in rows:
+        print(f"{r['n']:4d} {r['form']:9} {r['batch']:6d} {r['steps_per_s']:11.0f} {r['compile_s']:9.1f} "
+              f"{r['state_bytes']:8d} {r['mask_bytes']:8d}")
+
+
+def plot_env(rows, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for form in ("dense", "factored"):
+        sel = [r for r in rows if r["form"] == form]
+        if sel:
+            ax1.loglog([r["n"] for r in sel], [r["steps_per_s"] for r in sel], "o-", label=form)
+            ax2.loglog([r["n"] for r in sel], [r["mask_bytes"] for r in sel], "o-", label=f"{form} mask")
+    sel = [r for r in rows if r["form"] == "factored"] or rows
+    ax2.loglog([r["n"] for r in sel], [r["state_bytes"] for r in sel], "s--", label="env state")
+    ax1.set(xlabel="modules N", ylabel="env steps / s", title="random legal steps (mask every step)")
+    ax2.set(xlabel="modules N", ylabel="bytes per env", title="memory per env")
+    for ax in (ax1, ax2):
+        ax.legend()
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+def plot_planners(bench_json, path) -> None:
+    """Planning time per task and per move against N from a bench_planners.py JSON."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = json.loads(Path(bench_json).read_text())["runs"]
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for planner in sorted({r["planner"] for r in runs}):
+        ns = sorted({r["n"] for r in runs if r["planner"] == planner})
+        solved = [[r for r in runs if r["n"] == n and r["planner"] == planner and r["moves"]] for n in ns]
+        keep = [(n, s) for n, s in zip(ns, solved) if s]
+        ax.loglog([n for n, _ in keep], [sum(r["time_s"] for r in s) / len(s) for _, s in keep], "o-",
+                  label=f"{planner}: s per solved task")
+        ax.loglog([n for n, _ in keep], [sum(r["time_s"] for r in s) / sum(r["moves"] for r in s) for _, s in keep],
+                  "s--", label=f"{planner}: s per move")
+    ax.set(xlabel="modules N", ylabel="seconds", title="planning time (this CPU)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", choices=tuple(PRESETS), default=None)
+    parser.add_argument("--n", type=int, nargs="+", default=[8, 16, 32, 64, 128, 256])
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--out", default="out/bench/scaling_n.json")
+    parser.add_argument("--plot", default=None, help="figure to write (PNG)")
+    parser.add_argument("--plot-planners", default=None, help="plot a bench_planners.py JSON instead")
+    args = parser.parse_args(argv)
+    if args.plot_planners:
+        plot_planners(args.plot_planners, args.plot or "docs/figures/scaling_planners.png")
+        return 0
+    if args.preset:
+        for key, value in PRESETS[args.preset].items():
+            setattr(args, key, value)
+    rows = []
+    for n in args.n:
+        for form in ("dense", "factored") if n <= masks.MAX_MODULES else ("factored",):
+            rows.append(measure(n, form, args.batch, args.steps, args.repeats))
+            print_table(rows[-1:])
+            sys.stdout.flush()
+    print_table(rows)
+    write_json_atomic(args.out, {
+        "benchmark": "scaling_n", "commit": git_commit(), "backend": jax.default_backend(),
+        "device": str(jax.devices()[0]), "machine": f"{platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} CPUs", "args": vars(args), "rows": rows,
+    })
+    print(f"wrote {args.out}")
+    if args.plot:
+        plot_env(rows, args.plot)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
