@@ -24,20 +24,31 @@ def _u32(x):
     return jnp.asarray(x, jnp.uint32)
 
 
-def offset_words(positions: jax.Array) -> jax.Array:
-    """``OFFSET_BITS`` of ``pos[m] - pos[j]`` for every pair, (N, N) int32, rows j."""
-    diff = positions[None, :, :] - positions[:, None, :]
+def _offset_bits(diff: jax.Array) -> jax.Array:
+    """``OFFSET_BITS`` of offsets (..., 3): 0 beyond lattice distance 2 in any coordinate."""
     near = jnp.all(jnp.abs(diff) <= 2, axis=-1)
     code = (diff[..., 0] + 2) * 25 + (diff[..., 1] + 2) * 5 + (diff[..., 2] + 2)
-    code = jnp.where(near, code, tables.CODE_CENTRE)
-    return jnp.asarray(tables.OFFSET_BITS)[code]
+    return jnp.asarray(tables.OFFSET_BITS)[jnp.where(near, code, tables.CODE_CENTRE)]
+
+
+def offset_words(positions: jax.Array) -> jax.Array:
+    """``OFFSET_BITS`` of ``pos[m] - pos[j]`` for every pair, (N, N) int32, rows j."""
+    return _offset_bits(positions[None, :, :] - positions[:, None, :])
+
+
+def _bit_rows(touch: jax.Array) -> jax.Array:
+    n = touch.shape[0]
+    return jnp.sum(jnp.where(touch, _u32(1) << jnp.arange(n, dtype=jnp.uint32), _u32(0)), axis=1, dtype=jnp.uint32)
 
 
 def adjacency_rows(words: jax.Array) -> jax.Array:
     """Face adjacency as bit rows: bit x of row m is set when modules m and x touch, (N,) uint32."""
-    n = words.shape[0]
-    touch = (words & tables.FACE_MASK) != 0
-    return jnp.sum(jnp.where(touch, _u32(1) << jnp.arange(n, dtype=jnp.uint32), _u32(0)), axis=1, dtype=jnp.uint32)
+    return _bit_rows((words & tables.FACE_MASK) != 0)
+
+
+def face_rows(positions: jax.Array) -> jax.Array:
+    """``adjacency_rows`` straight from the positions (L1 distance 1), without the offset words."""
+    return _bit_rows(jnp.sum(jnp.abs(positions[None, :, :] - positions[:, None, :]), axis=-1) == 1)
 
 
 def connected_without(rows: jax.Array, removed: jax.Array) -> jax.Array:
@@ -63,17 +74,23 @@ def _direction_bits(flags: jax.Array) -> jax.Array:
     return jnp.sum(jnp.where(flags, 1 << jnp.arange(6, dtype=jnp.int32), 0), axis=-1, dtype=jnp.int32)
 
 
+def _target_bits(positions: jax.Array, hood: jax.Array, bounds: jax.Array):
+    """``open_`` and ``free`` words of ``target_words`` for any leading shape: positions (..., 3),
+    their neighbourhood words ``hood`` (...)."""
+    cells = positions[..., None, :] + jnp.asarray(tables.NORMALS)
+    inside = _direction_bits(jnp.all(jnp.abs(cells) <= bounds, axis=-1))
+    free_mask = jnp.asarray(tables.FREE_MASK)
+    enclosed = _direction_bits((hood[..., None] & free_mask) == free_mask)
+    open_ = inside & ~hood & tables.FACE_MASK
+    return open_, open_ & ~enclosed
+
+
 def target_words(positions: jax.Array, bounds: jax.Array, words: jax.Array):
     """Per module j, 6-bit words over world directions d of the cell ``pos[j] + n[d]``:
     ``open_`` when it is in bounds and empty (R3, R4), ``free`` when it also has an empty
     neighbour with everyone in place (R7 for any mover)."""
     hood = jnp.sum(words & tables.NEIGHBOURHOOD_MASK, axis=1, dtype=jnp.int32)  # distinct bits
-    cells = positions[:, None, :] + jnp.asarray(tables.NORMALS)[None]
-    inside = _direction_bits(jnp.all(jnp.abs(cells) <= bounds, axis=-1))
-    free_mask = jnp.asarray(tables.FREE_MASK)
-    enclosed = _direction_bits((hood[:, None] & free_mask) == free_mask)
-    open_ = inside & ~hood & tables.FACE_MASK
-    return open_, open_ & ~enclosed, hood
+    return (*_target_bits(positions, hood, bounds), hood)
 
 
 def legal_world(positions: jax.Array, bounds: jax.Array) -> jax.Array:
@@ -107,12 +124,16 @@ def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_
 
 def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:
     """Whether the move ``(i, j, k, r)`` (any valid r) is legal, () bool: the rules for one
-    action, so a step need not build the whole mask."""
-    words = offset_words(positions)
-    open_, free, hood = target_words(positions, bounds, words)
+    action, so a step need not build the whole mask. Only the offset words of modules i and j
+    are formed (2N pairs), and the face adjacency for R5 straight from the positions."""
+    near_i = _offset_bits(positions - positions[i])
+    near_j = _offset_bits(positions - positions[j])
+    hood_i = jnp.sum(near_i & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
+    hood_j = jnp.sum(near_j & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
+    open_, free = _target_bits(positions[j], hood_j, bounds)
     direction = jnp.asarray(tables.FACE_DIRECTION)[rotations[j], k]
     removed = _u32(1) << jnp.asarray(i, jnp.uint32)
-    grip = (hood[i] & tables.FACE_MASK) != tables.FACE_MASK
-    connected = connected_without(adjacency_rows(words), removed)
-    ok = free[j] | ((words[j, i] >> 24) & open_[j])
+    grip = (hood_i & tables.FACE_MASK) != tables.FACE_MASK
+    connected = connected_without(face_rows(positions), removed)
+    ok = free | ((near_j[i] >> 24) & open_)
     return (i != 0) & (i != j) & grip & connected & (((ok >> direction) & 1) != 0)
