@@ -5,7 +5,7 @@ bytes per state, dense action form (N <= 32, ``envs.mask``) and factorised form 
     python experiments/bench_scaling_n.py [--n 8 16 32 64 128 256] [--batch 16] [--steps 20]
         [--out PATH] [--plot docs/figures/scaling_env.png]
     python experiments/bench_scaling_n.py --preset gpu [--out PATH]
-    python experiments/bench_scaling_n.py --plot-planners out/bench/planners-large-greedy.json \\
+    python experiments/bench_scaling_n.py --plot-planners out/bench/planners-*.json \\
         --plot docs/figures/scaling_planners.png
 
 A step is: the mask(s) of the current state, a uniformly random legal move drawn from them, the
@@ -134,8 +134,8 @@ def plot_env(rows, path) -> None:
     print(f"wrote {path}")
 
 
-def plot_planners(bench_json, path) -> None:
-    """Planning time per task and per move against N from a bench_planners.py JSON."""
+def plot_planners(bench_jsons, path) -> None:
+    """Planning time per solved task and per move against N from bench_planners.py JSONs."""
     import json
 
     import matplotlib
@@ -143,7 +143,7 @@ def plot_planners(bench_json, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = json.loads(Path(bench_json).read_text())["runs"]
+    runs = [r for f in bench_jsons for r in json.loads(Path(f).read_text())["runs"]]
     fig, ax = plt.subplots(figsize=(5, 3.6))
     for planner in sorted({r["planner"] for r in runs}):
         ns = sorted({r["n"] for r in runs if r["planner"] == planner})
@@ -170,7 +170,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--out", default="out/bench/scaling_n.json")
     parser.add_argument("--plot", default=None, help="figure to write (PNG)")
-    parser.add_argument("--plot-planners", default=None, help="plot a bench_planners.py JSON instead")
+    parser.add_argument("--plot-planners", nargs="+", default=None, help="plot bench_planners.py JSONs instead")
     args = parser.parse_args(argv)
     if args.plot_planners:
         plot_planners(args.plot_planners, args.plot or "docs/figures/scaling_planners.png")
