@@ -25,7 +25,7 @@ stage() {
            --out "$out/train.json" ;;
     latency) set -- python experiments/bench_train.py --preset latency --updates 521 --row-timeout 120 \
            --out "$out/latency.json" ;;
-    fig8) set -- python experiments/fig8.py --seeds 8 --out "$out/fig8.png" ;;
+    fig8) set -- python experiments/fig8.py --seeds 8 --curves il_a3c,a3c,il_ppo,ppo,il_sac,sac --out "$out/fig8.png" ;;
     physics) set -- python experiments/bench_physics.py --backends mjx --batches 1 256 4096 8192 16384 --reps 2 \
            --out "$out/physics.json" ;;
     scaling) set -- python experiments/bench_scaling.py --devices 1 2 4 8 --n 16 --batch 65536 \
