@@ -21,7 +21,8 @@ a stage that fails or runs out of time says why and the demo goes on with the ne
    catalogue types) and ``reconfig plan --planner policy`` plans the variant with it (row
    ``policy-trained``; from its last saved chunk when training was cut off at its time limit).
 7. ``figures``: the other issues' quick figure scripts (``experiments/figures.py --quick
-   --scripts-only``; fig9 from the policy just trained) into ``figures/``.
+   --scripts-only``; fig9 from the policy just trained, or from the shipped 8-module policy when
+   training saved nothing) into ``figures/``.
 
 Commands run as subprocesses of the ``reconfig`` CLI (output in ``logs/``), so that a stage
 that hangs is stopped at its limit. The summary (moves per planner, executable moves,
@@ -245,9 +246,9 @@ class Demo:
                             LIMITS["train"], reserve=40)
         except StageError as err:
             chunks = _saved_chunks(run_dir)
-            saved = f"cut off after {chunks[-1]} saved chunk(s)" if chunks else "cut off before its first chunk"
-            self.facts["policy_training"] = f"training {saved}: {err}"
-            raise StageError(f"training {saved} ({err})") from None
+            saved = f"after {chunks[-1]} saved chunk(s)" if chunks else "before its first chunk"
+            self.facts["policy_training"] = f"cut off {saved} ({err})"
+            raise StageError(f"training cut off {saved}: {err}") from None
         heldout = run_dir / "heldout.json"
         if not heldout.exists():
             return last
@@ -279,9 +280,9 @@ class Demo:
 
     def print_summary(self) -> None:
         self.say("\n== summary")
-        self.say(f"{'task':<22s} {'planner':<10s} {'moves':>5s} {'time':>7s}  verdict")
+        self.say(f"{'task':<22s} {'planner':<14s} {'moves':>5s} {'time':>7s}  verdict")
         for p in self.plans:
-            self.say(f"{p.plan.task:<22s} {p.planner:<10s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  "
+            self.say(f"{p.plan.task:<22s} {p.planner:<14s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  "
                      f"{p.check.message}")
         for key, label in (("executable_moves", "executable moves"), ("validation", "physics validation"),
                            ("policy_shipped", "shipped policies"), ("policy_heldout", "policy trained here"),
@@ -307,7 +308,8 @@ def _plan_shipped(demo: Demo, task: Task, folder: Path, widths) -> None:
     if ckpt is None:
         demo.facts["policy_shipped"] = (found + "; " if found else "") + f"none for {task.n_modules} modules"
         return
-    demo.facts["policy_shipped"] = (found + "; " if found else "") + f"n{task.n_modules} ({ckpt})"
+    shown = ckpt.relative_to(Path.cwd()) if ckpt.is_relative_to(Path.cwd()) else ckpt
+    demo.facts["policy_shipped"] = (found + "; " if found else "") + f"n{task.n_modules} ({shown})"
     for w in widths:
         row = "policy" if w == 1 else f"policy-beam{w}"
         args = ["--checkpoint", str(ckpt)] + ([] if w == 1 else ["--beam", str(w)])
@@ -359,9 +361,12 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
                 demo.stage("plan policy-trained", lambda: demo.plan_with_cli(
                     policy_entry.task, "policy", ["--checkpoint", str(ckpt)], folder, "policy-trained"))
     if figures:
+        # fig9 shows the policy trained here, or the shipped 8-module one when training saved nothing
+        trained = demo.out / "policy" / "run"
+        policy = trained if _saved_chunks(trained) or shipped_policy(8) is None else shipped_policy(8)
         demo.stage("figures", lambda: demo.run("figures", [
             sys.executable, "-m", "experiments.figures", "--quick", "--scripts-only", "--out", str(demo.out / "figures"),
-            "--checkpoint", str(demo.out / "policy" / "run")],
+            "--checkpoint", str(policy)],
             LIMITS["figures"], reserve=5))
     demo.print_summary()
     write_json_atomic(demo.out / "summary.json", {**demo.summary(), "seconds": time.perf_counter() - start})

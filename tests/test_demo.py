@@ -94,3 +94,18 @@ def test_figures_runner_reports_each_script(tmp_path):
         assert "runs/x" in script_command(scripts["fig9"], out, quick=True, checkpoint="runs/x")
     if "fig8" in scripts:
         assert script_command(scripts["fig8"], out, quick=True, checkpoint="runs/x") is None
+
+
+def test_demo_plans_with_the_shipped_policy_for_the_task_size(tmp_path):
+    from reconfig.demo import Demo, _plan_shipped
+
+    demo = Demo(tmp_path, budget=300, log=io.StringIO())
+    small = generate.scrambled_task(3, 5, 3).task
+    _plan_shipped(demo, small, tmp_path, (1,))
+    assert demo.facts["policy_shipped"] == "none for 5 modules" and not demo.stages
+    task = generate.scrambled_task(10_000, 8, 8).task
+    demo.write_task(task, tmp_path / "policy")
+    _plan_shipped(demo, task, tmp_path / "policy", (4,))
+    assert [s.name for s in demo.stages] == ["plan policy-beam4 (policy)"] and demo.stages[0].ok, demo.stages
+    assert demo.plans[0].planner == "policy-beam4" and demo.plans[0].good
+    assert "n8 (" in demo.facts["policy_shipped"]
