@@ -141,3 +141,21 @@ def test_the_minimal_shipped_copy_plans_like_the_run(checkpoint, tmp_path):
     here = planners.plan(task, "policy", checkpoint=checkpoint, beam=4)
     shipped = planners.plan(task, "policy", checkpoint=tmp_path / "n4", beam=4)
     assert shipped.actions == here.actions
+
+
+def test_eval_command_runs_the_beam_on_a_suite(checkpoint, tmp_path, capsys):
+    import json
+
+    from train_helpers import tiny_suite
+
+    from reconfig.cli import main
+
+    suite = tiny_suite(tmp_path, count=4)
+    assert main(["eval", "--checkpoint", str(checkpoint), "--suite", str(suite), "--beam", "4",
+                 "--out", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["search"] == "beam 4" and report["tasks"] == 4 and report["mean_nodes"] >= 1
+    assert "policy (beam 4)" in out and "states expanded per task" in out
+    assert main(["eval", "--checkpoint", str(checkpoint), "--suite", str(suite), "--beam", "2",
+                 "--samples", "2"]) == 2
