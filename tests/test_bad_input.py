@@ -142,6 +142,9 @@ CASES = {
                   "--dt: must be positive"),
     "validate dt": (["validate", "{d}/t.json", "{d}/p.json", "--dt", "0"], {}, 2, "--dt: must be positive"),
     "experts onto its suite": (["experts", "{d}/s.json", "--out", "{d}/s.json"], {}, 2, "is the input"),
+    "random task over the module limit": (["task", "random", "-n", "20", "-o", "{d}/r.json"],
+                                          {"RECONFIG_MAX_MODULES": "10"}, 2, "--modules: must be 1..10"),
+    "random task bounds": (["task", "random", "--bounds", "1000000", "-o", "{d}/r.json"], {}, 2, "--bounds 0..100000"),
     "render size": (["render", "{d}/t.json", "{d}/p.json", "--out", "{d}/r.png", "--size", "100x100"], {}, 2, "--size"),
 }
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from reconfig import generate, lattice, rules
 from reconfig.successors import articulation_points
-from reconfig.task import load_task, save_task
+from reconfig.task import MAX_BOUNDS, load_task, max_modules, save_task
 
 
 def register(sub) -> None:
@@ -33,10 +33,10 @@ def register(sub) -> None:
 def run_random(args) -> int:
     from reconfig.cli import InputError
 
-    if args.modules < 1:
-        raise InputError(f"--modules: must be at least 1, got {args.modules}")
-    if args.depth < 0 or args.bounds < 0:
-        raise InputError("--depth and --bounds must be non-negative")
+    if not 1 <= args.modules <= max_modules():
+        raise InputError(f"--modules: must be 1..{max_modules()} (RECONFIG_MAX_MODULES), got {args.modules}")
+    if args.depth < 0 or not 0 <= args.bounds <= MAX_BOUNDS:
+        raise InputError(f"--depth must be non-negative and --bounds 0..{MAX_BOUNDS}")
     if args.kind == "paper":
         entry = generate.paper_task(args.seed, args.depth, roll_actions=args.roll_actions)
     else:
