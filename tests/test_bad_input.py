@@ -136,7 +136,7 @@ CASES = {
                            "folder.json: exists and is not a regular file"),
     "plan onto a device": (["plan", "{d}/t.json", "--out", "/dev/null"], {}, 2, "/dev/null: exists and is not a regular file"),
     "out of bounds": (["task", "show", "{d}/oob.json"], {}, 2, "modules[1].pos: [9, 9, 9] is outside bounds 8"),
-    "policy without checkpoint": (["plan", "{d}/t.json", "--planner", "policy"], {}, 2, "needs --checkpoint"),
+    "policy without checkpoint": (["plan", "{d}/t.json", "--planner", "policy"], {}, 2, "name one with --checkpoint DIR"),
     "suite and task": (["validate", "--suite", "{d}/s.json", "{d}/t.json"], {}, 2, "not both"),
     "handle dt": (["handle", "{d}/t.json", "{d}/p.json", "--out", "{d}/o.npz", "--dt", "nan"], {}, 2,
                   "--dt: must be positive"),
