@@ -151,7 +151,7 @@ def test_eval_command_runs_the_beam_on_a_suite(checkpoint, tmp_path, capsys):
     from reconfig.cli import main
 
     suite = tiny_suite(tmp_path, count=4)
-    assert main(["eval", "--checkpoint", str(checkpoint), "--suite", str(suite), "--beam", "4",
+    assert main(["eval", "--checkpoint", str(checkpoint), "--suite", str(suite), "--beam", "4", "--max-steps", "10",
                  "--out", str(tmp_path / "r.json")]) == 0
     out = capsys.readouterr().out
     report = json.loads((tmp_path / "r.json").read_text())

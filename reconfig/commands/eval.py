@@ -107,7 +107,7 @@ def _search(tasks, checkpoint: str, max_steps, options: dict):
     from reconfig import rules
     from train.policy_planner import search_options, search_suite
 
-    options = {("width" if k == "beam" else k): v for k, v in options.items()}
+    options = {("width" if k == "beam" else k): v for k, v in options.items() if k != "max_steps"}
     opt = search_options(checkpoint, max_steps, **options)
     result = search_suite(tasks, checkpoint, opt)
     for m, task in enumerate(tasks):
