@@ -442,7 +442,7 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
         mode = sharding.choose_mode(t.shard, n_lanes, config.algo.num_envs, mesh.devices.size)
     except ValueError as err:
         raise ConfigError(str(err)) from None
-    program = sharding.shard_program(init, chunk, lanes, args, mesh, mode, config.algo.num_envs)
+    program = sharding.shard_program(init, chunk, lanes, args, mesh, mode, config.algo.num_envs, donate=True)
     if main:
         save_config(out, config)
         save_spec(out, trainer.env.n_modules, trainer.env.n_rolls, trainer.env.type_names)

@@ -78,11 +78,12 @@ class ShardedProgram:
 
 
 def shard_program(init: Callable, chunk: Callable, keys: jax.Array, args: tuple, mesh: Mesh, mode: str,
-                  num_envs: int) -> ShardedProgram:
+                  num_envs: int, donate: bool = False) -> ShardedProgram:
     """Jit a vmapped ``init``/``chunk`` pair so the runner lives sharded over ``mesh``.
 
     ``init(keys, *args) -> runner`` and ``chunk(runner, *args) -> (runner, metrics)`` are the
     seed-vmapped functions of a ``train.loop.Trainer``; ``args`` (env, expert data) stay replicated.
+    ``donate``: the chunk consumes its input runner (updated in place; the caller must not reuse it).
     """
     shapes = jax.eval_shape(init, keys, *args)
     shardings = runner_shardings(shapes, mesh, mode, num_envs)
@@ -95,8 +96,8 @@ def shard_program(init: Callable, chunk: Callable, keys: jax.Array, args: tuple,
         runner, metrics = chunk(runner, *args)
         return jax.lax.with_sharding_constraint(runner, shardings), metrics
 
-    # The runner is donated: a chunk updates it in place (the host loop keeps only the new one).
-    return ShardedProgram(jax.jit(init_laid_out), jax.jit(chunk_laid_out, donate_argnums=0), mesh, mode, shardings)
+    chunk_jit = jax.jit(chunk_laid_out, donate_argnums=0 if donate else ())
+    return ShardedProgram(jax.jit(init_laid_out), chunk_jit, mesh, mode, shardings)
 
 
 def place(tree: Any, shardings: Any) -> Any:
