@@ -12,7 +12,17 @@ handling remain the judges of a whole plan.
 
 Reach is tabulated once in the base frame (``reach_table``); ``feasibility_mask`` evaluates the
 mask of one configuration in JAX, shaped like the env's action mask, and ``arm_mask_fn`` wraps
-it with the signature ``envs`` takes as its optional extra mask.
+it with the signature ``envs`` takes as its optional extra mask (``with_arm_mask`` puts it on an
+env: TOML ``env.arm_mask``). ``ArmAwareModel`` is the search planners' move model restricted to
+the moves the mask keeps and not forbidden (moves the handling found it cannot execute).
+
+Relation to the handling (tested on small tasks, ``tests/test_feasibility.py``): the mask is
+exact about reach (the roll joints J1 and J5 span two turns, so the base and tool frames' turn
+about their z axes does not matter); it is **conservative** in that a move it masks out can
+still be executed by relays (put down elsewhere, regrasp); it is **optimistic** in that a
+move it keeps can fail: the foothold may not be reachable by walking (the mask takes every free
+face as a foothold), and carry paths, IK branches along the lines and link collisions are not
+checked. Every move the handling executes in one transfer is kept.
 """
 
 from __future__ import annotations
@@ -25,6 +35,8 @@ import numpy as np
 
 from reconfig import handling, lattice
 from reconfig import kinematics as kin
+from reconfig.successors import MoveModel
+from reconfig.task import Task
 
 #: Half width of the tabulated window of cell offsets from the foothold module.
 WINDOW = int(np.ceil(kin.REACH)) + 2
@@ -173,3 +185,51 @@ def arm_mask_fn(roll_actions: bool = False):
         return feasibility_mask(positions, rotations, n_rolls)
 
     return fn
+
+
+def with_arm_mask(env, on: bool = True):
+    """``env`` with the feasibility mask AND-ed into its action mask (unchanged if not ``on``)."""
+    return env.replace(arm_mask_fn=arm_mask_fn(env.roll_actions)) if on else env
+
+
+_MASK = jax.jit(feasibility_mask, static_argnums=2)
+
+
+class ArmAwareModel(MoveModel):
+    """The search planners' move model with only arm-feasible moves: a successor is kept when
+    ``feasibility_mask`` keeps one of its actions (anchor and roll are tried in order) and the
+    step from the state's identity to the successor's is not in ``forbidden`` (a set of
+    ``(key, child key)`` pairs that may grow while a search runs: the moves the handling could
+    not execute, ``handling.execute_plan`` adds them)."""
+
+    def __init__(self, task: Task, forbidden: set | frozenset = frozenset()):
+        super().__init__(task)
+        self.forbidden = forbidden
+        self._masks: dict[tuple, np.ndarray] = {}
+
+    def arm_mask(self, cells, rotations) -> np.ndarray:
+        """The feasibility mask of a state, (N, N, 6, R) bool, cached per state."""
+        state = (cells, rotations)
+        mask = self._masks.get(state)
+        if mask is None:
+            mask = np.asarray(_MASK(self.positions(cells), np.asarray(rotations), self.n_rolls))
+            mask = self._masks[state] = mask.reshape(self.n, self.n, 6, self.n_rolls)
+        return mask
+
+    def successors(self, cells, rotations):
+        """As ``MoveModel.successors``, restricted to arm-feasible, not forbidden moves."""
+        mask = self.arm_mask(cells, rotations)
+        key = self.key(cells, rotations) if self.forbidden else None
+        seen = set()
+        for action in self.legal_actions(cells, rotations):
+            if not mask[action]:
+                continue
+            i = action[0]
+            new_cells, new_rots = self.apply(cells, rotations, action)
+            ident = (i, new_cells[i], self.facing(i, new_rots[i]))
+            if ident in seen:
+                continue
+            seen.add(ident)
+            if key is not None and (key, self.key(new_cells, new_rots)) in self.forbidden:
+                continue
+            yield action, new_cells[i], new_rots[i]

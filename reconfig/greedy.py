@@ -99,8 +99,8 @@ class _Greedy:
     """One greedy run: the options of each state and the backtracking loop."""
 
     def __init__(self, task: Task, lookahead: int, local_budget: int, sideways: int, escapes: int, deadline, rng,
-                 rank_limit: int, focus_above: int):
-        self.model = MoveModel(task)
+                 rank_limit: int, focus_above: int, model: MoveModel | None = None):
+        self.model = MoveModel(task) if model is None else model
         self.h = Assignment(self.model)
         self.tiebreak = _Tiebreak(self.model, self.h)
         self.lookahead, self.local_budget, self.deadline = lookahead, local_budget, deadline
@@ -193,8 +193,9 @@ def greedy(
     move_budget: int | None = None,
     node_budget: int | None = None,
     time_budget: float | None = None,
+    model: MoveModel | None = None,
 ) -> PlanResult:
-    """Plan greedily (module docstring). Attempt 0 breaks the last ties in move order; when it
+    """Plan greedily (module docstring) with the moves of ``model`` (default ``MoveModel(task)``). Attempt 0 breaks the last ties in move order; when it
     fails, up to ``restarts`` more attempts break them at random (``seed``), each with at most
     ``10 * local_budget`` expansions, the last one also allowed one sideways move per state. ``move_budget`` defaults to ``4 * N + 2 * h(start)``;
     ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``."""
@@ -208,7 +209,7 @@ def greedy(
     for attempt in range(restarts + 1):
         last = attempt == restarts
         run = _Greedy(task, lookahead, local_budget, max(sideways, 1) if last and attempt else sideways, escapes,
-                      deadline, rng if attempt else None, rank_limit, focus_above)
+                      deadline, rng if attempt else None, rank_limit, focus_above, model)
         share = nodes - expansions if last else min(nodes - expansions, 10 * local_budget)
         status, plan, h0 = _attempt(run, task, move_budget, share)
         expansions += run.expansions

@@ -31,6 +31,7 @@ from reconfig import lattice, rules, surface
 from reconfig import trajectory as traj
 from reconfig.mjmodel import ARM_RADIUS
 from reconfig.motion import PHASES, Motion
+from reconfig.successors import MoveModel
 from reconfig.task import Task
 from reconfig.verdict import PENETRATION_TOL
 
@@ -630,38 +631,75 @@ def initial_arm(state: rules.State) -> ArmState:
     return ArmState(faces[0], foothold_frame(surf, faces[0]), np.zeros(5))
 
 
-def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None) -> Motion:
-    """Turn a legal plan into a Motion. Moves run in order until the first one the arm cannot
-    execute; that one is reported with its reason and the rest as not attempted."""
+def move_edge(model: MoveModel, state: rules.State, action) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """A move as the pair of merged identities (``MoveModel.key``) before and after it: what
+    replanning forbids once the arm could not execute the move."""
+    cells = tuple(model.encode(p) for p in state.positions)
+    rots = tuple(int(q) for q in state.rotations)
+    return model.key(cells, rots), model.key(*model.apply(cells, rots, action))
+
+
+def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
+                 replan=None, max_replans: int = 8) -> Motion:
+    """Turn a legal plan into a Motion; moves run in order. When one cannot be executed it is
+    reported to ``progress`` and recorded by an ``unexecutable`` event; then, without ``replan``,
+    execution stops there and the rest is reported as not attempted. With ``replan(task_here,
+    forbidden) -> PlanResult`` (a planner from the current structure: ``task_here`` starts
+    there; ``forbidden`` holds the ``move_edge`` of every move found unexecutable so far), the
+    new plan replaces the rest of the moves, a ``replan`` event records both, and execution goes
+    on, at most ``max_replans`` times. ``report`` and ``positions`` follow the executed moves
+    (and, after a stop, the failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
         raise ValueError(f"the plan is not legal: {check.message}")
     state = rules.State.of(task)
     states = [state]
-    for a in actions:
-        states.append(rules.apply(task, states[-1], a))
     arm = initial_arm(state)
     rec = Recorder(dt)
     rec.add(arm.q[None], "idle", arm, -1, -1)
     reports: list[dict] = []
-    failed = None
-    for s, action in enumerate(actions):
-        a = tuple(int(x) for x in action)
-        if failed is not None:
-            reports.append(MoveReport(s, a, False, f"not attempted: move {failed} could not be executed").to_dict())
-            continue
+    pending = [tuple(int(x) for x in a) for a in actions]
+    model = MoveModel(task) if replan is not None else None
+    forbidden: set = set()
+    replans = 0
+    while pending:
+        s, a = len(reports), pending[0]
         mark = rec.mark()
         start = time.perf_counter()
         try:
-            arm, state, report = handle_move(task, states[s], a, arm, rec, s, max_relays)
+            arm, after, report = handle_move(task, state, a, arm, rec, s, max_relays)
         except HandlingError as err:
             rec.rollback(mark)
             rec.event("unexecutable", s, a[0], reason=str(err))
             report = MoveReport(s, a, False, str(err), planning_time=time.perf_counter() - start)
-            failed = s
+            if progress is not None:
+                progress(report)
+            if replan is None or replans >= max_replans:
+                break
+            replans += 1
+            forbidden.add(move_edge(model, state, a))
+            here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
+            result = replan(here, forbidden)
+            by = [list(x) for x in result.actions] if result.solved else None
+            rec.event("replan", s, a[0], action=list(a), reason=str(err), replaced=[list(x) for x in pending],
+                      by=by, status=result.status, planning_time=result.time_s)
+            if by is None:
+                break
+            pending = [tuple(x) for x in by]
+            continue
         reports.append(report.to_dict())
         if progress is not None:
             progress(report)
+        pending.pop(0)
+        state = after
+        states.append(state)
+    if pending:  # stopped at pending[0]
+        reports.append(report.to_dict())
+        for a in pending[1:]:
+            reports.append(MoveReport(len(reports), a, False,
+                                      f"not attempted: move {report.move} could not be executed").to_dict())
+        for a in pending:
+            states.append(rules.apply(task, states[-1], a))
     rec.add(arm.q[None], "idle", arm, -1, -1)
     q = np.array(rec.q)
     if not kin.within_limits(q).all():

@@ -32,7 +32,14 @@ fixed time step ``dt``:
   ``to`` (surface-map face ids ``C*6+l``; module -1); ``grasp`` adds ``face`` (the grasped
   face id); ``release`` and ``relay`` add ``cell`` (where the module was put down: the target
   cell, or a relay cell followed by a ``relay`` event); ``unexecutable`` adds ``reason``.
-- ``report``: JSON list, one object per plan move: ``move``, ``action``, ``executable``,
+  ``replan`` (after an ``unexecutable`` event, when the handling replans instead of stopping)
+  adds ``action`` (the move the arm could not execute), ``reason``, ``replaced`` (the moves
+  left of the plan, that one first), ``by`` (the new plan from the structure there, or null if
+  none was found: execution stopped), ``status`` and ``planning_time`` of that planner run;
+  ``move`` is the index the next executed move gets.
+- ``report``: JSON list, one object per move executed, in order (with replanning: the moves of
+  the plans actually flown; ``executed_actions``), and after a stop the move that failed and
+  the rest: ``move``, ``action``, ``executable``,
   ``reason`` (null, or why the arm cannot do it, or "not attempted" after such a move),
   ``footholds`` (face ids the arm carried from), ``walking_steps``, ``relays``,
   ``path_length`` (tool travel in the world, module edges), ``duration`` (s) and
@@ -55,7 +62,7 @@ from reconfig.task import FormatError, check_input_file, max_file_bytes, max_mod
 
 MOTION_FORMAT = "reconfig-motion/1"
 PHASES = ("idle", "walk", "approach", "grasp", "retreat", "carry", "dock", "release", "relay")
-EVENT_KINDS = ("walk", "grasp", "release", "relay", "unexecutable")
+EVENT_KINDS = ("walk", "grasp", "release", "relay", "unexecutable", "replan")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -103,6 +110,16 @@ class Motion:
             bad = np.argwhere(~np.isfinite(getattr(self, name)))
             if len(bad):
                 raise FormatError(f"{name}: not finite at index {bad[0].tolist()}")
+
+
+def executed_actions(motion: Motion) -> list[tuple[int, int, int, int]]:
+    """The moves the motion executes, in order (a legal plan from the task's start)."""
+    return [tuple(int(x) for x in r["action"]) for r in motion.report if r["executable"]]
+
+
+def replans(motion: Motion) -> list[dict]:
+    """The motion's ``replan`` events."""
+    return [ev for ev in motion.events if ev.get("kind") == "replan"]
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -3,11 +3,14 @@
 ``astar`` (exact), ``wastar`` (weighted A*, ``weight`` default 2), ``greedy`` and ``policy``
 (a trained policy from ``train``, imported only when it is asked for: greedy, beam search
 of ``beam`` states or best of ``samples``; option ``checkpoint``, default the shipped one for the task's N).
-Unknown options raise ``ValueError`` naming them.
+The search planners take ``arm_aware=True`` (``plan_arm_aware``: only moves the walking arm can
+execute, checked by the handling). Unknown options raise ``ValueError`` naming them.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import inspect
 import time
 from collections.abc import Callable
@@ -18,7 +21,8 @@ from reconfig.greedy import greedy
 from reconfig.search import PlanResult, astar
 from reconfig.task import Task
 
-__all__ = ["PLANNERS", "SHIPPED_POLICIES", "PlanResult", "plan", "planner_options", "shipped_policy"]
+__all__ = ["PLANNERS", "SHIPPED_POLICIES", "PlanResult", "arm_replanner", "plan", "plan_arm_aware", "planner_options",
+           "search_of", "shipped_policy"]
 
 #: Released policy checkpoints, one folder ``n<N>`` per module count (experiments/checkpoints/README.md).
 SHIPPED_POLICIES = Path(__file__).resolve().parents[1] / "experiments" / "checkpoints"
@@ -30,15 +34,94 @@ def shipped_policy(n_modules: int) -> Path | None:
     return folder if (folder / "config.json").is_file() else None
 
 
+_SEARCHES: dict[str, Callable[..., PlanResult]] = {
+    "astar": astar,
+    "wastar": functools.partial(astar, weight=2.0, planner="wastar"),
+    "greedy": greedy,
+}
+
+
+def search_of(name: str, **options) -> Callable[..., PlanResult]:
+    """Search planner ``name`` (astar, wastar, greedy) with ``options``, as
+    ``search(task, model=None) -> PlanResult``."""
+    if name not in _SEARCHES:
+        raise ValueError(f"unknown search planner {name!r} (choose from {', '.join(_SEARCHES)})")
+    return functools.partial(_SEARCHES[name], **options)
+
+
+def arm_replanner(search: Callable[..., PlanResult]) -> Callable[[Task, set], PlanResult]:
+    """``handling.execute_plan``'s ``replan``: ``search`` over the moves of
+    ``feasibility.ArmAwareModel`` (arm-feasible, not forbidden)."""
+    from reconfig.feasibility import ArmAwareModel
+
+    return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden))
+
+
+def plan_arm_aware(task: Task, search: Callable[..., PlanResult]) -> PlanResult:
+    """Plan with only the moves the walking arm can execute: ``search`` over the moves the
+    arm-feasibility mask keeps (``arm_replanner``), then the plan is executed by the handling
+    (``handling.execute_plan``, default dt and relays), which replans the same way from where a
+    move fails, that move forbidden. The result is the executed move list (status
+    ``unexecutable`` if replanning found no way on); its time includes the handling's. It has
+    no optimality bound with respect to all legal moves (``lower_bound`` is the misplaced
+    count); ``extra`` records ``arm_aware``, ``replans``, the moves replanning replaced and
+    ``optimal_among_kept`` (exact A*, no replan: optimal among the moves the mask keeps)."""
+    from reconfig import handling
+    from reconfig.motion import executed_actions, replans
+
+    start = time.perf_counter()
+    replanner = arm_replanner(search)
+    work = {"nodes": 0, "generated": 0}
+
+    def run(here: Task, forbidden=frozenset()) -> PlanResult:
+        result = replanner(here, forbidden)
+        work["nodes"] += result.nodes
+        work["generated"] += result.generated
+        return result
+
+    first = run(task)
+    lower = rules.distance(task, rules.State.of(task))
+    if not first.solved:
+        return dataclasses.replace(first, bound=None, lower_bound=lower, extra={"arm_aware": True})
+    motion = handling.execute_plan(task, first.actions, replan=run)
+    done = executed_actions(motion)
+    events = replans(motion)
+    solved = len(done) == len(motion.report) and rules.check_plan(task, done).ok
+    extra = {
+        "arm_aware": True, "replans": len(events), "optimal_among_kept": first.bound == 1.0 and not events,
+        "replaced": [{"move": ev["move"], "action": ev["action"], "reason": ev["reason"]} for ev in events],
+    }
+    return dataclasses.replace(
+        first, status="solved" if solved else "unexecutable", actions=tuple(done), time_s=time.perf_counter() - start,
+        bound=None, lower_bound=lower, extra=extra, **work,
+    )
+
+
+def _run(name: str, task: Task, arm_aware: bool, **options) -> PlanResult:
+    search = search_of(name, **options)
+    return plan_arm_aware(task, search) if arm_aware else search(task)
+
+
 def _astar(task: Task, *, heuristic: str = "assignment", node_budget: int | None = 100_000,
-           time_budget: float | None = None) -> PlanResult:
-    return astar(task, heuristic=heuristic, node_budget=node_budget, time_budget=time_budget)
+           time_budget: float | None = None, arm_aware: bool = False) -> PlanResult:
+    return _run("astar", task, arm_aware, heuristic=heuristic, node_budget=node_budget, time_budget=time_budget)
 
 
 def _wastar(task: Task, *, weight: float = 2.0, heuristic: str = "assignment", node_budget: int | None = 100_000,
-            time_budget: float | None = None) -> PlanResult:
-    return astar(task, weight=weight, heuristic=heuristic, node_budget=node_budget, time_budget=time_budget,
-                 planner="wastar")
+            time_budget: float | None = None, arm_aware: bool = False) -> PlanResult:
+    return _run("wastar", task, arm_aware, weight=weight, heuristic=heuristic, node_budget=node_budget,
+                time_budget=time_budget)
+
+
+def _greedy(task: Task, *, arm_aware: bool = False, **options) -> PlanResult:
+    return _run("greedy", task, arm_aware, **options)
+
+
+_greedy.__doc__ = greedy.__doc__
+_greedy.__signature__ = inspect.signature(greedy).replace(parameters=[
+    *(p for p in inspect.signature(greedy).parameters.values() if p.name != "model"),
+    inspect.Parameter("arm_aware", inspect.Parameter.KEYWORD_ONLY, default=False, annotation=bool),
+])
 
 
 def _policy(task: Task, *, checkpoint: str | Path | None = None, max_steps: int | None = None, beam: int = 1,
@@ -65,7 +148,7 @@ def _policy(task: Task, *, checkpoint: str | Path | None = None, max_steps: int 
 PLANNERS: dict[str, Callable[..., PlanResult]] = {
     "astar": _astar,
     "wastar": _wastar,
-    "greedy": greedy,
+    "greedy": _greedy,
     "policy": _policy,
 }
 

@@ -41,8 +41,9 @@ class PlanResult:
     """Outcome of a planner run.
 
     ``status`` is ``solved`` or why it stopped: ``node_budget``, ``time_budget``,
-    ``move_budget``, ``stuck``, ``exhausted`` (no plan exists) or ``failed`` (a policy's moves
-    that do not solve the task); an unsolved result may carry the partial plan it stopped on. When solved, ``len(actions)
+    ``move_budget``, ``stuck``, ``exhausted`` (no plan exists), ``failed`` (a policy's moves
+    that do not solve the task) or ``unexecutable`` (arm-aware planning: the arm could not
+    execute a move and replanning found no way on); an unsolved result may carry the partial plan it stopped on. When solved, ``len(actions)
     <= bound * optimal`` (``bound`` 1.0 for exact A*, ``w`` for weighted A*, None when the
     planner gives no guarantee). ``lower_bound`` is a proven lower bound on the optimal length.
     ``nodes`` counts expansions (successor generations).
@@ -57,6 +58,7 @@ class PlanResult:
     bound: float | None
     lower_bound: int
     generated: int = 0
+    extra: dict = dataclasses.field(default_factory=dict, compare=False)  # more keys for the plan file
 
     @property
     def solved(self) -> bool:
@@ -68,7 +70,7 @@ class PlanResult:
         if not self.solved:
             return None
         extra = {"status": self.status, "nodes": self.nodes, "time_s": round(self.time_s, 6),
-                 "bound": self.bound, "lower_bound": self.lower_bound}
+                 "bound": self.bound, "lower_bound": self.lower_bound, **self.extra}
         return Plan(self.task_name, self.planner, self.actions, extra)
 
     @property
@@ -342,13 +344,16 @@ def astar(
     node_budget: int | None = 100_000,
     time_budget: float | None = None,
     planner: str | None = None,
+    model: MoveModel | None = None,
 ) -> PlanResult:
     """Best-first search with priority ``g + weight * h``: exact A* at ``weight = 1``, else
-    weighted A* whose plan is at most ``weight`` times the optimal length."""
+    weighted A* whose plan is at most ``weight`` times the optimal length. ``model``: the
+    task's move model (default ``MoveModel(task)``; ``feasibility.ArmAwareModel`` for arm-aware
+    planning, where the bounds hold among the moves it keeps)."""
     if weight < 1:
         raise ValueError(f"weight must be >= 1, got {weight}")
     start = time.perf_counter()
-    model = MoveModel(task)
+    model = MoveModel(task) if model is None else model
     h = make_heuristic(heuristic, model)
     cells, rots = model.start()
     key = model.key(cells, rots)

@@ -46,6 +46,7 @@ class EnvConfig:
     progress_weight: float = 0.0
     success_bonus: float = 1.0
     step_cost: float = 0.01
+    arm_mask: bool = False  # AND the arm-feasibility mask (reconfig.feasibility) into the action mask
 
 
 @dataclasses.dataclass(frozen=True)

@@ -29,6 +29,7 @@ from flax import struct
 from envs.env import Env, EnvParams, from_suite
 from envs.generator import WalkGenerator, from_generator, make_bank
 from reconfig import generate
+from reconfig.feasibility import with_arm_mask
 from reconfig.task import load_suite, write_json_atomic
 from train import a2c, bc, gail, hyper, ppo, sac, sharding
 from train import expert as expert_data
@@ -152,7 +153,7 @@ class Trainer:
 
 def make_train(config: Config, env: Env | None = None, expert: dict | None = None) -> Trainer:
     """Build the training program of ``config`` (the env and expert data are made if not given)."""
-    env = make_env(config) if env is None else env
+    env = with_arm_mask(make_env(config), config.env.arm_mask) if env is None else env
     expert = make_expert(config, env) if expert is None else expert
     if config.algo.name == "sac":
         return _make_sac(config, env, expert)

@@ -1,4 +1,4 @@
-"""``reconfig plan TASK --planner {astar,wastar,greedy,policy}``: plan a task, print the moves."""
+"""``reconfig plan TASK --planner {astar,wastar,greedy,policy} [--arm-aware]``: plan a task, print the moves."""
 
 from __future__ import annotations
 
@@ -25,6 +25,9 @@ def register(sub) -> None:
     add_search_arguments(parser)
     parser.add_argument("--max-steps", type=int, default=None,
                         help="policy: step limit of the rollout or search (default: the training episode length)")
+    parser.add_argument("--arm-aware", action="store_true",
+                        help="only moves the walking arm can execute (astar, wastar, greedy): the arm-feasibility "
+                             "mask, then the handling executes the plan and replans where a move fails (slower)")
     parser.set_defaults(run=run)
 
 
@@ -66,6 +69,10 @@ def _options(args) -> dict:
     }
     options = {k: v for k, v in given.items() if v is not None}
     options.update(search_options(args))
+    if args.arm_aware:
+        if args.planner == "policy":
+            raise InputError("--arm-aware: for astar, wastar and greedy (a policy uses the env option env.arm_mask)")
+        options["arm_aware"] = True
     if "weight" in options and options["weight"] < 1:
         raise InputError(f"--weight: must be >= 1, got {options['weight']}")
     for name in ("node_budget", "time_budget"):
@@ -86,7 +93,10 @@ def run(args) -> int:
         roll = f", roll {r}" if task.roll_actions else ""
         print(f"{s + 1:3d}. module {i} ({task.module_types[i]}) onto face {k} of module {j}"
               f" ({lattice.FACE_NAMES[k]} in its body frame){roll}")
-    print(f"{task.name}: {args.planner}: {result.message}")
+    for ev in result.extra.get("replaced", ()):
+        print(f"replanned at move {ev['move'] + 1}: the arm cannot execute {ev['action']}: {ev['reason']}")
+    arm = ", arm-aware" if args.arm_aware else ""
+    print(f"{task.name}: {args.planner}{arm}: {result.message}")
     if args.out is not None:
         if result.plan is None:
             print(f"no plan written to {args.out}: the task was not solved")
