@@ -101,7 +101,7 @@ def _executed_as_planned(plan, motion) -> int:
     return len(plan) if not events else int(events[0]["move"])
 
 
-def bench_arm_aware(path: Path, limit: int | None, dt: float, motions: Path | None) -> dict:
+def bench_arm_aware(path: Path, limit: int | None, dt: float, motions: Path | None, partial=None) -> dict:
     name, entries = load_suite(path)
     entries = entries[:limit]
     replanner = _replanner()
@@ -142,6 +142,8 @@ def bench_arm_aware(path: Path, limit: int | None, dt: float, motions: Path | No
               f"{row['masked_moves']}, arm final {row.get('arm_final_moves')} ({row.get('arm_replans')} replans), "
               f"pure+replan final {row.get('pure_final_moves')} ({row.get('pure_replans')} replans), "
               f"{time.perf_counter() - start:.0f} s elapsed", flush=True)
+        if partial is not None:
+            partial(summarise_arm_aware(name, rows))
     return summarise_arm_aware(name, rows)
 
 
@@ -220,17 +222,22 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="out/bench/motion.json")
     args = parser.parse_args(argv)
     rows = []
+
+    def write(results):
+        write_json_atomic(args.out, {
+            "benchmark": "motion", "mode": args.mode, "machine": platform.processor() or platform.machine(),
+            "dt": args.dt, "limit": args.limit, "results": results,
+        })
+
     for name in args.suites:
         print(f"{name}:", flush=True)
         path = Path(args.suite_dir) / f"{name}.json"
         if args.mode == "reference":
             rows.append(bench_suite(path, args.limit, args.dt, args.replan))
         else:
-            rows.append(bench_arm_aware(path, args.limit, args.dt, None if args.motions is None else Path(args.motions)))
-        write_json_atomic(args.out, {
-            "benchmark": "motion", "mode": args.mode, "machine": platform.processor() or platform.machine(),
-            "dt": args.dt, "limit": args.limit, "results": rows,
-        })
+            motions = None if args.motions is None else Path(args.motions)
+            rows.append(bench_arm_aware(path, args.limit, args.dt, motions, partial=lambda r: write([*rows, r])))
+        write(rows)
     columns = COLUMNS[args.mode]
     widths = [max(len(h), *(len(f.format(r[k])) for r in rows)) for k, h, f in columns]
     print("  ".join(h.rjust(w) for (_k, h, _f), w in zip(columns, widths)))

@@ -1,13 +1,17 @@
 """Arm-feasibility mask: shaped like the env's action mask, a necessary condition of a single
-transfer (the handling, without relays, executes none of the moves it masks out), and usable
-as the env's optional arm mask."""
+transfer (the handling, without relays, executes none of the moves it masks out), usable as the
+env's optional arm mask (TOML ``env.arm_mask``); arm-aware planning and replanning."""
 
 import jax
 import numpy as np
 import pytest
 
 from envs import env as envs_env
-from reconfig import feasibility, generate, handling, rules
+from reconfig import feasibility, generate, handling, planners, rules
+from reconfig.cli import main
+from reconfig.motion import executed_actions, load_motion, replans
+from reconfig.successors import MoveModel
+from reconfig.task import Plan, parse_task, save_plan, save_task
 
 MASK = jax.jit(feasibility.feasibility_mask, static_argnums=2)
 
@@ -52,3 +56,110 @@ def test_env_applies_the_mask(scrambled):
     env = envs_env.from_task(task, arm_mask_fn=feasibility.arm_mask_fn(task.roll_actions))
     _, timestep = jax.jit(env.reset)(jax.random.PRNGKey(0))
     np.testing.assert_array_equal(np.asarray(timestep.observation.action_mask), legal & mask)
+
+
+def line_task(n: int):
+    """A straight line of ``n`` modules along x; the goal moves the far end to x = -1."""
+    data = {
+        "format": "reconfig-task/1", "name": f"line-{n}", "bounds": 12,
+        "types": {"core": None, "structure": None},
+        "modules": [{"type": "core" if m == 0 else "structure", "pos": [m, 0, 0]} for m in range(n)],
+        "goal": [{"type": "core", "pos": [0, 0, 0]}]
+        + [{"type": "structure", "pos": [m, 0, 0]} for m in range(1, n - 1)]
+        + [{"type": "structure", "pos": [-1, 0, 0]}],
+    }
+    return parse_task(data)
+
+
+def test_mask_relation_to_the_handling_on_every_legal_move():
+    # the documented relation: every move the handling executes in one transfer is kept (the
+    # mask is a necessary condition); moves it masks out are all beyond one transfer here
+    task = line_task(5)
+    state = rules.State.of(task)
+    legal = np.flatnonzero(rules.legal_mask(task, state).reshape(-1))
+    mask = np.asarray(MASK(task.positions, task.rotations, 1))
+    verdicts = {}
+    for a in legal:
+        try:
+            handling.handle_move(task, state, rules.unflatten(task, int(a)), handling.initial_arm(state),
+                                 handling.Recorder(0.05), 0, max_relays=0)
+            verdicts[int(a)] = True
+        except handling.HandlingError:
+            verdicts[int(a)] = False
+    executed = {a for a, ok in verdicts.items() if ok}
+    kept = {int(a) for a in legal if mask[a]}
+    assert executed <= kept  # necessary condition
+    assert len(kept) < len(legal) and executed  # both kinds occur on this task
+    assert kept - executed == set()  # and exact on this one (optimistic elsewhere: walking, carry, links)
+
+
+def test_arm_aware_model_keeps_exactly_the_masked_legal_moves_not_forbidden(scrambled):
+    task, mask, legal = scrambled
+    model = feasibility.ArmAwareModel(task)
+    plain = MoveModel(task)
+    cells, rots = model.start()
+    kept = {(a[0], c) for a, c, _q in model.successors(cells, rots)}
+    expected = {(a[0], plain.apply(cells, rots, a)[0][a[0]]) for a in plain.legal_actions(cells, rots)
+                if mask[rules.flat_index(task, a)]}
+    assert kept == expected and 0 < len(kept) < len({(a[0], c) for a, c, _ in plain.successors(cells, rots)})
+    action, cell, rot = next(iter(model.successors(cells, rots)))
+    key = model.key(cells, rots)
+    child = model.key(*model.apply(cells, rots, action))
+    forbidding = feasibility.ArmAwareModel(task, {(key, child)})
+    assert (action[0], cell) not in {(a[0], c) for a, c, _q in forbidding.successors(cells, rots)}
+
+
+def test_arm_aware_planners_plan_only_executable_moves():
+    entry = generate.scrambled_task(4, 6, 4)
+    lengths = {}
+    for name in ("astar", "greedy"):
+        result = planners.plan(entry.task, name, arm_aware=True)
+        assert result.solved and result.extra["arm_aware"] and rules.check_plan(entry.task, result.actions).solved
+        assert result.plan.extra["arm_aware"] and result.bound is None
+        lengths[name] = len(result.actions)
+    motion = handling.execute_plan(entry.task, result.actions)
+    assert all(r["executable"] for r in motion.report)
+    assert len(planners.plan(entry.task, "astar").actions) <= lengths["astar"]
+
+
+def test_replanning_replaces_an_unexecutable_move_and_reaches_the_goal(tmp_path, capsys):
+    # one move, the optimum, that no single foothold can do: without relays the handling stops,
+    # with replanning it flies an arm-aware plan around and ends in the goal
+    task = line_task(10)
+    move = (9, 0, 2, 0)
+    assert planners.plan(task, "astar").actions == (move,)
+    stopped = handling.execute_plan(task, [move], max_relays=0)
+    assert not stopped.report[0]["executable"]
+    replan = planners.arm_replanner(planners.search_of("astar"))
+    motion = handling.execute_plan(task, [move], max_relays=0, replan=replan)
+    events = replans(motion)
+    assert len(events) == 1 and events[0]["action"] == list(move) and events[0]["replaced"] == [list(move)]
+    assert events[0]["by"] and all(r["executable"] for r in motion.report)
+    done = executed_actions(motion)
+    assert [list(a) for a in done] == events[0]["by"] and len(done) > 1
+    assert rules.check_plan(task, done).solved
+    end = rules.State.of(task)
+    for a in done:
+        end = rules.apply(task, end, a)
+    np.testing.assert_array_equal(motion.positions[-1], end.positions)
+    # the CLI: the motion file records the replan, the executed moves pass reconfig check
+    save_task(task, tmp_path / "t.json")
+    save_plan(Plan(task.name, "astar", (move,)), tmp_path / "p.json")
+    args = ["handle", str(tmp_path / "t.json"), str(tmp_path / "p.json"), "--out", str(tmp_path / "m.npz"),
+            "--max-relays", "0", "--executed", str(tmp_path / "e.json")]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "replanned at move" in out and "goal reached" in out and "1 replans" in out
+    assert replans(load_motion(tmp_path / "m.npz"))[0]["by"] == events[0]["by"]
+    assert main(["check", str(tmp_path / "t.json"), str(tmp_path / "e.json")]) == 0
+    assert main(args[:-2] + ["--replan", "none"]) == 1
+
+
+def test_env_arm_mask_option_from_the_config():
+    from train import config as train_config
+    from train.loop import make_env
+
+    config = train_config.load(None, ["env.arm_mask=true", "env.suite=experiments/suites/heldout-n8.json"])
+    env = feasibility.with_arm_mask(make_env(config), config.env.arm_mask)
+    assert env.arm_mask_fn is not None
+    assert feasibility.with_arm_mask(env.replace(arm_mask_fn=None), False).arm_mask_fn is None
