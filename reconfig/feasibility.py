@@ -193,6 +193,8 @@ def with_arm_mask(env, on: bool = True):
 
 
 _MASK = jax.jit(feasibility_mask, static_argnums=2)
+#: ``_FACE_TOWARD[q][d]``: the body face that points along world direction ``d`` under rotation ``q``.
+_FACE_TOWARD = np.argsort(lattice.FACE_DIRECTION, axis=1).tolist()
 
 
 class ArmAwareModel(MoveModel):
@@ -216,20 +218,23 @@ class ArmAwareModel(MoveModel):
             mask = self._masks[state] = mask.reshape(self.n, self.n, 6, self.n_rolls)
         return mask
 
-    def successors(self, cells, rotations):
-        """As ``MoveModel.successors``, restricted to arm-feasible, not forbidden moves."""
+    def successors(self, cells, rotations, wanted=None):
+        """As ``MoveModel.successors`` (``wanted`` as in ``moves``), restricted to arm-feasible,
+        not forbidden moves."""
         mask = self.arm_mask(cells, rotations)
         key = self.key(cells, rotations) if self.forbidden else None
-        seen = set()
-        for action in self.legal_actions(cells, rotations):
-            if not mask[action]:
-                continue
-            i = action[0]
-            new_cells, new_rots = self.apply(cells, rotations, action)
-            ident = (i, new_cells[i], self.facing(i, new_rots[i]))
-            if ident in seen:
-                continue
-            seen.add(ident)
-            if key is not None and (key, self.key(new_cells, new_rots)) in self.forbidden:
-                continue
-            yield action, new_cells[i], new_rots[i]
+        for i, t, anchors in self.moves(cells, wanted):
+            seen = set()
+            for j, d in anchors:
+                k = _FACE_TOWARD[rotations[j]][d]
+                for r in range(self.n_rolls):
+                    if not mask[i, j, k, r]:
+                        continue
+                    new_cells, new_rots = self.apply(cells, rotations, (i, j, k, r))
+                    facing = self.facing(i, new_rots[i])
+                    if facing in seen:
+                        continue
+                    seen.add(facing)
+                    if key is not None and (key, self.key(new_cells, new_rots)) in self.forbidden:
+                        continue
+                    yield (i, j, k, r), t, new_rots[i]
