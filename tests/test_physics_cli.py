@@ -39,3 +39,15 @@ def test_bad_input_is_one_line(tmp_path, capsys):
     assert cli.main(["validate", str(tmp_path / "missing.json"), str(tmp_path / "plan.json")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("reconfig validate: error:") for line in err)
+
+
+def test_suite_mode_validates_given_motion_files(tmp_path, capsys):
+    entries = [generate.scrambled_task(s, 5, 2) for s in range(2)]
+    save_suite("tiny", entries, tmp_path / "suite.json")
+    save_motion(handling.execute_plan(entries[0].task, entries[0].reference_plan), tmp_path / f"{entries[0].task.name}.npz")
+    pattern = str(tmp_path / "{task}.npz")
+    code = cli.main(["validate", "--suite", str(tmp_path / "suite.json"), "--motions", pattern])
+    out = capsys.readouterr().out
+    assert code == 1 and "1 skipped: no motion file" in out and f"{entries[1].task.name}: no motion file" in out
+    assert "1/1 tasks pass physics validation" in out
+    assert cli.main(["validate", "t.json", "m.npz", "--motions", pattern]) == 2

@@ -28,6 +28,10 @@ def register(sub) -> None:
     parser.add_argument("--dt", type=float, default=0.05, help="sample step when a plan is turned into motion (s)")
     parser.add_argument("--limit", type=int, help="with --suite: only the first LIMIT entries")
     parser.add_argument("--json", help="also write the report here (reconfig-validation/1)")
+    parser.add_argument("--motions", metavar="PATTERN",
+                        help="with --suite: validate these motion files instead of executing the reference plans; "
+                             "'{task}' in PATTERN is each task's name (e.g. out/motions/heldout-n8/{task}.arm.npz); "
+                             "a task without its file is skipped and counted")
     parser.set_defaults(run=run)
 
 
@@ -93,21 +97,34 @@ def run(args) -> int:
 
     if not args.dt > 0:
         raise InputError(f"--dt: must be positive, got {args.dt}")
+    if args.motions and not args.suite:
+        raise InputError("--motions: only with --suite")
     if args.suite:
         if args.task or args.input:
             raise InputError("give either TASK and PLAN|MOTION or --suite, not both")
         _, entries = load_suite(args.suite)
         entries = entries[: args.limit] if args.limit is not None else entries
-        jobs = []
+        jobs, skipped = [], 0
         for n, e in enumerate(entries):
-            motion = handling.execute_plan(e.task, e.reference_plan, dt=args.dt)
+            if args.motions:
+                path = Path(args.motions.replace("{task}", e.task.name))
+                if not path.is_file():
+                    print(f"[{n + 1}/{len(entries)}] {e.task.name}: no motion file {path}, skipped", flush=True)
+                    skipped += 1
+                    continue
+                motion = load_motion(path)
+                reason = mismatch(motion, e.task)
+                if reason is not None:
+                    raise InputError(f"{path}: {reason}")
+            else:
+                motion = handling.execute_plan(e.task, e.reference_plan, dt=args.dt)
             jobs.append((e.task.name, motion))
             print(f"[{n + 1}/{len(entries)}] {e.task.name}: {motion.n_samples} samples", flush=True)
     else:
         if not (args.task and args.input):
             raise InputError("TASK and PLAN|MOTION are required (or --suite)")
         task = load_task(args.task)
-        jobs = [(task.name, _motion_of(task, args.input, args.dt))]
+        jobs, skipped = [(task.name, _motion_of(task, args.input, args.dt))], 0
     per_job = [val.trajectories_from_motion(m) for _, m in jobs]
     flat = [t for ts in per_job for t in ts]
     results = []
@@ -133,5 +150,6 @@ def run(args) -> int:
             "tasks": reports,
         })
     passed = sum(r["passed"] for r in reports)
-    print(f"{passed}/{len(reports)} tasks pass physics validation")
-    return 0 if passed == len(reports) else 1
+    missing = f" ({skipped} skipped: no motion file)" if skipped else ""
+    print(f"{passed}/{len(reports)} tasks pass physics validation{missing}")
+    return 0 if passed == len(reports) and not skipped else 1
