@@ -6,6 +6,7 @@ import json
 import chex
 import jax
 import numpy as np
+import optax
 import pytest
 from train_helpers import tiny_config, tiny_suite
 
@@ -102,3 +103,19 @@ def test_microbatch_size_must_divide_the_gradient_batch(suite, tmp_path):
     with pytest.raises(ConfigError, match="algo.microbatch_size"):
         tiny_config(suite, tmp_path, algo={"name": "ppo", "microbatch_size": 3})
     tiny_config(suite, tmp_path, algo={"name": "ppo", "microbatch_size": 4})  # 16 steps / 2 minibatches
+
+
+def test_microbatched_discriminator_step_equals_the_whole_batch(suite, tmp_path):
+    from train import bc, gail
+    from train.networks import make_discriminator
+
+    config = tiny_config(suite, tmp_path, algo={"name": "gail", "num_envs": 8, "num_steps": 2, "microbatch_size": 4})
+    trainer = loop.make_train(config)
+    disc_init, disc_apply = make_discriminator(config.network, loop.env_spec(trainer.env))
+    expert = bc.sample(trainer.expert, jax.random.PRNGKey(1), 16)
+    policy = bc.sample(trainer.expert, jax.random.PRNGKey(2), 16)
+    params = disc_init(jax.random.PRNGKey(0), jax.tree.map(lambda x: x[0], expert["obs"]), expert["action"][0])
+    tx = optax.sgd(0.1)
+    whole = gail.update_discriminator(params, tx.init(params), tx, disc_apply, expert, policy)
+    micro = gail.update_discriminator(params, tx.init(params), tx, disc_apply, expert, policy, 4)
+    chex.assert_trees_all_close(whole[0], micro[0], rtol=1e-5, atol=1e-6)

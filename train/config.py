@@ -80,7 +80,7 @@ class AlgoConfig:
     clip_eps: float = 0.2  # PPO
     update_epochs: int = 4  # PPO
     num_minibatches: int = 4  # PPO
-    microbatch_size: int = 0  # A2C, PPO: accumulate each gradient over microbatches this big (0: none; memory)
+    microbatch_size: int = 0  # A2C, PPO, GAIL's discriminator: accumulate each gradient over microbatches this big (0: none; memory)
     batch_size: int = 64  # SAC minibatch
     buffer_size: int = 480_000  # SAC replay buffer (transitions per seed)
     tau: float = 1e-3  # SAC soft update of the target critics
@@ -248,6 +248,9 @@ def _check_consistent(config: Config) -> None:
     per_update = a.num_envs * a.num_steps
     rule = a.policy if a.name == "gail" else a.name
     gradient_batch = per_update // a.num_minibatches if rule == "ppo" else per_update
+    if a.microbatch_size and a.name == "gail" and per_update % a.microbatch_size:
+        raise ConfigError(f"algo.microbatch_size: {a.microbatch_size} must divide the discriminator's batch "
+                          f"of {per_update} pairs (num_envs * num_steps)")
     if a.microbatch_size < 0 or (a.microbatch_size and gradient_batch % a.microbatch_size):
         raise ConfigError(f"algo.microbatch_size: {a.microbatch_size} must be 0 or divide the gradient batch "
                           f"of {gradient_batch} samples")

@@ -13,6 +13,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from train.grads import mean_grad
+
 
 @struct.dataclass
 class RunningStats:
@@ -54,7 +56,10 @@ def reward(params, disc_apply, obs, action) -> jax.Array:
     return jax.nn.softplus(disc_apply(params, obs, action))
 
 
-def update_discriminator(params, opt_state, tx, disc_apply, expert: dict, policy: dict):
-    grads, info = jax.grad(discriminator_loss, has_aux=True)(params, disc_apply, expert, policy)
+def update_discriminator(params, opt_state, tx, disc_apply, expert: dict, policy: dict, microbatch_size: int = 0):
+    """One step on equal-sized expert and policy batches, the gradient accumulated over
+    microbatches of ``microbatch_size`` pairs (0: one pass)."""
+    grads, info = mean_grad(lambda p, b: discriminator_loss(p, disc_apply, b["expert"], b["policy"]), params,
+                            {"expert": expert, "policy": policy}, microbatch_size)
     updates, opt_state = tx.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state, info

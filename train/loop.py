@@ -236,7 +236,7 @@ def _make_on_policy(config: Config, env, expert) -> Trainer:
             d, d_opt = extra["disc"], extra["disc_opt"]
             for k in jax.random.split(k_exp, a.disc_steps):
                 d, d_opt, d_info = gail.update_discriminator(
-                    d, d_opt, disc_tx, disc_apply, bc.sample(expert, k, per_update), flat
+                    d, d_opt, disc_tx, disc_apply, bc.sample(expert, k, per_update), flat, a.microbatch_size
                 )
             extra = {"disc": d, "disc_opt": d_opt, "reward_stats": reward_stats}
             info = {**d_info, "gail_reward": jnp.mean(raw)}
