@@ -200,9 +200,10 @@ _FACE_TOWARD = np.argsort(lattice.FACE_DIRECTION, axis=1).tolist()
 class ArmAwareModel(MoveModel):
     """The search planners' move model with only arm-feasible moves: a successor is kept when
     ``feasibility_mask`` keeps one of its actions (anchor and roll are tried in order) and the
-    step from the state's identity to the successor's is not in ``forbidden`` (a set of
-    ``(key, child key)`` pairs that may grow while a search runs: the moves the handling could
-    not execute, ``handling.execute_plan`` adds them)."""
+    step from the state's identity to the successor's is not in ``forbidden``, a set that may
+    grow while a search runs (``handling.execute_plan`` adds the moves the handling could not
+    execute): ``(key, child key)`` forbids one move, ``(key, element)`` every move of the module
+    with that identity code from that state."""
 
     def __init__(self, task: Task, forbidden: set | frozenset = frozenset()):
         super().__init__(task)
@@ -224,6 +225,8 @@ class ArmAwareModel(MoveModel):
         mask = self.arm_mask(cells, rotations)
         key = self.key(cells, rotations) if self.forbidden else None
         for i, t, anchors in self.moves(cells, wanted):
+            if key is not None and (key, self.element(i, cells[i], rotations[i])) in self.forbidden:
+                continue
             seen = set()
             for j, d in anchors:
                 k = _FACE_TOWARD[rotations[j]][d]

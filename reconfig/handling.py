@@ -639,6 +639,15 @@ def move_edge(model: MoveModel, state: rules.State, action) -> tuple[tuple[int, 
     return model.key(cells, rots), model.key(*model.apply(cells, rots, action))
 
 
+def module_exit(model: MoveModel, state: rules.State, module: int) -> tuple[tuple[int, ...], int]:
+    """Every move of ``module`` from ``state`` as one forbidden entry: the state's merged identity
+    and the module's identity code (``MoveModel.element``); replanning forbids it once two moves
+    of the module have failed there."""
+    cells = tuple(model.encode(p) for p in state.positions)
+    rots = tuple(int(q) for q in state.rotations)
+    return model.key(cells, rots), model.element(module, cells[module], rots[module])
+
+
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
                  replan=None, max_replans: int = 8) -> Motion:
     """Turn a legal plan into a Motion; moves run in order. When one cannot be executed it is
@@ -647,7 +656,8 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     forbidden) -> PlanResult`` (a planner from the current structure: ``task_here`` starts
     there; ``forbidden`` holds the ``move_edge`` of every move found unexecutable so far), the
     new plan replaces the rest of the moves, a ``replan`` event records both, and execution goes
-    on, at most ``max_replans`` times. ``report`` and ``positions`` follow the executed moves
+    on, at most ``max_replans`` times; after two failed moves of one module from one structure,
+    every move of that module from there is forbidden (``module_exit``). ``report`` and ``positions`` follow the executed moves
     (and, after a stop, the failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
@@ -661,6 +671,7 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     pending = [tuple(int(x) for x in a) for a in actions]
     model = MoveModel(task) if replan is not None else None
     forbidden: set = set()
+    failures: dict = {}
     replans = 0
     while pending:
         s, a = len(reports), pending[0]
@@ -677,7 +688,11 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
             if replan is None or replans >= max_replans:
                 break
             replans += 1
-            forbidden.add(move_edge(model, state, a))
+            edge = move_edge(model, state, a)
+            forbidden.add(edge)
+            failures[(edge[0], a[0])] = failures.get((edge[0], a[0]), 0) + 1
+            if failures[(edge[0], a[0])] >= 2:  # the module itself is out of the arm's way here
+                forbidden.add(module_exit(model, state, a[0]))
             here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
             result = replan(here, forbidden)
             by = [list(x) for x in result.actions] if result.solved else None

@@ -107,6 +107,10 @@ def test_arm_aware_model_keeps_exactly_the_masked_legal_moves_not_forbidden(scra
     child = model.key(*model.apply(cells, rots, action))
     forbidding = feasibility.ArmAwareModel(task, {(key, child)})
     assert (action[0], cell) not in {(a[0], c) for a, c, _q in forbidding.successors(cells, rots)}
+    i = action[0]
+    module_out = feasibility.ArmAwareModel(task, {(key, model.element(i, cells[i], rots[i]))})
+    left = {a[0] for a, _c, _q in module_out.successors(cells, rots)}
+    assert i not in left and left == {a[0] for a, _c, _q in model.successors(cells, rots)} - {i}
 
 
 def test_arm_aware_planners_plan_only_executable_moves():
