@@ -187,8 +187,8 @@ def greedy(
     restarts: int = 4,
     sideways: int = 0,
     escapes: int = 3,
-    rank_limit: int = 32,
-    focus_above: int = 64,
+    rank_limit: int | None = None,
+    focus_above: int = 16,
     seed: int = 0,
     move_budget: int | None = None,
     node_budget: int | None = None,
@@ -198,7 +198,12 @@ def greedy(
     """Plan greedily (module docstring) with the moves of ``model`` (default ``MoveModel(task)``). Attempt 0 breaks the last ties in move order; when it
     fails, up to ``restarts`` more attempts break them at random (``seed``), each with at most
     ``10 * local_budget`` expansions, the last one also allowed one sideways move per state. ``move_budget`` defaults to ``4 * N + 2 * h(start)``;
-    ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``."""
+    ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``.
+    ``rank_limit`` (default ``max(32, 8192 // N)``) caps the improving moves that get tiebreak
+    scores; structures of more than ``focus_above`` modules get the focused lookahead
+    (docs/planners.md "Greedy at large N")."""
+    if rank_limit is None:  # about the same tiebreak work per state at every N
+        rank_limit = max(32, 8192 // task.n_modules)
     if lookahead < 1 or sideways < 0 or restarts < 0 or rank_limit < 1:
         raise ValueError("lookahead must be >= 1, sideways >= 0, restarts >= 0 and rank_limit >= 1")
     start = time.perf_counter()
