@@ -2,13 +2,20 @@
 
 A config has five tables, ``[env]``, ``[network]``, ``[algo]``, ``[imitation]`` and ``[train]``;
 every key is optional (the dataclass default applies). Unknown tables or keys and values of the
-wrong type are ``ConfigError`` naming the key (``algo.gamma: expected a float, got "high"``).
+wrong type are ``ConfigError`` naming the key (``algo.gamma: expected a float, got "high"``), and
+so are NaN, infinite, negative or out-of-range numbers (learning rates must be > 0).
 ``--set key=value`` overrides use dotted keys and TOML value syntax (``algo.lr_actor=3e-4``).
+
+Input paths (``env.suite``, ``env.heldout``, ``imitation.expert``) written in a TOML file are
+relative to that file's folder; ``--set`` overrides and defaults are relative to the working
+directory, as is ``train.out`` (an output, like ``--out``). ``load`` checks that they exist.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import tomllib
 import typing
 from pathlib import Path
@@ -152,8 +159,16 @@ _POSITIVE = {
     ("algo", "num_minibatches"), ("algo", "batch_size"), ("algo", "buffer_size"), ("algo", "updates_per_rollout"),
     ("algo", "disc_steps"), ("network", "width"), ("network", "layers"), ("network", "heads"),
     ("imitation", "batch_size"), ("train", "total_steps"), ("train", "num_seeds"), ("train", "chunks"), ("train", "unroll"),
+    ("imitation", "steps"), ("algo", "lr_actor"), ("algo", "lr_critic"), ("algo", "disc_lr"), ("imitation", "lr"),
+    ("algo", "max_grad_norm"), ("algo", "clip_eps"), ("algo", "init_alpha"), ("algo", "tau"),
 }
 _UNIT = {("algo", "gamma"), ("algo", "gae_lambda"), ("algo", "tau")}
+#: Input files a config names (checked by ``load``; relative to the TOML file that sets them).
+PATH_KEYS = (("env", "suite"), ("env", "heldout"), ("imitation", "expert"))
+#: Integers end up in int32 arrays and loop bounds; anything larger is a typo.
+MAX_INT = 2**31 - 1
+#: A config is a few hundred bytes; refuse to read anything far larger (or a FIFO, a device).
+MAX_CONFIG_BYTES = 1 << 20
 
 
 def _describe(value) -> str:
@@ -203,11 +218,15 @@ def _check_value(section: str, name: str, value) -> None:
     choices = _CHOICES.get((section, name))
     if choices is not None and value not in choices:
         raise ConfigError(f"{key}: must be one of {', '.join(choices)}, got {_describe(value)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{key}: must be a finite number, got {value}")
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_INT:
+        raise ConfigError(f"{key}: must be at most {MAX_INT:,} in size, got a {len(str(abs(value)))}-digit number")
     if (section, name) in _POSITIVE and value <= 0:
         raise ConfigError(f"{key}: must be > 0, got {value}")
     if (section, name) in _UNIT and not 0.0 <= value <= 1.0:
         raise ConfigError(f"{key}: must be within [0, 1], got {value}")
-    if isinstance(value, float) and value < 0:
+    if isinstance(value, int | float) and not isinstance(value, bool) and value < 0:
         raise ConfigError(f"{key}: must be >= 0, got {value}")
     if isinstance(value, tuple) and name != "sweep" and (not value or min(value) <= 0):
         raise ConfigError(f"{key}: must be a non-empty list of positive integers, got {list(value)}")
@@ -273,19 +292,61 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()
+    except ValueError:  # an integer of thousands of digits
+        raise ConfigError(f"--set {text[:60]}...: number too large") from None
     return path, value
 
 
-def load(path: str | Path | None, overrides: list[str] = ()) -> Config:
-    """Read a TOML config (``None``: all defaults) and apply ``--set`` overrides."""
+def _read_toml(path: str | Path) -> dict[str, Any]:
+    """The decoded TOML document at ``path``; ConfigError for anything that is not a small UTF-8
+    TOML file (missing, a directory or FIFO, too large, not UTF-8, not TOML)."""
+    try:
+        if not Path(path).is_file():
+            what = "no such file" if not Path(path).exists() else "not a regular file"
+            raise ConfigError(f"{path}: {what}")
+        with open(path, "rb") as f:
+            raw = f.read(MAX_CONFIG_BYTES + 1)
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read: {err.strerror}") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{path}: larger than {MAX_CONFIG_BYTES // 1024} KiB; not a config")
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+    except ValueError as err:  # an integer of thousands of digits
+        raise ConfigError(f"{path}: not valid TOML: {str(err)[:80]}") from None
+
+
+def _relative_to(data: dict[str, Any], folder: Path) -> None:
+    """Make the relative input paths of a TOML document relative to ``folder`` (in place)."""
+    for section, name in PATH_KEYS:
+        table = data.get(section)
+        value = table.get(name) if isinstance(table, dict) else None
+        if isinstance(value, str) and value and not os.path.isabs(value):
+            table[name] = os.path.normpath(folder / value)
+
+
+def check_paths(config: Config) -> None:
+    """ConfigError naming the key if an input file of ``config`` does not exist."""
+    for section, name in PATH_KEYS:
+        value = getattr(getattr(config, section), name)
+        if value and not Path(value).is_file():
+            what = "no such file" if not Path(value).exists() else "not a regular file"
+            raise ConfigError(f"{section}.{name}: {value}: {what}")
+
+
+def load(path: str | Path | None, overrides: list[str] = (), *, check_files: bool = True) -> Config:
+    """Read a TOML config (``None``: all defaults) and apply ``--set`` overrides.
+
+    Relative input paths in the file are taken relative to the file's folder, those of
+    overrides relative to the working directory; with ``check_files`` they must exist."""
     data: dict[str, Any] = {}
     if path is not None:
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except OSError as err:
-            raise ConfigError(f"{path}: cannot read: {err.strerror}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"{path}: not valid TOML: {err}") from None
+        data = _read_toml(path)
+        _relative_to(data, Path(path).parent)
     for text in overrides:
         (section, name), value = parse_override(text)
         data.setdefault(section, {})
@@ -293,9 +354,36 @@ def load(path: str | Path | None, overrides: list[str] = ()) -> Config:
             raise ConfigError(f"{section}: expected a table")
         data[section][name] = value
     try:
-        return from_dict(data)
+        config = from_dict(data)
+        if check_files:
+            check_paths(config)
+        return config
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}" if path is not None else str(err)) from None
+
+
+#: Keys a resumed run may change (``reconfig train --allow-changes``): they do not change the
+#: program nor what a checkpoint's chunk index means. ``train.out`` is the run directory itself.
+RESUME_SAFE = (("env", "heldout"), ("train", "devices"), ("train", "shard"))
+_RESUME_IGNORED = (("train", "out"),)
+
+
+def changed_keys(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """``table.key`` names whose values differ between two ``Config.to_dict()`` documents
+    (``train.out`` excepted); a key present in one only counts as changed."""
+    keys = []
+    for section in sorted(set(old) | set(new)):
+        a, b = old.get(section, {}), new.get(section, {})
+        for name in sorted(set(a) | set(b)):
+            if (section, name) not in _RESUME_IGNORED and a.get(name, ...) != b.get(name, ...):
+                keys.append(f"{section}.{name}")
+    return keys
+
+
+def unsafe_changes(keys: list[str]) -> list[str]:
+    """The keys of ``keys`` that ``--allow-changes`` does not cover."""
+    safe = {f"{s}.{n}" for s, n in RESUME_SAFE}
+    return [k for k in keys if k not in safe]
 
 
 def replace(config: Config, **sections: dict[str, Any]) -> Config:
@@ -308,5 +396,6 @@ def replace(config: Config, **sections: dict[str, Any]) -> Config:
 
 __all__ = [
     "ALGORITHMS", "AlgoConfig", "Config", "ConfigError", "EnvConfig", "ImitationConfig", "NetworkConfig",
-    "TrainConfig", "from_dict", "load", "parse_override", "replace",
+    "PATH_KEYS", "RESUME_SAFE", "TrainConfig", "changed_keys", "check_paths", "from_dict", "load", "parse_override",
+    "replace", "unsafe_changes",
 ]
