@@ -85,8 +85,8 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{err.filename}: " if err.filename else ""
         print(f"reconfig {args.command}: error: {where}{err.strerror or err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"reconfig {args.command}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as err:
+        print(f"reconfig {args.command}: interrupted" + (f"; {err}" if str(err) else ""), file=sys.stderr)
         return 130
 
 

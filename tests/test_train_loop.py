@@ -63,7 +63,7 @@ def test_resume_reproduces_the_uninterrupted_run_exactly(suite, tmp_path):
     assert Checkpointer(split).latest() == 1
     lines = []
     loop.run(config, out=split, print_fn=lines.append)
-    assert lines[0].startswith("resumed")
+    assert any(line.startswith("resumed") for line in lines)
     a, b = _params(whole), _params(split)
     chex.assert_trees_all_equal(a, b)
     assert (whole / "metrics.jsonl").read_text().count("\n") == 3

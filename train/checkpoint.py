@@ -5,11 +5,22 @@ and the type vocabulary of the training env, which fixes the meaning of type ids
 items: ``state``, the whole vmapped runner state (parameters, optimiser and env states, keys,
 counters), restored against its abstract tree; and ``policy``, the actor parameters of seed 0 and
 the env shape, readable without any template (``load_policy``), for planning and evaluation.
+
+A checkpoint that cannot be read (a CRC error, a truncated file, a missing item, a directory that
+holds no run, a state of another shape) is a ``FormatError`` of one line naming the directory.
+A save is not interrupted half-way by Ctrl-C: the interrupt is raised once the step is whole.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import re
+import signal
+import sys
+import threading
+import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -30,12 +41,23 @@ def save_config(run_dir: str | Path, config: Config) -> None:
     write_json_atomic(Path(run_dir) / "config.json", config.to_dict())
 
 
+def _read_json(run_dir: str | Path, name: str) -> Any:
+    path = Path(run_dir) / name
+    if not path.is_file():
+        raise FormatError(f"{run_dir}: not a training run directory (no {name})")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise FormatError(f"{path}: not valid JSON ({err})") from None
+
+
 def load_config(run_dir: str | Path) -> Config:
     """The config a run was trained with; FormatError if the directory holds no run."""
-    path = Path(run_dir) / "config.json"
-    if not path.is_file():
-        raise FormatError(f"{run_dir}: not a training run directory (no config.json)")
-    return from_dict(json.loads(path.read_text()))
+    data = _read_json(run_dir, "config.json")
+    try:
+        return from_dict(data if isinstance(data, dict) else {"config": data})
+    except FormatError as err:
+        raise FormatError(f"{Path(run_dir) / 'config.json'}: {err}") from None
 
 
 def save_spec(run_dir: str | Path, n_modules: int, n_rolls: int, type_names) -> None:
@@ -44,32 +66,90 @@ def save_spec(run_dir: str | Path, n_modules: int, n_rolls: int, type_names) -> 
 
 
 def load_spec(run_dir: str | Path) -> dict[str, Any]:
-    path = Path(run_dir) / "spec.json"
-    if not path.is_file():
-        raise FormatError(f"{run_dir}: not a training run directory (no spec.json)")
-    return json.loads(path.read_text())
+    spec = _read_json(run_dir, "spec.json")
+    if not isinstance(spec, dict) or not {"n_modules", "n_rolls", "type_names"} <= set(spec):
+        raise FormatError(f"{Path(run_dir) / 'spec.json'}: expected n_modules, n_rolls and type_names")
+    return spec
+
+
+#: What orbax and tensorstore raise for a checkpoint they cannot read: DATA_LOSS (CRC) and
+#: OUT_OF_RANGE (truncated) ValueErrors, KeyError for a missing item, bad metadata JSON, OSError.
+_UNREADABLE = (ValueError, KeyError, OSError)
+
+
+def unreadable(where: str | Path, err: BaseException) -> FormatError:
+    """One line for an orbax/tensorstore error: its status and its innermost reason."""
+    text = str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)
+    text = text.split(" [tensorstore_spec")[0].strip() or type(err).__name__
+    status = re.match(r"([A-Z_]{4,}): ", text)
+    reason = text.rsplit(": Error ", 1)[-1] if ": Error " in text else text.splitlines()[0]
+    if status and not reason.startswith(status.group(1)):
+        reason = f"{status.group(1)}: error {reason}"
+    if len(reason) > 240:
+        reason = reason[:237] + "..."
+    return FormatError(f"{where}: unreadable checkpoint ({reason})")
+
+
+@contextmanager
+def _restoring(where: str | Path):
+    """Turn an orbax/tensorstore read error into ``unreadable``; keep the tracebacks that the
+    other reads in flight print on their way out (through ``sys.stderr``) off the terminal."""
+    captured, real = io.StringIO(), sys.stderr
+    sys.stderr = captured
+    try:
+        yield
+    except _UNREADABLE as err:
+        time.sleep(0.05)  # let the failing reads' callbacks finish printing into ``captured``
+        raise unreadable(where, err) from None
+    else:
+        real.write(captured.getvalue())
+    finally:
+        sys.stderr = real
+
+
+@contextmanager
+def _deferred_interrupt():
+    """Hold back SIGINT (Ctrl-C) until the block ends, then raise KeyboardInterrupt."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda *_: caught.append(True))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 class Checkpointer:
     """Save after each chunk and restore the latest one; orbax writes each step atomically."""
 
     def __init__(self, run_dir: str | Path, max_to_keep: int = 2):
+        self.run_dir = Path(run_dir)
         self.manager = _manager(run_dir, max_to_keep)
 
     def latest(self) -> int | None:
         return self.manager.latest_step()
 
     def save(self, chunk: int, state: Any, policy: dict[str, Any]) -> None:
-        self.manager.save(
-            chunk,
-            args=ocp.args.Composite(state=ocp.args.StandardSave(state), policy=ocp.args.StandardSave(policy)),
-        )
-        self.manager.wait_until_finished()
+        """Save and wait until the step is on disk; a Ctrl-C meanwhile is raised afterwards."""
+        with _deferred_interrupt():
+            self.manager.save(
+                chunk,
+                args=ocp.args.Composite(state=ocp.args.StandardSave(state), policy=ocp.args.StandardSave(policy)),
+            )
+            self.manager.wait_until_finished()
 
     def restore(self, chunk: int, template: Any) -> Any:
         """The runner state saved at ``chunk``, with the structure and dtypes of ``template``."""
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
-        out = self.manager.restore(chunk, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))
+        with _restoring(self.run_dir / "checkpoints" / str(chunk)):
+            out = self.manager.restore(chunk, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))
+        mismatch = _first_mismatch(abstract, out.state)
+        if mismatch:
+            raise FormatError(f"{self.run_dir / 'checkpoints' / str(chunk)}: not a checkpoint of this config ({mismatch})")
         return out.state
 
     def close(self) -> None:
@@ -79,10 +159,28 @@ class Checkpointer:
 def load_policy(run_dir: str | Path) -> tuple[Config, dict[str, Any]]:
     """Config and the latest saved policy item (``params`` of seed 0, ``n_modules``, ``n_rolls``)."""
     config = load_config(run_dir)
+    if not (Path(run_dir) / "checkpoints").is_dir():
+        raise FormatError(f"{run_dir}: no checkpoint saved yet (no checkpoints/ folder)")
     manager = _manager(run_dir)
-    step = manager.latest_step()
-    if step is None:
-        raise FormatError(f"{run_dir}: no checkpoint saved yet")
-    policy = manager.restore(step, args=ocp.args.Composite(policy=ocp.args.StandardRestore())).policy
-    manager.close()
+    try:
+        step = manager.latest_step()
+        if step is None:
+            raise FormatError(f"{run_dir}: no checkpoint saved yet")
+        with _restoring(Path(run_dir) / "checkpoints" / str(step)):
+            policy = manager.restore(step, args=ocp.args.Composite(policy=ocp.args.StandardRestore())).policy
+    finally:
+        manager.close()
+    if not isinstance(policy, dict) or "params" not in policy:
+        raise FormatError(f"{Path(run_dir) / 'checkpoints' / str(step)}: the policy item holds no params")
     return config, jax.tree.map(np.asarray, policy)
+
+
+def _first_mismatch(expected: Any, got: Any) -> str:
+    """'' if ``got`` has the tree structure, shapes and dtypes of ``expected``, else the first difference."""
+    if jax.tree.structure(expected) != jax.tree.structure(got):
+        return "a different tree of arrays"
+    for path, a, b in zip(jax.tree_util.tree_flatten_with_path(expected)[0], jax.tree.leaves(expected),
+                          jax.tree.leaves(got)):
+        if tuple(a.shape) != tuple(np.shape(b)):
+            return f"{jax.tree_util.keystr(path[0])}: shape {tuple(np.shape(b))}, expected {tuple(a.shape)}"
+    return ""

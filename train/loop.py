@@ -31,9 +31,9 @@ from envs.generator import WalkGenerator, from_generator, make_bank
 from reconfig import generate
 from reconfig.feasibility import with_arm_mask
 from reconfig.task import load_suite, write_json_atomic
-from train import a2c, bc, gail, hyper, ppo, sac, sharding
+from train import a2c, bc, gail, hyper, ppo, rundir, sac, sharding
 from train import expert as expert_data
-from train.checkpoint import Checkpointer, save_config, save_spec
+from train.checkpoint import Checkpointer
 from train.config import Config, ConfigError, replace
 from train.distributed import is_main_process
 from train.logging import RunLogger
@@ -414,8 +414,23 @@ def best_member(members: list[dict[str, float]]) -> int:
     return max(range(len(members)), key=lambda i: score(members[i]))
 
 
+def _phases(print_fn) -> Callable[[str], None]:
+    """``phase(text)`` prints ``[  12.3 s] text`` (seconds since the run started) as a phase starts."""
+    t0 = time.perf_counter()
+    return lambda text: print_fn(f"[{time.perf_counter() - t0:7.1f} s] {text}")
+
+
+def _imitation_phase(config: Config) -> str:
+    i = config.imitation
+    if i.kind == "bc":
+        return f"behaviour cloning, {i.steps:,} gradient steps"
+    if i.kind == "gail":
+        return f"GAIL, {i.steps:,} env steps"
+    return "no imitation"
+
+
 def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume: bool = True,
-        stop_after: int | None = None) -> dict:
+        stop_after: int | None = None, allow_changes: bool = False) -> dict:
     """Train ``config`` with the host loop; returns the last chunk's metrics (mean over all lanes).
 
     The lanes are ``train.sweep`` members x ``train.num_seeds`` seeds, one vmapped program. The
@@ -424,12 +439,39 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
     every lane's and every member's metrics; the checkpoint's policy is the first seed of the best
     member of the last chunk, and ``sweep.json`` ranks the members.
 
+    ``resume`` continues from the latest checkpoint of ``out`` if its config is the same
+    (``allow_changes``: or differs in ``config.RESUME_SAFE`` keys only; ``train.rundir``);
+    ``resume=False`` removes the previous run in ``out`` first. ``out`` is locked meanwhile.
+    Each phase is printed as it starts; both programs are compiled before they run, so the
+    chunks' steps per second exclude compilation.
+
     ``stop_after`` ends after that many chunks of this call (used to test resuming).
     """
     out = Path(out or config.train.out)
     main = is_main_process()
     print_fn = print_fn if main else (lambda *a, **k: None)
-    trainer = make_train(config)
+    phase = _phases(print_fn)
+    lock = rundir.RunLock(out).acquire() if main else None
+    try:
+        if lock is not None and lock.stale:
+            print_fn(f"{out}: took over the lock of a run that is gone ({lock.stale})")
+        if main and resume:
+            rundir.check_resume(out, config, allow_changes=allow_changes)
+        e = config.env
+        phase(f"loading tasks: {e.suite}" + (f" ({e.goals:,} random goal structures)" if e.goals else ""))
+        env = make_env(config)
+        if config.algo.name in ("bc", "gail") or config.imitation.kind != "none":
+            phase(f"building expert data: {config.imitation.expert or 'reversed random walks'}")
+        expert = make_expert(config, env)
+        trainer = make_train(config, env, expert)
+        return _train(config, trainer, out, main, print_fn, phase, resume, stop_after)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _train(config: Config, trainer: Trainer, out: Path, main: bool, print_fn, phase, resume: bool,
+           stop_after: int | None) -> dict:
     t = config.train
     members = hyper.members(config)
     n_lanes = len(members) * t.num_seeds
@@ -445,47 +487,56 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
         raise ConfigError(str(err)) from None
     program = sharding.shard_program(init, chunk, lanes, args, mesh, mode, config.algo.num_envs, donate=True)
     if main:
-        save_config(out, config)
-        save_spec(out, trainer.env.n_modules, trainer.env.n_rolls, trainer.env.type_names)
+        spec = rundir.spec_of(trainer.env.n_modules, trainer.env.n_rolls, trainer.env.type_names)
+        rundir.begin(out, config, spec, resume=resume, print_fn=print_fn)
     ckpt = Checkpointer(out)
     start = (ckpt.latest() or 0) if resume else 0
-    if start:
-        runner = sharding.place(ckpt.restore(start, jax.eval_shape(init, lanes, *args)), program.shardings)
-        print_fn(f"resumed {out} at chunk {start}/{t.chunks}")
-    else:
-        t0 = time.perf_counter()
-        runner = jax.block_until_ready(program.init(lanes, *args))
-        sweep = f" x {len(members)} sweep members" if t.sweep else ""
-        print_fn(f"initialised {t.num_seeds} seed(s){sweep} of {config.algo.name} in {time.perf_counter() - t0:.1f} s "
-                 f"(imitation: {config.imitation.kind}); {trainer.total_steps:,} env steps per lane; "
-                 f"{mesh.devices.size} device(s), layout {mode}")
-    labels = [hyper.label(m, config) for m in members]
-    logger = RunLogger(out, trainer.total_steps * n_lanes, print_fn=print_fn) if main else None
-    metrics: dict = {}
+    sweep = f" x {len(members)} sweep members" if t.sweep else ""
     try:
-        for c in range(start, t.chunks):
-            if stop_after is not None and c - start >= stop_after:
-                break
-            t0 = time.perf_counter()
-            runner, info = program.chunk(runner, *args)
-            info = jax.tree.map(np.asarray, jax.block_until_ready(info))
-            seconds = time.perf_counter() - t0
-            metrics = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in info.items()}
-            per_member = member_metrics(info, len(members))
-            best = best_member(per_member)
+        if start:
+            runner = sharding.place(ckpt.restore(start, jax.eval_shape(init, lanes, *args)), program.shardings)
+            print_fn(f"resumed {out} at chunk {start}/{t.chunks}")
+        else:
+            phase(f"compiling the initialisation ({_imitation_phase(config)})")
+            init_program = program.init.lower(lanes, *args).compile()
+            phase(f"initialising {t.num_seeds} seed(s){sweep} of {config.algo.name} ({_imitation_phase(config)})")
+            runner = jax.block_until_ready(init_program(lanes, *args))
+        phase(f"compiling a chunk ({trainer.steps_per_chunk:,} env steps per lane)")
+        chunk_program = program.chunk.lower(runner, *args).compile()
+        phase(f"training: {trainer.total_steps:,} env steps per lane in {t.chunks} chunks, from chunk {start}; "
+              f"{n_lanes} lane(s), {mesh.devices.size} device(s), layout {mode}")
+        labels = [hyper.label(m, config) for m in members]
+        logger = RunLogger(out, trainer.total_steps * n_lanes, print_fn=print_fn, start_chunk=start) if main else None
+        metrics: dict = {}
+        try:
+            for c in range(start, t.chunks):
+                if stop_after is not None and c - start >= stop_after:
+                    break
+                t0 = time.perf_counter()
+                runner, info = chunk_program(runner, *args)
+                info = jax.tree.map(np.asarray, jax.block_until_ready(info))
+                seconds = time.perf_counter() - t0
+                metrics = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in info.items()}
+                per_member = member_metrics(info, len(members))
+                best = best_member(per_member)
+                if logger is not None:
+                    logger.log((c + 1) * trainer.steps_per_chunk * n_lanes, trainer.steps_per_chunk * n_lanes, seconds,
+                               metrics, lanes={k: v.tolist() for k, v in info.items()},
+                               members=[{"member": labels[m], **per_member[m]} for m in range(len(members))] if t.sweep else None)
+                ckpt.save(c + 1, runner, {"params": _lane(trainer.policy_params(runner), best * t.num_seeds)})
+                if main and t.sweep:
+                    write_json_atomic(out / "sweep.json", {
+                        "chunk": c + 1, "env_steps_per_lane": (c + 1) * trainer.steps_per_chunk, "best": best,
+                        "members": [{"member": labels[m], "hyper": members[m], **per_member[m]} for m in range(len(members))],
+                    })
+        finally:
             if logger is not None:
-                logger.log((c + 1) * trainer.steps_per_chunk * n_lanes, trainer.steps_per_chunk * n_lanes, seconds,
-                           metrics, lanes={k: v.tolist() for k, v in info.items()},
-                           members=[{"member": labels[m], **per_member[m]} for m in range(len(members))] if t.sweep else None)
-            ckpt.save(c + 1, runner, {"params": _lane(trainer.policy_params(runner), best * t.num_seeds)})
-            if main and t.sweep:
-                write_json_atomic(out / "sweep.json", {
-                    "chunk": c + 1, "env_steps_per_lane": (c + 1) * trainer.steps_per_chunk, "best": best,
-                    "members": [{"member": labels[m], "hyper": members[m], **per_member[m]} for m in range(len(members))],
-                })
+                logger.close()
+    except KeyboardInterrupt:
+        done = ckpt.latest()  # a save that Ctrl-C arrived during has completed
+        where = f"the last checkpoint, chunk {done}, is whole" if done else "no checkpoint was saved"
+        raise KeyboardInterrupt(f"{where}; run the same command to resume") from None
     finally:
-        if logger is not None:
-            logger.close()
         ckpt.close()
     if main and t.sweep and metrics:
         _print_sweep(print_fn, labels, per_member, best)

@@ -11,7 +11,12 @@ def register(sub) -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config key, TOML syntax (repeatable): --set algo.lr_actor=3e-4")
     parser.add_argument("--out", default=None, help="run directory (default: train.out of the config)")
-    parser.add_argument("--fresh", action="store_true", help="start over instead of resuming the latest checkpoint")
+    parser.add_argument("--fresh", action="store_true",
+                        help="start over: remove the previous run in the run directory (after saying what) "
+                             "instead of resuming its latest checkpoint")
+    parser.add_argument("--allow-changes", action="store_true",
+                        help="resume although env.heldout, train.devices or train.shard changed "
+                             "(any other change refuses; docs/training.md)")
     parser.set_defaults(run=run)
 
 
@@ -26,7 +31,7 @@ def run(args) -> int:
     config = train_config.load(args.config, args.overrides)
     initialize_from_environment()  # several hosts: docs/scaling.md
     out = Path(args.out or config.train.out)
-    train_run(config, out=out, resume=not args.fresh)
+    train_run(config, out=out, resume=not args.fresh, allow_changes=args.allow_changes)
     if config.env.heldout and is_main_process():
         _name, entries = load_suite(config.env.heldout)
         env, logits, params = policy_env([e.task for e in entries], out)
