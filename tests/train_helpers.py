@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from reconfig import generate
@@ -18,6 +19,20 @@ def tiny_suite(directory: Path, n_modules: int = 4, count: int = 8, depth: int =
 
 def tiny_config(suite: Path, out: Path, **sections) -> train_config.Config:
     """A config small enough to compile and run in seconds; ``sections`` override keys per table."""
+    return train_config.from_dict(tiny_data(suite, out, **sections))
+
+
+def tiny_toml(path: Path, suite: Path, out: Path, **sections) -> Path:
+    """``tiny_config``'s values as a TOML file (absolute paths), for ``reconfig train --config``."""
+    lines = []
+    for section, values in tiny_data(suite.absolute(), out.absolute(), **sections).items():
+        lines.append(f"[{section}]")
+        lines += [f"{key} = {json.dumps(value)}" for key, value in values.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def tiny_data(suite: Path, out: Path, **sections) -> dict:
     data = {
         "env": {"suite": str(suite), "max_steps": 8},
         "network": {"kind": "paper", "channels": [4], "hidden": [16], "width": 16, "layers": 1, "heads": 1},
@@ -28,4 +43,4 @@ def tiny_config(suite: Path, out: Path, **sections) -> train_config.Config:
     }
     for section, values in sections.items():
         data.setdefault(section, {}).update(values)
-    return train_config.from_dict(data)
+    return data
