@@ -10,7 +10,7 @@ import pytest
 from train_helpers import tiny_config, tiny_suite
 
 from reconfig.cli import main
-from reconfig.task import FormatError
+from reconfig.task import FormatError, load_suite, save_task
 from train import loop
 from train.checkpoint import Checkpointer
 from train.config import ConfigError
@@ -27,7 +27,8 @@ def _chunks(run_dir: Path) -> list[int]:
 
 
 def _flip_bytes(folder: Path) -> None:
-    for path in sorted((p for p in folder.rglob("d/*") if p.is_file()), key=lambda p: -p.stat().st_size)[:3]:
+    """Flip a byte in the middle of every data file (b-tree nodes among them, which carry CRCs)."""
+    for path in (p for p in folder.rglob("d/*") if p.is_file()):
         data = bytearray(path.read_bytes())
         data[len(data) // 2] ^= 0xFF
         path.write_bytes(bytes(data))
@@ -87,12 +88,16 @@ def test_a_corrupted_checkpoint_is_one_line_exit_2(tmp_path, capsys):
         "no policy item": lambda d: [p.unlink() for p in (d / "checkpoints" / "2" / "policy").rglob("*") if p.is_file()],
         "not a run": lambda d: (d / "config.json").unlink(),
     }
+    task = tmp_path / "task.json"
+    save_task(load_suite(suite)[1][0].task, task)
     for name, damage in cases.items():
         damage(out)
-        code = main(["eval", "--checkpoint", str(out), "--suite", str(suite)])
-        err = capsys.readouterr().err
-        assert code == 2, name
-        assert err.count("\n") == 1 and str(out) in err, (name, err)
+        for argv in (["eval", "--checkpoint", str(out), "--suite", str(suite)],
+                     ["plan", "--planner", "policy", "--checkpoint", str(out), str(task)]):
+            code = main(argv)
+            err = capsys.readouterr().err
+            assert code == 2, (name, argv[0])
+            assert err.count("\n") == 1 and str(out) in err, (name, argv[0], err)
 
 
 def test_a_lock_left_by_a_dead_run_is_taken_over(tmp_path):

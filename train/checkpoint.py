@@ -93,9 +93,11 @@ def unreadable(where: str | Path, err: BaseException) -> FormatError:
 @contextmanager
 def _restoring(where: str | Path):
     """Turn an orbax/tensorstore read error into ``unreadable``; keep the tracebacks that the
-    other reads in flight print on their way out (through ``sys.stderr``) off the terminal."""
-    captured, real = io.StringIO(), sys.stderr
+    other reads in flight print on their way out (through ``sys.stderr`` or as unraisable
+    "Event loop is closed" errors) off the terminal."""
+    captured, real, hook = io.StringIO(), sys.stderr, sys.unraisablehook
     sys.stderr = captured
+    sys.unraisablehook = lambda info: None if "Event loop is closed" in str(info.exc_value) else hook(info)
     try:
         yield
     except _UNREADABLE as err:
@@ -104,7 +106,7 @@ def _restoring(where: str | Path):
     else:
         real.write(captured.getvalue())
     finally:
-        sys.stderr = real
+        sys.stderr, sys.unraisablehook = real, hook
 
 
 @contextmanager
