@@ -1,8 +1,10 @@
 """Run directories: resume only with the same config, --fresh starts over, one run at a time,
 no chunk logged twice, corrupted checkpoints and NaN metrics in one line."""
 
+import gc
 import json
 import math
+import signal
 import struct
 from pathlib import Path
 
@@ -12,7 +14,7 @@ from train_helpers import tiny_config, tiny_suite
 from reconfig.cli import main
 from reconfig.task import FormatError, load_suite, save_task
 from train import loop
-from train.checkpoint import Checkpointer
+from train.checkpoint import Checkpointer, interrupts_recorded
 from train.config import ConfigError
 from train.logging import RunLogger
 from train.rundir import RunLock
@@ -141,3 +143,20 @@ def test_a_chunk_without_finished_episodes_prints_a_dash_and_writes_no_nan(tmp_p
     assert ("loss", 0.25) in scalars and ("mean_return", -1.5) in scalars
     assert all(math.isfinite(v) for _, v in scalars)
     assert sum(tag == "mean_return" for tag, _ in scalars) == 1
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_ctrl_c_swallowed_in_a_gc_callback_still_stops_the_loop():
+    """jax registers a gc callback; a KeyboardInterrupt raised inside one is only printed by
+    Python ("Exception ignored"), so the loop also checks the recorded interrupt."""
+    def callback(phase, info):
+        if phase == "start":
+            signal.raise_signal(signal.SIGINT)
+
+    with interrupts_recorded() as interrupted:
+        gc.callbacks.append(callback)
+        try:
+            gc.collect()  # the KeyboardInterrupt raised in the callback does not reach us
+        finally:
+            gc.callbacks.remove(callback)
+        assert interrupted()

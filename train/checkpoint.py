@@ -110,6 +110,28 @@ def _restoring(where: str | Path):
 
 
 @contextmanager
+def interrupts_recorded():
+    """``with interrupts_recorded() as interrupted:``: Ctrl-C raises KeyboardInterrupt as usual and
+    is also recorded, so that one raised where Python swallows it (jax's garbage-collection
+    callback prints "Exception ignored" and goes on) still stops a loop that checks
+    ``interrupted()``."""
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+    hits = []
+
+    def handler(signum, frame):
+        hits.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield lambda: bool(hits)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
 def _deferred_interrupt():
     """Hold back SIGINT (Ctrl-C) until the block ends, then raise KeyboardInterrupt."""
     if threading.current_thread() is not threading.main_thread():

@@ -33,7 +33,7 @@ from reconfig.feasibility import with_arm_mask
 from reconfig.task import load_suite, write_json_atomic
 from train import a2c, bc, gail, hyper, ppo, rundir, sac, sharding
 from train import expert as expert_data
-from train.checkpoint import Checkpointer
+from train.checkpoint import Checkpointer, interrupts_recorded
 from train.config import Config, ConfigError, replace
 from train.distributed import is_main_process
 from train.logging import RunLogger
@@ -509,26 +509,29 @@ def _train(config: Config, trainer: Trainer, out: Path, main: bool, print_fn, ph
         logger = RunLogger(out, trainer.total_steps * n_lanes, print_fn=print_fn, start_chunk=start) if main else None
         metrics: dict = {}
         try:
-            for c in range(start, t.chunks):
-                if stop_after is not None and c - start >= stop_after:
-                    break
-                t0 = time.perf_counter()
-                runner, info = chunk_program(runner, *args)
-                info = jax.tree.map(np.asarray, jax.block_until_ready(info))
-                seconds = time.perf_counter() - t0
-                metrics = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in info.items()}
-                per_member = member_metrics(info, len(members))
-                best = best_member(per_member)
-                if logger is not None:
-                    logger.log((c + 1) * trainer.steps_per_chunk * n_lanes, trainer.steps_per_chunk * n_lanes, seconds,
-                               metrics, lanes={k: v.tolist() for k, v in info.items()},
-                               members=[{"member": labels[m], **per_member[m]} for m in range(len(members))] if t.sweep else None)
-                ckpt.save(c + 1, runner, {"params": _lane(trainer.policy_params(runner), best * t.num_seeds)})
-                if main and t.sweep:
-                    write_json_atomic(out / "sweep.json", {
-                        "chunk": c + 1, "env_steps_per_lane": (c + 1) * trainer.steps_per_chunk, "best": best,
-                        "members": [{"member": labels[m], "hyper": members[m], **per_member[m]} for m in range(len(members))],
-                    })
+            with interrupts_recorded() as interrupted:
+                for c in range(start, t.chunks):
+                    if stop_after is not None and c - start >= stop_after:
+                        break
+                    t0 = time.perf_counter()
+                    runner, info = chunk_program(runner, *args)
+                    info = jax.tree.map(np.asarray, jax.block_until_ready(info))
+                    seconds = time.perf_counter() - t0
+                    metrics = {k: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for k, v in info.items()}
+                    per_member = member_metrics(info, len(members))
+                    best = best_member(per_member)
+                    if logger is not None:
+                        logger.log((c + 1) * trainer.steps_per_chunk * n_lanes, trainer.steps_per_chunk * n_lanes, seconds,
+                                   metrics, lanes={k: v.tolist() for k, v in info.items()},
+                                   members=[{"member": labels[m], **per_member[m]} for m in range(len(members))] if t.sweep else None)
+                    ckpt.save(c + 1, runner, {"params": _lane(trainer.policy_params(runner), best * t.num_seeds)})
+                    if main and t.sweep:
+                        write_json_atomic(out / "sweep.json", {
+                            "chunk": c + 1, "env_steps_per_lane": (c + 1) * trainer.steps_per_chunk, "best": best,
+                            "members": [{"member": labels[m], "hyper": members[m], **per_member[m]} for m in range(len(members))],
+                        })
+                    if interrupted():  # a Ctrl-C that Python swallowed on its way (a gc callback)
+                        raise KeyboardInterrupt
         finally:
             if logger is not None:
                 logger.close()
