@@ -8,7 +8,7 @@ import pytest
 
 from reconfig import generate, planners, rules
 from reconfig.search import astar
-from reconfig.task import parse_task
+from reconfig.task import FormatError, parse_task
 
 
 def _identity(task, state):
@@ -157,6 +157,6 @@ def test_registry_rejects_unknown_planners_and_options():
         planners.plan(task, "astar", weight=3)
     with pytest.raises(ValueError, match="weight must be >= 1"):
         planners.plan(task, "wastar", weight=0.5)
-    with pytest.raises(ValueError, match="needs a checkpoint"):
-        planners.plan(task, "policy")
+    with pytest.raises(FormatError, match="no shipped policy for 5 modules.*--checkpoint DIR"):
+        planners.plan(task, "policy")  # no --checkpoint and no shipped policy for this N
     assert set(planners.PLANNERS) == {"astar", "wastar", "greedy", "policy"}

@@ -119,3 +119,10 @@ def test_microbatched_discriminator_step_equals_the_whole_batch(suite, tmp_path)
     whole = gail.update_discriminator(params, tx.init(params), tx, disc_apply, expert, policy)
     micro = gail.update_discriminator(params, tx.init(params), tx, disc_apply, expert, policy, 4)
     chex.assert_trees_all_close(whole[0], micro[0], rtol=1e-5, atol=1e-6)
+
+
+def test_sweep_values_obey_their_keys_rules(suite, tmp_path):
+    with pytest.raises(ConfigError, match=r"train.sweep.algo.lr_actor\[1\]: must be > 0"):
+        tiny_config(suite, tmp_path, train={"sweep": {"algo.lr_actor": [1e-3, 0.0]}})
+    with pytest.raises(ConfigError, match=r"train.sweep.algo.gamma\[0\]: must be within \[0, 1\]"):
+        tiny_config(suite, tmp_path, train={"sweep": {"algo.gamma": [1.5]}})

@@ -200,6 +200,12 @@ def _coerce(value, annotation, key: str):
             hyper.check(value, key)
         except ValueError as err:
             raise ConfigError(str(err)) from None
+        for k, values in value.items():  # each value obeys its own key's rules (finite, > 0, within [0, 1])
+            for n, v in enumerate(values):
+                try:
+                    _check_value(*k.split("."), float(v))
+                except ConfigError as err:
+                    raise ConfigError(f"{key}.{k}[{n}]: {str(err).split(': ', 1)[1]}") from None
         return tuple((k, tuple(float(v) for v in values)) for k, values in value.items())
     if typing.get_origin(annotation) is tuple:
         if not isinstance(value, list | tuple):

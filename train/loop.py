@@ -552,5 +552,7 @@ def _print_sweep(print_fn, labels: list[str], per_member: list[dict], best: int)
     for m, label in enumerate(labels):
         row = per_member[m]
         mark = "  <- best" if m == best else ""
-        print_fn(f"{label:<{width}}  {100 * row.get('success_rate', float('nan')):>7.1f}%  "
-                 f"{row.get('mean_return', float('nan')):>8.3f}{mark}")
+        success, ret = row.get("success_rate", float("nan")), row.get("mean_return", float("nan"))
+        success = f"{100 * success:7.1f}%" if np.isfinite(success) else "       -"
+        ret = f"{ret:8.3f}" if np.isfinite(ret) else "       -"
+        print_fn(f"{label:<{width}}  {success}  {ret}{mark}")
