@@ -19,8 +19,10 @@ HERE = Path(__file__).parent
 
 def run_on_four_devices(script: str, *args: str) -> dict:
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    # A guard against hangs only: quiet, the check takes about a minute; on a 2-core machine at load
+    # average 19 (seven jobs at once) it took just over 900 s, so the guard is far above that.
     proc = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True, text=True, env=env,
-                          timeout=900)
+                          timeout=2400)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
