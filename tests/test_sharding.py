@@ -19,7 +19,7 @@ HERE = Path(__file__).parent
 
 def run_on_four_devices(script: str, *args: str) -> dict:
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
-    # A guard against hangs only: quiet, the check takes about a minute; on a 2-core machine at load
+    # A guard against hangs only: on a quiet 2-core machine the file takes about 2.5 min; at load
     # average 19 (seven jobs at once) it took just over 900 s, so the guard is far above that.
     proc = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True, text=True, env=env,
                           timeout=2400)
