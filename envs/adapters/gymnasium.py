@@ -60,6 +60,15 @@ def _info(ts) -> dict[str, Any]:
     return {k: np.asarray(ts.extras[k]) for k in _INFO}
 
 
+def _reset(adapter, seed: int | None):
+    """Reset an adapter's jitted env from its key stream (restarted by ``seed``); the time step."""
+    if seed is not None:
+        adapter._key = jax.random.PRNGKey(seed)
+    adapter._key, key = jax.random.split(adapter._key)
+    adapter._state, ts = adapter._reset(key)
+    return ts
+
+
 class GymnasiumEnv(gymnasium.Env):
     """One environment; ``reset(seed=s)`` starts from ``jax.random.PRNGKey(s)``."""
 
@@ -75,10 +84,7 @@ class GymnasiumEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if seed is not None:
-            self._key = jax.random.PRNGKey(seed)
-        self._key, key = jax.random.split(self._key)
-        self._state, ts = self._reset(key)
+        ts = _reset(self, seed)
         return _numpy(ts.observation), _info(ts)
 
     def step(self, action):
@@ -108,10 +114,7 @@ class GymnasiumVectorEnv(gymnasium.vector.VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if seed is not None:
-            self._key = jax.random.PRNGKey(seed)
-        self._key, key = jax.random.split(self._key)
-        self._state, ts = self._reset(key)
+        ts = _reset(self, seed)
         return _numpy(ts.observation), self._vector_info(ts)
 
     def step(self, actions):
