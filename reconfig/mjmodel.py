@@ -316,3 +316,16 @@ def paint(model: mujoco.MjModel, module_types, carried_type: str | None = None) 
         model.geom_rgba[lay.slot_geoms[m]] = type_colour(name)
     if carried_type is not None:
         model.geom_rgba[model.geom("payload_visual").id] = type_colour(carried_type)
+
+
+def reduced_model(model: mujoco.MjModel, n_slots: int) -> mujoco.MjModel:
+    """The structure model with ``n_slots`` slots and the options of ``model``; with 0 slots, one
+    parked slot and collision detection off. Where no envelope touches a slot left out, its
+    dynamics, contacts and sensors are those of ``model``."""
+    reduced = copy.deepcopy(_compiled(max(n_slots, 1)))
+    for name in dir(model.opt):
+        if not name.startswith("_"):
+            setattr(reduced.opt, name, getattr(model.opt, name))
+    if n_slots == 0:
+        reduced.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT.value
+    return reduced

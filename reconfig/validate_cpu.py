@@ -4,17 +4,28 @@ Trajectory data that MuJoCo keeps outside the physics state (mocap poses of the 
 slots, the weld's activity) travels in the rollout's control vector next to the
 servo commands; it is constant along each trajectory. Batches are simulated in chunks so that
 the recorded states stay small.
+
+Free-space pre-pass: collision detection is most of the cost of a step, and most stretches
+never come near the structure. A geometric lower bound (``envelope_gaps``) on the distance
+between every collision envelope and every structure box is taken over the commanded motion;
+stretches that stay ``ROUTE_MARGIN`` clear are simulated on a small model without collision
+detection (one parked slot, contacts disabled, otherwise the same options). The bound is then
+taken again over the simulated states; a stretch whose simulated motion came within reach of a
+contact is simulated again on the full model. A stretch that passes the second check would have
+produced no contact on the full model either, so its states, sensors and verdict are those of
+the full model (tested).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
-from reconfig import mjmodel, verdict
+from reconfig import kinematics, mjmodel, verdict
 from reconfig.validate import Batch
 
 _CONTROL_SPEC = int(
@@ -25,53 +36,236 @@ _CONTROL_SPEC = int(
 )
 _PHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 _TIMED = ("q_ref", "qd_ref", "valid", "clearance_mask")
+#: Clearance (module edges) the commanded motion must keep from every structure box for a
+#: stretch to be simulated without collision detection (the simulated motion is checked again).
+ROUTE_MARGIN = 0.05
+_ENVELOPE_RADIUS = mjmodel.ARM_RADIUS + mjmodel.ENVELOPE
+_ENVELOPE_HALF = 0.5 + mjmodel.ENVELOPE
+_SPHERE = np.sqrt(3.0) / 2.0  # a structure box lies in this ball around its centre
+#: Most simulated steps per valid step in a chunk of ``Simulator.reduce`` (padding to its longest).
+PADDING = 1.25
+#: Samples per block of the gap bound (one bound per block).
+GAP_BLOCK = 8
+#: Farthest point of the link envelopes (L2..L4) from the axes of J1..J5 (module edges):
+#: a joint that turns by x rad moves no envelope point further than x times this.
+_LINK_REACH = np.array([5.0, 4.0, 2.5, 1.0, 0.0]) + _ENVELOPE_RADIUS * np.array([1, 1, 1, 1, 0])
+#: Farthest point of the carried module's envelope from its frame's origin (the tool frame).
+_MODULE_RADIUS = float(np.sqrt(2 * _ENVELOPE_HALF**2 + (0.5 + _ENVELOPE_HALF) ** 2))
+#: Farthest point of that envelope from the axes of J1..J5, the module held in the tool frame.
+_MODULE_REACH = np.array([5.0, 4.0, 2.5, 1.0, 0.0]) + _MODULE_RADIUS
+
+
+def _rotations(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4), MuJoCo order (w, x, y, z)."""
+    w, x, y, z = np.moveaxis(quat / np.linalg.norm(quat, axis=-1, keepdims=True), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def _blocks(x: np.ndarray, every: int) -> np.ndarray:
+    """(B, T, ...) -> (B, K, every, ...): consecutive blocks of ``every`` samples, the last
+    block padded with the last sample."""
+    pad = -x.shape[1] % every
+    if pad:
+        x = np.concatenate([x, np.repeat(x[:, -1:], pad, axis=1)], axis=1)
+    return x.reshape(x.shape[0], -1, every, *x.shape[2:])
+
+
+def envelope_gaps(batch: Batch, q: np.ndarray, payload: np.ndarray | None = None,
+                  every: int = GAP_BLOCK) -> np.ndarray:
+    """Lower bounds (B, S) over time of the distance between any collision envelope (links
+    L2..L4, the carried module when held) and each structure box of ``batch``; <= 0: they may
+    touch.
+
+    ``q`` (B, T, 5) joint angles in the base frame; ``payload`` (B, T, 7) the carried module's
+    position and quaternion (its frame at the grasped face's centre), or None for a module held
+    rigidly in the tool frame. Distances are bounded at the middle sample of each block of
+    ``every`` samples, less how far any envelope point can move within the block (joint
+    deviations times ``_LINK_REACH`` or ``_MODULE_REACH``, or the module's own displacement and
+    turn). A link is bounded as a capsule around its whole axis segment by the separation of the
+    segment's and the box's extents along the lattice axes, the carried module by the
+    separating-axis gaps along the lattice's and its own axes.
+    """
+    mid = every // 2
+    q_blocks = _blocks(q, every)  # (B, K, every, 5)
+    q_mid = q_blocks[:, :, mid]
+    turned = np.abs(q_blocks - q_mid[:, :, None]).max(axis=2)  # (B, K, 5)
+    to_lattice = np.swapaxes(_rotations(batch.slot_quat), -1, -2)  # (B, 3, 3)
+    centres = np.einsum("bij,bsj->bis", to_lattice, batch.slot_pos)  # (B, 3, S)
+    joints = kinematics.joint_positions(q_mid) @ np.swapaxes(to_lattice, -1, -2)[:, None]  # (B, K, 5, 3)
+    middle = 0.5 * (joints[:, :, 1:4] + joints[:, :, 2:5])  # (B, K, 3, 3): L2..L4, lattice axes
+    half = 0.5 * np.abs(joints[:, :, 2:5] - joints[:, :, 1:4])
+    separation = None
+    for i in range(3):
+        along = np.abs(middle[..., i, None] - centres[:, None, None, i]) - half[..., i, None]  # (B, K, 3, S)
+        separation = along if separation is None else np.maximum(separation, along)
+    moved = turned @ _LINK_REACH
+    gap = (separation.min(axis=2) - moved[..., None]).min(axis=1) - 0.5 - _ENVELOPE_RADIUS  # (B, S)
+    held = np.nonzero(batch.carried)[0]
+    if len(held):
+        if payload is None:
+            tool = kinematics.forward_kinematics(q_mid[held])
+            pos, rot = tool[..., :3, 3], tool[..., :3, :3]
+            moved = turned[held] @ _MODULE_REACH
+        else:
+            blocks = _blocks(payload[held], every)
+            pos, quat = blocks[:, :, mid, :3], blocks[:, :, mid, 3:]
+            rot = _rotations(quat)
+            shift = np.linalg.norm(blocks[..., :3] - pos[:, :, None], axis=-1).max(axis=2)
+            cos = np.abs(np.sum(blocks[..., 3:] * quat[:, :, None], axis=-1)).min(axis=2)
+            moved = shift + _MODULE_RADIUS * 2.0 * np.arccos(np.clip(cos, -1.0, 1.0))
+        lattice = to_lattice[held, None]
+        rot = lattice @ rot  # (H, K, 3, 3): the module's axes in the lattice frame
+        centre = np.einsum("hkij,hkj->hki", lattice, pos) + 0.5 * rot[..., 2]
+        delta = np.swapaxes(centres[held], 1, 2)[:, None] - centre[:, :, None]  # (H, K, S, 3)
+        lattice_gaps = np.abs(delta) - 0.5 - _ENVELOPE_HALF * np.sum(np.abs(rot), -1)[:, :, None]
+        own_gaps = np.abs(delta @ rot) - _ENVELOPE_HALF - 0.5 * np.sum(np.abs(rot), -2)[:, :, None]
+        module = np.maximum(lattice_gaps.max(-1), own_gaps.max(-1)) - moved[..., None]  # (H, K, S)
+        gap[held] = np.minimum(gap[held], module.min(axis=1))
+    return gap
+
+
+def _park(batch: Batch, keep: np.ndarray, n_slots: int) -> Batch:
+    """``batch`` over ``n_slots`` slots holding, in order, the slots ``keep`` (B, S) marks; the
+    rest parked (the payload's parking place is kept)."""
+    parked = np.array([mjmodel.park_position(m) for m in range(n_slots)], dtype=np.float64)
+    slot_pos = np.repeat(parked[None], batch.size, axis=0)
+    for b in range(batch.size):
+        kept = batch.slot_pos[b, keep[b]]
+        slot_pos[b, : len(kept)] = kept
+    return dataclasses.replace(batch, slot_pos=slot_pos)
+
+
+def _model_size(near: int, full: int) -> int:
+    """Slots of the model a trajectory near ``near`` slots runs on: 0, a power of two, or all."""
+    if near == 0:
+        return 0
+    size = 1 << (near - 1).bit_length()
+    return size if size < full else full
 
 
 class Simulator:
-    """A compiled model with one ``MjData`` per thread and a persistent rollout pool."""
+    """A compiled model with one ``MjData`` per thread and a persistent rollout pool.
 
-    def __init__(self, n_slots: int, nthread: int | None = None, model: mujoco.MjModel | None = None):
+    ``free_space`` turns the pre-pass on: each trajectory is simulated on the smallest model
+    that holds the structure slots its commanded motion comes within ``ROUTE_MARGIN`` of (none:
+    collision detection off), and again on the full model if its simulated motion came within
+    reach of a slot left out. ``padding``: see ``chunks`` (infinite: chunks of ``chunk``
+    trajectories whatever their lengths). ``stats`` counts trajectories by the slots simulated (``slots``:
+    size -> count, 0 for no collision detection) and the ``reruns``.
+    """
+
+    def __init__(self, n_slots: int, nthread: int | None = None, model: mujoco.MjModel | None = None,
+                 free_space: bool = True, padding: float = PADDING):
         self.model = mjmodel.structure_model(n_slots) if model is None else model
         self.layout = mjmodel.layout(self.model)
         self.nthread = nthread or os.cpu_count() or 1
-        self.data = [mujoco.MjData(self.model) for _ in range(self.nthread)]
-        self._scratch = mujoco.MjData(self.model)
         self._rollout = rollout.Rollout(nthread=self.nthread)
+        self.free_space = free_space
+        self.padding = padding
+        self._models = {self.layout.n_slots: self._prepared(self.model)}
         m = self.model
         size = mujoco.mj_stateSize
         self._qpos0 = size(m, mujoco.mjtState.mjSTATE_TIME.value)
         self._qvel0 = self._qpos0 + m.nq
+        self.stats = {"slots": {}, "reruns": 0}
+
+    def _prepared(self, model: mujoco.MjModel) -> tuple:
+        return model, [mujoco.MjData(model) for _ in range(self.nthread)], mujoco.MjData(model), mjmodel.layout(model)
+
+    def _sized(self, n_slots: int) -> tuple:
+        """Model, thread data, scratch data and layout with ``n_slots`` slots (0: no collisions)."""
+        if n_slots not in self._models:
+            self._models[n_slots] = self._prepared(mjmodel.reduced_model(self.model, n_slots))
+        return self._models[n_slots]
 
     def initial(self, batch: Batch) -> tuple[np.ndarray, np.ndarray]:
         """Initial physics states (B, nstate) and the constant part of the controls (B, ncontrol)."""
-        m, d, lay = self.model, self._scratch, self.layout
+        return self._initial(self._models[self.layout.n_slots], batch)
+
+    @staticmethod
+    def _initial(prepared, batch: Batch) -> tuple[np.ndarray, np.ndarray]:
+        m, _, d, lay = prepared
         states = np.empty((batch.size, mujoco.mj_stateSize(m, _PHYSICS)))
         controls = np.empty((batch.size, mujoco.mj_stateSize(m, _CONTROL_SPEC)))
         for b in range(batch.size):
             mujoco.mj_resetData(m, d)
             d.qpos[lay.arm_qpos] = batch.q_ref[b, 0]
             d.qpos[lay.payload_qpos : lay.payload_qpos + 7] = batch.payload_qpos[b]
-            d.mocap_pos[lay.slot_mocap] = batch.slot_pos[b]
+            d.mocap_pos[lay.slot_mocap] = batch.slot_pos[b, : lay.n_slots]
             d.mocap_quat[lay.slot_mocap] = batch.slot_quat[b]
             d.eq_active[lay.carry_eq] = batch.carried[b]
             mujoco.mj_getState(m, d, states[b], _PHYSICS)
             mujoco.mj_getState(m, d, controls[b], _CONTROL_SPEC)
         return states, controls
 
-    def simulate(self, batch: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Roll out the batch; returns initial states, states (B, T, nstate), sensors (B, T, ns)."""
-        states0, constant = self.initial(batch)
+    def _roll(self, prepared, batch: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        model, data = prepared[:2]
+        states0, constant = self._initial(prepared, batch)
         control = np.repeat(constant[:, None, :], batch.n_steps, axis=1)
         control[..., :5] = batch.q_ref
         control[..., 5:10] = batch.qd_ref
-        state, sensors = self._rollout.rollout(
-            self.model, self.data, states0, control, control_spec=_CONTROL_SPEC
-        )
+        return (states0, *self._rollout.rollout(model, data, states0, control, control_spec=_CONTROL_SPEC))
+
+    def near(self, batch: Batch) -> np.ndarray:
+        """Slots (B, S) the commanded motion comes within ``ROUTE_MARGIN`` of."""
+        rows = max(1, 200_000 // batch.n_steps)  # bounded memory
+        return np.concatenate([
+            envelope_gaps(part, part.q_ref) <= ROUTE_MARGIN
+            for part in (batch.take(slice(start, start + rows)) for start in range(0, batch.size, rows))
+        ])
+
+    def sizes(self, near: np.ndarray) -> np.ndarray:
+        """Slots of the model each trajectory runs on, from ``near``."""
+        return np.array([_model_size(int(k), self.layout.n_slots) for k in near.sum(axis=1)], dtype=int)
+
+    def simulate(self, batch: Batch, near: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Roll out the batch; returns initial states, states (B, T, nstate), sensors (B, T, ns).
+        ``near`` (B, S): the pre-pass's slots, computed here when None."""
+        full = self.layout.n_slots
+        if not self.free_space:
+            self._count(full, batch.size)
+            return self._roll(self._models[full], batch)
+        near = self.near(batch) if near is None else near
+        sizes = self.sizes(near)
+        states0 = np.empty((batch.size, mujoco.mj_stateSize(self.model, _PHYSICS)))
+        state = np.empty((batch.size, batch.n_steps, states0.shape[1]))
+        sensors = np.empty((batch.size, batch.n_steps, self.model.nsensordata))
+        rerun = np.zeros(batch.size, dtype=bool)
+        for size in np.unique(sizes):
+            index = np.nonzero(sizes == size)[0]
+            part = batch.take(index)
+            self._count(int(size), len(index))
+            if size == full:
+                states0[index], state[index], sensors[index] = self._roll(self._models[full], part)
+                continue
+            s0, s, se = self._roll(self._sized(int(size)), _park(part, near[index], max(int(size), 1)))
+            states0[index], state[index], sensors[index] = s0, s, se
+            left_out = _park(part, ~near[index], part.n_slots)
+            rerun[index] = self._simulated_gaps(left_out, s0, s).min(axis=1) <= 0.0
+        if rerun.any():
+            index = np.nonzero(rerun)[0]
+            self.stats["reruns"] += len(index)
+            states0[index], state[index], sensors[index] = self._roll(self._models[full], batch.take(index))
         return states0, state, sensors
 
-    def step_metrics(self, batch: Batch) -> dict:
-        """Per-step verdict metrics (B, T) of one rollout of ``batch``."""
-        states0, state, sensors = self.simulate(batch)
+    def _count(self, size: int, n: int) -> None:
+        self.stats["slots"][size] = self.stats["slots"].get(size, 0) + n
+
+    def _simulated_gaps(self, batch: Batch, states0: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """``envelope_gaps`` (B, S) over the simulated states, the initial one included."""
+        states = np.concatenate([states0[:, None], state], axis=1)
+        lay = self.layout
+        q = states[..., self._qpos0 + lay.arm_qpos]
+        payload = states[..., self._qpos0 + lay.payload_qpos : self._qpos0 + lay.payload_qpos + 7]
+        return envelope_gaps(batch, q, payload)
+
+    def step_metrics(self, batch: Batch, near: np.ndarray | None = None) -> dict:
+        """Per-step verdict metrics (B, T) of one rollout of ``batch`` (``near``: see ``simulate``)."""
+        states0, state, sensors = self.simulate(batch, near)
         arm = self.layout.arm_qpos
         qpos = state[..., self._qpos0 + arm]
         qvel = state[..., self._qvel0 + arm]
@@ -83,23 +277,40 @@ class Simulator:
         return verdict.step_metrics(np, qpos, qvel, batch.q_ref, batch.qd_ref, prev_q, prev_qd, sensors, stalled)
 
     def reduce(self, batch: Batch, chunk: int = 64) -> dict:
-        """Folded metrics (B,) of the whole batch, simulated ``chunk`` trajectories at a time,
-        trajectories of similar length together, each chunk cut to its longest."""
-        lengths = batch.valid.sum(axis=1)
-        order = np.argsort(lengths, kind="stable")
+        """Folded metrics (B,) of the whole batch, simulated at most ``chunk`` trajectories at a
+        time, trajectories of one model size (see ``Simulator``) and similar length together,
+        each chunk cut to its longest (``chunks``)."""
+        lengths = np.maximum(batch.valid.sum(axis=1), 1)
+        near = self.near(batch) if self.free_space else None
+        sizes = np.zeros(batch.size, dtype=int) if near is None else self.sizes(near)
+        order = np.lexsort((lengths, sizes))
         parts = []
-        for start in range(0, batch.size, chunk):
-            index = order[start : start + chunk]
+        for index in self.chunks(order, lengths, sizes, chunk):
             part = batch.take(index)
-            steps = max(int(lengths[index].max()), 1)
+            steps = int(lengths[index].max())
             part = Batch(**{
                 name: (value[:, :steps] if value.ndim >= 2 and value.shape[1] == batch.n_steps and name in _TIMED else value)
                 for name, value in vars(part).items()
             })
-            metrics = self.step_metrics(part)
+            metrics = self.step_metrics(part, None if near is None else near[index])
             parts.append(verdict.reduce_metrics(np, metrics, part.valid, part.clearance_mask))
         merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         return {k: v[np.argsort(order)] for k, v in merged.items()}
+
+    def chunks(self, order: np.ndarray, lengths: np.ndarray, sizes: np.ndarray, chunk: int) -> list[np.ndarray]:
+        """Split ``order`` (sorted by size, then length) into chunks of one size, at most ``chunk``
+        long, a new chunk where padding to the next length would simulate more than
+        ``padding`` times the chunk's own steps (once it has two trajectories per thread)."""
+        out, start, steps = [], 0, 0
+        for k, i in enumerate(order):
+            n = k - start
+            if n and (sizes[i] != sizes[order[start]] or n >= chunk
+                      or (n >= 2 * self.nthread and lengths[i] * (n + 1) > self.padding * (steps + lengths[i]))):
+                out.append(order[start:k])
+                start, steps = k, 0
+            steps += lengths[i]
+        out.append(order[start:])
+        return out
 
 
 def validate(batch: Batch, nthread: int | None = None, chunk: int = 64) -> list[verdict.Verdict]:
