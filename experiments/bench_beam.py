@@ -55,20 +55,21 @@ def baselines(tasks, node_budget: int) -> tuple[list[dict], list[int | None]]:
     return rows, optimal
 
 
-def policy_row(tasks, checkpoint: str, optimal, **options) -> dict:
-    """One policy search (``train.beam`` options) on every task, one task per call, timed after a
-    compiling first call; every plan checked with the rules."""
+def policy_row(tasks, checkpoint: str, optimal, cost_checkpoint: str | None = None, **options) -> dict:
+    """One policy search (``train.beam`` options; ``cost_checkpoint`` for the cost rankings) on
+    every task, one task per call, timed after a compiling first call; every plan checked with
+    the rules."""
     from train.beam import describe
     from train.policy_planner import search_options, search_suite
 
     opt = search_options(checkpoint, **options)
     t0 = time.perf_counter()
-    search_suite(tasks[:1], checkpoint, opt)
+    search_suite(tasks[:1], checkpoint, opt, cost_checkpoint=cost_checkpoint)
     compile_s = time.perf_counter() - t0
     lengths, seconds, nodes = [], [], []
     for task in tasks:
         t0 = time.perf_counter()
-        out = search_suite([task], checkpoint, opt)
+        out = search_suite([task], checkpoint, opt, cost_checkpoint=cost_checkpoint)
         seconds.append(time.perf_counter() - t0)
         actions = [rules.unflatten(task, int(a)) for a in out["actions"][0][: out["moves"][0]]]
         ok = bool(out["solved"][0]) and rules.check_plan(task, actions).ok

@@ -102,15 +102,41 @@ def _run(name: str, task: Task, arm_aware: bool, **options) -> PlanResult:
     return plan_arm_aware(task, search) if arm_aware else search(task)
 
 
+def _heuristic(heuristic: str, checkpoint: str | Path | None):
+    """A heuristic name of ``search``, or for ``learned`` the cost-to-go factory of ``checkpoint``
+    (``train.cost_heuristic``, imported only then)."""
+    if heuristic != "learned":
+        if checkpoint is not None:
+            raise ValueError(f"checkpoint {checkpoint}: A* takes a checkpoint only with heuristic learned")
+        return heuristic
+    if checkpoint is None:
+        raise ValueError("heuristic learned: needs checkpoint (a cost-to-go run folder, --checkpoint DIR)")
+    if not Path(checkpoint).is_dir():
+        raise ValueError(f"checkpoint {checkpoint}: no such directory")
+    from train.cost_heuristic import learned_heuristic
+
+    return learned_heuristic(str(checkpoint))
+
+
+def _searched(task: Task, name: str, arm_aware: bool, heuristic: str, checkpoint, **options) -> PlanResult:
+    result = _run(name, task, arm_aware, heuristic=_heuristic(heuristic, checkpoint), **options)
+    if heuristic != "learned":
+        return result
+    return dataclasses.replace(result, extra={**result.extra, "heuristic": heuristic, "checkpoint": str(checkpoint)})
+
+
 def _astar(task: Task, *, heuristic: str = "assignment", node_budget: int | None = 100_000,
-           time_budget: float | None = None, arm_aware: bool = False) -> PlanResult:
-    return _run("astar", task, arm_aware, heuristic=heuristic, node_budget=node_budget, time_budget=time_budget)
+           time_budget: float | None = None, arm_aware: bool = False, checkpoint: str | Path | None = None) -> PlanResult:
+    """Exact A*; with ``heuristic="learned"`` and a cost-to-go ``checkpoint``, A* with the learned
+    heuristic ``max(assignment, estimate)``: not admissible, so ``bound`` None."""
+    return _searched(task, "astar", arm_aware, heuristic, checkpoint, node_budget=node_budget, time_budget=time_budget)
 
 
 def _wastar(task: Task, *, weight: float = 2.0, heuristic: str = "assignment", node_budget: int | None = 100_000,
-            time_budget: float | None = None, arm_aware: bool = False) -> PlanResult:
-    return _run("wastar", task, arm_aware, weight=weight, heuristic=heuristic, node_budget=node_budget,
-                time_budget=time_budget)
+            time_budget: float | None = None, arm_aware: bool = False,
+            checkpoint: str | Path | None = None) -> PlanResult:
+    return _searched(task, "wastar", arm_aware, heuristic, checkpoint, weight=weight, node_budget=node_budget,
+                     time_budget=time_budget)
 
 
 def _greedy(task: Task, *, arm_aware: bool = False, **options) -> PlanResult:
@@ -125,18 +151,21 @@ _greedy.__signature__ = inspect.signature(greedy).replace(parameters=[
 
 
 def _policy(task: Task, *, checkpoint: str | Path | None = None, max_steps: int | None = None, beam: int = 1,
-            samples: int = 0, rank: str = "logp", value_weight: float = 1.0, temperature: float = 1.0) -> PlanResult:
+            samples: int = 0, rank: str = "logp", value_weight: float = 1.0, temperature: float = 1.0,
+            cost_checkpoint: str | Path | None = None) -> PlanResult:
     """A trained policy (``train.policy_planner``): its greedy rollout, a beam search of ``beam``
     states or the best of ``samples`` sampled rollouts (``train.beam``); the shipped checkpoint for
-    the task's module count when ``checkpoint`` is None. Status ``solved`` or ``failed`` (checked
+    the task's module count when ``checkpoint`` is None; ``cost_checkpoint``, a learned
+    cost-to-go (``train.cost_to_go``) for ``rank`` ``cost`` or ``logp+cost``. Status ``solved`` or ``failed`` (checked
     with the rules); nodes are the states expanded; the lower bound is the assignment heuristic."""
-    if checkpoint is not None and not Path(checkpoint).is_dir():
-        raise ValueError(f"checkpoint {checkpoint}: no such directory")
+    for name, folder in (("checkpoint", checkpoint), ("cost_checkpoint", cost_checkpoint)):
+        if folder is not None and not Path(folder).is_dir():
+            raise ValueError(f"{name} {folder}: no such directory")
     from train.policy_planner import plan_with_policy  # train is imported only for this planner
 
     start = time.perf_counter()
     plan = plan_with_policy(task, checkpoint, max_steps=max_steps, width=beam, samples=samples, rank=rank,
-                            value_weight=value_weight, temperature=temperature)
+                            value_weight=value_weight, temperature=temperature, cost_checkpoint=cost_checkpoint)
     elapsed = time.perf_counter() - start
     check = rules.check_plan(task, plan.actions)
     status = "solved" if check.ok else "failed"

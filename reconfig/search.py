@@ -15,6 +15,11 @@ budget (expansions) or time budget and says so. Heuristics (docs/planners.md):
   the sum bounds the moves left; one move changes one module's costs by at most one, so it is
   consistent. It is never below ``misplaced`` and equals it for types whose entries ask for
   no facing (computed as a count there).
+
+``astar`` also takes a heuristic object factory instead of a name, e.g. the learned cost-to-go
+of ``train.cost_heuristic`` (``planners`` builds it for ``heuristic="learned"``); a heuristic
+whose ``admissible`` is False gives no optimality bound (``bound`` None), and its ``prepare``
+hook sees each expanded state's successors at once (to evaluate them in one batch).
 """
 
 from __future__ import annotations
@@ -96,10 +101,16 @@ class Misplaced:
     """Unsatisfied goal entries (DESIGN "Goal")."""
 
     name = "misplaced"
+    admissible = True
 
     def __init__(self, model: MoveModel):
         self.model = model
         self._satisfied: dict[int, int] = {}
+
+    def prepare(self, key, cells, rotations, successors):
+        """The successors of an expanded state, before ``child_value`` is asked about them (a hook
+        for heuristics that evaluate them in one batch; here they pass unchanged)."""
+        return successors
 
     def satisfies(self, element: int) -> int:
         """1 if the module with this identity code satisfies the goal entry of its cell, else 0."""
@@ -212,8 +223,11 @@ class Assignment(Misplaced):
         return value - cost + child
 
 
-def make_heuristic(name: str, model: MoveModel) -> Misplaced:
-    """The heuristic called ``name`` (one of ``HEURISTICS``) for a task's move model."""
+def make_heuristic(name: str | Callable[[MoveModel], Misplaced], model: MoveModel) -> Misplaced:
+    """The heuristic called ``name`` (one of ``HEURISTICS``, or a factory ``name(model)``) for a
+    task's move model."""
+    if callable(name):
+        return name(model)
     if name == "misplaced":
         return Misplaced(model)
     if name == "assignment":
@@ -312,7 +326,8 @@ def best_first(
         cells_to = None if targets is None else targets(state_cells, key)
         wanted = None if allowed is None and cells_to is None else (
             lambda i, allowed=allowed, cells_to=cells_to: cells_to if allowed is None or i in allowed else ())
-        for action, cell, rot in model.successors(state_cells, state_rots, wanted):
+        successors = h.prepare(key, state_cells, state_rots, model.successors(state_cells, state_rots, wanted))
+        for action, cell, rot in successors:
             i = action[0]
             old = model.element(i, state_cells[i], state_rots[i])
             new = model.element(i, cell, rot)
@@ -340,14 +355,15 @@ def astar(
     task: Task,
     *,
     weight: float = 1.0,
-    heuristic: str = "assignment",
+    heuristic: str | Callable[[MoveModel], Misplaced] = "assignment",
     node_budget: int | None = 100_000,
     time_budget: float | None = None,
     planner: str | None = None,
     model: MoveModel | None = None,
 ) -> PlanResult:
     """Best-first search with priority ``g + weight * h``: exact A* at ``weight = 1``, else
-    weighted A* whose plan is at most ``weight`` times the optimal length. ``model``: the
+    weighted A* whose plan is at most ``weight`` times the optimal length (with an inadmissible
+    heuristic: no bound, and ``lower_bound`` from the heuristic of the start). ``model``: the
     task's move model (default ``MoveModel(task)``; ``feasibility.ArmAwareModel`` for arm-aware
     planning, where the bounds hold among the moves it keeps)."""
     if weight < 1:
@@ -360,7 +376,7 @@ def astar(
     h0 = h.value(key)
     deadline = None if time_budget is None else start + time_budget
     out = best_first(model, h, (cells, rots, key), weight=weight, node_budget=node_budget, deadline=deadline)
-    exact = weight == 1
+    exact = weight == 1 and h.admissible
     if out.status == "solved":
         lower = len(out.actions) if exact else h0
     elif out.status == "exhausted" or not exact:
@@ -368,6 +384,6 @@ def astar(
     else:
         lower = max(h0, out.lower)
     lower = 0 if math.isinf(lower) else math.ceil(lower - 1e-9)
-    bound = (1.0 if exact else float(weight)) if out.status == "solved" else None
-    return PlanResult(planner or ("astar" if exact else "wastar"), task.name, out.status, out.actions,
+    bound = (1.0 if exact else float(weight)) if out.status == "solved" and h.admissible else None
+    return PlanResult(planner or ("astar" if weight == 1 else "wastar"), task.name, out.status, out.actions,
                       out.expansions, time.perf_counter() - start, bound, int(lower), out.generated)

@@ -159,3 +159,17 @@ def test_eval_command_runs_the_beam_on_a_suite(checkpoint, tmp_path, capsys):
     assert "policy (beam 4)" in out and "states expanded per task" in out
     assert main(["eval", "--checkpoint", str(checkpoint), "--suite", str(suite), "--beam", "2",
                  "--samples", "2"]) == 2
+
+
+def test_the_cost_ranking_plans_legal_moves(checkpoint, tmp_path_factory):
+    from train_helpers import tiny_cost_model
+
+    from reconfig.task import FormatError
+
+    cost = tiny_cost_model(tmp_path_factory.getbasetemp() / "beam-cost")
+    for task in _tasks(4, count=2, depth=4, seed=90):
+        result = planners.plan(task, "policy", checkpoint=checkpoint, beam=8, rank="cost", cost_checkpoint=str(cost))
+        check = rules.check_plan(task, result.actions)
+        assert check.steps == len(result.actions) and result.solved == check.solved
+    with pytest.raises(FormatError, match="needs a cost-to-go run folder"):
+        planners.plan(task, "policy", checkpoint=checkpoint, beam=8, rank="logp+cost")

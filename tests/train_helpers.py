@@ -44,3 +44,15 @@ def tiny_data(suite: Path, out: Path, **sections) -> dict:
     for section, values in sections.items():
         data.setdefault(section, {}).update(values)
     return data
+
+
+def tiny_cost_model(out: Path) -> Path:
+    """A cost-to-go run folder (train.cost_to_go) of 4-module tasks, trained for a few steps."""
+    from train.config import NetworkConfig
+    from train.cost_to_go import CostConfig, train_cost
+
+    if not (out / "cost.json").exists():
+        config = CostConfig(n_modules=4, scrambles=8, independent=2, max_depth=5, steps=20, batch_size=16,
+                            network=NetworkConfig(kind="attention", width=8, layers=1, heads=1, hidden=(8,)))
+        train_cost(config, out, print_fn=lambda *_: None)
+    return out

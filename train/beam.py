@@ -3,8 +3,10 @@ vmapped lane, every step of the search ONE vmapped expansion of all its states o
 
 Beam search (``width`` W): at each depth the policy scores every legal action of every beam state;
 a candidate's score is the cumulative log-probability of its path (``rank="logp+value"`` adds
-``value_weight`` times the critic's value of the successor). ``jax.lax.top_k`` over the W x A
-candidate scores preselects ``8 W`` of them; among those, duplicates of a better candidate and
+``value_weight`` times the critic's value of the successor; ``rank="cost"`` ranks by a learned
+cost-to-go of the successor, ``train.cost_to_go``, ties by log-probability, and ``"logp+cost"``
+by the log-probability minus ``value_weight`` times it). ``jax.lax.top_k`` over the W x A
+candidate scores preselects ``8 W`` of them (by log-probability whatever the ranking); among those, duplicates of a better candidate and
 states already kept at an earlier depth (a closed set) are dropped, and the W best distinct
 successors form the next beam. States are compared by ``state_hash``, which merges
 interchangeable modules the way A* does (``reconfig.successors.MoveModel.key``). The search
@@ -38,7 +40,9 @@ from reconfig.task import SuiteEntry, Task
 from train.distributions import masked_logits
 from train.evaluate import revisit_mask
 
-RANKINGS = ("logp", "logp+value")
+RANKINGS = ("logp", "logp+value", "cost", "logp+cost")
+#: Rankings that need a cost-to-go model (``run_search``'s ``cost``).
+COST_RANKINGS = ("cost", "logp+cost")
 #: Candidates preselected by ``top_k`` per beam slot before deduplication.
 PRESELECT = 8
 #: Draws per rollout tried in order when the first would revisit a state of its path.
@@ -126,7 +130,16 @@ def _children(beam: Beam, parent, action, n_modules: int, n_rolls: int):
     return jax.vmap(st.apply_move)(beam.positions[parent], beam.rotations[parent], i, j, k, r)
 
 
-def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: SearchOptions):
+def _rank_key(opt: SearchOptions, ac, params, cost_net, cost_params, obs, score):
+    """The ranking of preselected candidates (higher first) by ``opt.rank``, from their observations."""
+    if opt.rank == "logp+value":
+        return score + opt.value_weight * ac.apply(params, obs)[1]
+    to_go = cost_net.estimate(cost_params, obs)
+    return -to_go if opt.rank == "cost" else score - opt.value_weight * to_go
+
+
+def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: SearchOptions, cost_net=None,
+                cost_params=None):
     n, rolls, w, t_max = env.n_modules, env.n_rolls, opt.slots, opt.max_steps
     a_count = env.num_actions
     sampling = opt.samples > 0
@@ -182,9 +195,9 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
             child_p, child_q = _children(beam, parent, action, n, rolls)
             child_h = hash_many(child_p, child_q)
             order = jnp.arange(preselect)
-            if opt.rank == "logp+value":
-                value = ac.apply(params, observe(child_p, child_q, t + 1))[1]
-                key_ = jnp.where(valid, score + opt.value_weight * value, -jnp.inf)
+            if opt.rank != "logp":
+                ranking = _rank_key(opt, ac, params, cost_net, cost_params, observe(child_p, child_q, t + 1), score)
+                key_ = jnp.where(valid, ranking, -jnp.inf)
                 order = jnp.argsort(-key_, stable=True)
                 parent, action, valid, score = parent[order], action[order], valid[order], score[order]
                 child_p, child_q, child_h = child_p[order], child_q[order], child_h[order]
@@ -252,24 +265,36 @@ def _sample_moves(beam: Beam, task, logits, logp, mask, key, t, opt: SearchOptio
     return jnp.arange(w), action, valid, beam.score + logp[jnp.arange(w), action]
 
 
-def search(env: Env, ac, params, tasks: st.TaskArrays, key: jax.Array, opt: SearchOptions):
+def search(env: Env, ac, params, tasks: st.TaskArrays, key: jax.Array, opt: SearchOptions, cost_net=None,
+           cost_params=None):
     """The search of ``opt`` on every task of the stacked ``tasks`` (M lanes). Returns arrays:
     ``solved`` (M,), ``moves`` (M,), ``actions`` (M, T) flat (the plan is the first ``moves``),
-    ``nodes`` (M,) states expanded."""
+    ``nodes`` (M,) states expanded. ``cost_net`` (``train.cost_to_go.CostNet``, static) and its
+    ``cost_params`` serve the cost rankings."""
     m = tasks.types.shape[0]
-    return jax.vmap(lambda task, k: _search_one(env, ac, params, task, k, opt))(tasks, jax.random.split(key, m))
+    one = lambda task, k: _search_one(env, ac, params, task, k, opt, cost_net, cost_params)  # noqa: E731
+    return jax.vmap(one)(tasks, jax.random.split(key, m))
 
 
-_search_jit = jax.jit(search, static_argnums=(1, 5))
+_search_jit = jax.jit(search, static_argnums=(1, 5, 6))
 
 
 def run_search(env: Env, ac, params, tasks: Sequence[Task | SuiteEntry], opt: SearchOptions,
-               seed: int = 0) -> dict[str, np.ndarray]:
+               seed: int = 0, cost=None) -> dict[str, np.ndarray]:
     """Host arrays of ``search`` for a list of tasks, in the env's type vocabulary (jitted once
-    per env shape, network and options)."""
+    per env shape, network and options). ``cost``: a ``train.cost_to_go.CostModel`` of the same
+    type vocabulary, for the cost rankings."""
+    if (opt.rank in COST_RANKINGS) != (cost is not None):
+        raise ValueError(f"rank {opt.rank}: " + ("needs a cost-to-go model" if cost is None else
+                                                  "takes no cost-to-go model"))
+    if cost is not None and tuple(cost.type_names) != tuple(env.type_names):
+        raise ValueError(f"{cost.run_dir}: the cost model's types ({', '.join(cost.type_names)}) are not the "
+                         f"policy's ({', '.join(env.type_names)})")
     items = [t.task if isinstance(t, SuiteEntry) else t for t in tasks]
     bank = bank_from_tasks(items, env.type_names)
-    out = _search_jit(env, ac, params, bank.tasks, jax.random.PRNGKey(seed), opt)
+    cost_net = None if cost is None else cost.net(env.n_modules)
+    out = _search_jit(env, ac, params, bank.tasks, jax.random.PRNGKey(seed), opt, cost_net,
+                      None if cost is None else cost.params)
     return jax.tree.map(np.array, out)  # writable copies
 
 

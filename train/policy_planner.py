@@ -12,8 +12,9 @@ from envs.env import EnvParams, from_bank
 from reconfig import rules
 from reconfig.planners import SHIPPED_POLICIES, shipped_policy
 from reconfig.task import FormatError, Plan, Task
-from train.beam import SearchOptions, run_search
+from train.beam import COST_RANKINGS, SearchOptions, run_search
 from train.checkpoint import load_policy, load_spec
+from train.cost_to_go import load_cost_model
 from train.networks import EnvSpec, make_actor_critic
 
 
@@ -81,26 +82,34 @@ def search_options(checkpoint_dir: str | Path, max_steps: int | None = None, **o
     return SearchOptions(max_steps=max_steps or config.env.max_steps, **options)
 
 
-def search_suite(task_list, checkpoint_dir: str | Path, opt: SearchOptions, seed: int = 0):
-    """``train.beam.run_search`` of the checkpoint on a list of same-size tasks (host arrays)."""
+def search_suite(task_list, checkpoint_dir: str | Path, opt: SearchOptions, seed: int = 0,
+                 cost_checkpoint: str | Path | None = None):
+    """``train.beam.run_search`` of the checkpoint on a list of same-size tasks (host arrays);
+    ``cost_checkpoint``: the cost-to-go run folder (``train.cost_to_go``) of the cost rankings."""
     env, ac, params = policy_network(task_list, checkpoint_dir, opt.max_steps)
     if opt.rank == "logp+value" and not {"critic", "shared"} & set(params):
         raise FormatError(f"{checkpoint_dir}: the policy has no value head (trained with SAC?); use --rank logp")
-    return run_search(env.replace(source=None), ac, params, task_list, opt, seed)
+    if (opt.rank in COST_RANKINGS) != (cost_checkpoint is not None):
+        raise FormatError(f"rank {opt.rank}: " + ("needs a cost-to-go run folder (--cost-checkpoint DIR)"
+                                                   if cost_checkpoint is None else
+                                                   "takes no --cost-checkpoint (use --rank cost or logp+cost)"))
+    cost = None if cost_checkpoint is None else load_cost_model(str(cost_checkpoint))
+    return run_search(env.replace(source=None), ac, params, task_list, opt, seed, cost)
 
 
 def plan_with_policy(task: Task, checkpoint_dir: str | Path | None = None, max_steps: int | None = None,
-                     **options) -> Plan:
+                     cost_checkpoint: str | Path | None = None, **options) -> Plan:
     """The policy's plan for ``task`` as a ``Plan`` (planner ``policy``): the greedy rollout, or
     with ``width``/``samples`` (and ``rank``, ``value_weight``, ``temperature``) the search of
-    ``train.beam``. ``checkpoint_dir`` None takes the shipped checkpoint for the task's N.
+    ``train.beam``. ``checkpoint_dir`` None takes the shipped checkpoint for the task's N;
+    ``cost_checkpoint`` is the cost-to-go of ``rank="cost"`` or ``"logp+cost"``.
 
     ``extra`` holds ``solved``, ``checkpoint`` and ``nodes``; an unsolved plan (the step limit or
     a dead end) is returned with ``solved: false`` so callers can report it.
     """
     checkpoint_dir = str(shipped_checkpoint(task.n_modules) if checkpoint_dir is None else checkpoint_dir)
     opt = search_options(checkpoint_dir, max_steps, **options)
-    out = search_suite([task], checkpoint_dir, opt)
+    out = search_suite([task], checkpoint_dir, opt, cost_checkpoint=cost_checkpoint)
     moves = int(out["moves"][0])
     actions = tuple(rules.unflatten(task, int(a)) for a in out["actions"][0][:moves])
     check = rules.check_plan(task, actions)

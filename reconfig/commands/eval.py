@@ -107,9 +107,10 @@ def _search(tasks, checkpoint: str, max_steps, options: dict):
     from reconfig import rules
     from train.policy_planner import search_options, search_suite
 
-    options = {("width" if k == "beam" else k): v for k, v in options.items() if k != "max_steps"}
+    cost = options.get("cost_checkpoint")
+    options = {("width" if k == "beam" else k): v for k, v in options.items() if k not in ("max_steps", "cost_checkpoint")}
     opt = search_options(checkpoint, max_steps, **options)
-    result = search_suite(tasks, checkpoint, opt)
+    result = search_suite(tasks, checkpoint, opt, cost_checkpoint=cost)
     for m, task in enumerate(tasks):
         if result["solved"][m]:
             actions = [rules.unflatten(task, int(a)) for a in result["actions"][m][: result["moves"][m]]]

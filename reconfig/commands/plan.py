@@ -16,12 +16,14 @@ def register(sub) -> None:
                              "policy: a trained checkpoint (default astar)")
     parser.add_argument("--out", "-o", default=None, help="plan file to write (reconfig-plan/1)")
     parser.add_argument("--weight", type=float, default=None, help="wastar weight w >= 1 (default 2)")
-    parser.add_argument("--heuristic", choices=HEURISTICS, default=None,
-                        help="A* heuristic (default assignment; both are admissible)")
+    parser.add_argument("--heuristic", choices=(*HEURISTICS, "learned"), default=None,
+                        help="A* heuristic (default assignment; misplaced and assignment are admissible; learned: "
+                             "max(assignment, a learned cost-to-go of --checkpoint DIR), not admissible, no bound)")
     parser.add_argument("--node-budget", type=int, default=None, help="stop after this many expansions")
     parser.add_argument("--time-budget", type=float, default=None, help="stop after this many seconds")
     parser.add_argument("--checkpoint", default=None,
-                        help="policy checkpoint directory (--planner policy; default the shipped one for the task's N)")
+                        help="policy checkpoint directory (--planner policy; default the shipped one for the task's "
+                             "N); with --heuristic learned: the cost-to-go run folder (train.cost_to_go)")
     add_search_arguments(parser)
     parser.add_argument("--max-steps", type=int, default=None,
                         help="policy: step limit of the rollout or search (default: the training episode length)")
@@ -37,8 +39,11 @@ def add_search_arguments(parser) -> None:
                         help="policy: beam search keeping the W best distinct states per depth (1: greedy)")
     parser.add_argument("--samples", type=int, default=None, metavar="K",
                         help="policy: best of K sampled rollouts (slot 0 greedy), shortest solved plan")
-    parser.add_argument("--rank", choices=("logp", "logp+value"), default=None,
-                        help="policy beam ranking: path log-probability, optionally + value-weight x critic")
+    parser.add_argument("--rank", choices=("logp", "logp+value", "cost", "logp+cost"), default=None,
+                        help="policy beam ranking: path log-probability, optionally + value-weight x critic; cost: "
+                             "a learned cost-to-go of --cost-checkpoint; logp+cost: log-probability - value-weight x it")
+    parser.add_argument("--cost-checkpoint", default=None, metavar="DIR",
+                        help="policy: cost-to-go run folder (train.cost_to_go) for --rank cost / logp+cost")
     parser.add_argument("--value-weight", type=float, default=None, help="policy: weight of the value (default 1)")
     parser.add_argument("--temperature", type=float, default=None, help="policy: sampling temperature (default 1)")
 
@@ -48,7 +53,8 @@ def search_options(args) -> dict:
     from reconfig.cli import InputError
 
     given = {"beam": args.beam, "samples": args.samples, "rank": args.rank, "value_weight": args.value_weight,
-             "temperature": args.temperature, "max_steps": getattr(args, "max_steps", None)}
+             "temperature": args.temperature, "max_steps": getattr(args, "max_steps", None),
+             "cost_checkpoint": args.cost_checkpoint}
     options = {k: v for k, v in given.items() if v is not None}
     for flag, key in (("--beam", "beam"), ("--samples", "samples"), ("--max-steps", "max_steps")):
         if key in options and options[key] < 1:
