@@ -1,5 +1,5 @@
-"""A learned cost-to-go: a critic network (``train.networks``, the policy's encoders) trained to
-predict a state's optimal number of remaining moves from exact A* labels (``train.cost_data``).
+"""A learned cost-to-go: a critic network (the policy's attention encoder of ``train.networks``
+with a few move-count features, ``CostCritic``) trained to predict a state's optimal number of remaining moves from exact A* labels (``train.cost_data``).
 
 The network predicts the gap above the misplaced count (unsatisfied goal entries, which every
 plan needs at least): ``estimate = misplaced + max(0, network)``, and 0 for a solved state. Most states of a scramble have
@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -36,7 +37,7 @@ from reconfig.task import FormatError, Task, write_json_atomic
 from train.checkpoint import unreadable
 from train.config import NetworkConfig
 from train.cost_data import VOCABULARIES, LabelledStates, label_states, training_tasks
-from train.networks import EnvSpec, make_value_network
+from train.networks import MLP, EnvSpec, TokenTorso, action_geometry
 
 COST_FORMAT = "reconfig-cost/1"
 _NETWORK = NetworkConfig(kind="attention", width=32, layers=2, heads=2, hidden=(64,))
@@ -76,6 +77,8 @@ class CostConfig:
                 raise FormatError(f"{name}: must be >= 1, got {getattr(self, name)}")
         if self.lr <= 0:
             raise FormatError(f"lr: must be > 0, got {self.lr}")
+        if self.network.kind != "attention":
+            raise FormatError(f"network.kind: the cost-to-go takes the attention encoder, not {self.network.kind!r}")
 
     @property
     def type_names(self) -> tuple[str, ...]:
@@ -111,6 +114,38 @@ class CostConfig:
         return cls(**values)
 
 
+def reach_features(obs, geometry) -> jax.Array:
+    """(4,) counts (scaled by 1/4) that bear on detours: misplaced modules (module 0 aside), those
+    with no legal move onto a goal entry they would satisfy, those with no legal move at all, and
+    modules blocking a goal cell of an entry they do not satisfy."""
+    n = obs.positions.shape[0]
+    mask = obs.action_mask.reshape(geometry["goal"].shape)
+    misplaced = (geometry["satisfied"][:, 0, 0, 0] == 0) & (jnp.arange(n) > 0)
+    direct = jnp.any(mask & (geometry["goal"] > 0), axis=(1, 2, 3))
+    movable = jnp.any(mask, axis=(1, 2, 3))
+    blocking = geometry["blocking"][:, 0, 0, 0] > 0
+    counts = [misplaced, misplaced & ~direct, misplaced & ~movable, blocking]
+    return jnp.stack([jnp.sum(c) for c in counts]).astype(jnp.float32) / 4.0
+
+
+class CostCritic(nn.Module):
+    """The attention critic's encoder (``train.networks.TokenTorso``) with ``reach_features``
+    beside its pooled token, through an MLP to one scalar: the predicted gap."""
+
+    spec: EnvSpec
+    width: int
+    layers: int
+    heads: int
+    hidden: tuple[int, ...]
+
+    @nn.compact
+    def __call__(self, obs):
+        geometry = action_geometry(obs, self.spec.n_rolls)
+        _, pooled = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
+        features = jnp.concatenate([pooled, reach_features(obs, geometry)])
+        return nn.Dense(1)(MLP(self.hidden)(features))[0]
+
+
 @dataclasses.dataclass(frozen=True)
 class CostNet:
     """The network of one (config, N, vocabulary): hashable, so jitted functions take it static."""
@@ -123,12 +158,16 @@ class CostNet:
         one = functools.partial(observe, n_types=self.spec.n_types, n_rolls=self.spec.n_rolls)
         return jax.vmap(one)(tasks, positions, rotations)
 
+    def _module(self) -> CostCritic:
+        cfg = self.network
+        return CostCritic(self.spec, cfg.width, cfg.layers, cfg.heads, cfg.hidden)
+
     def init(self, key: jax.Array, obs_one) -> dict:
-        return make_value_network(self.network, self.spec)[0](key, obs_one)
+        return self._module().init(key, obs_one)
 
     def gap(self, params, obs) -> jax.Array:
         """(B,) the network's raw output: the predicted gap above the misplaced count."""
-        return make_value_network(self.network, self.spec)[1](params, obs)
+        return jax.vmap(self._module().apply, in_axes=(None, 0))(params, obs)
 
     def estimate(self, params, obs) -> jax.Array:
         """(B,) estimated remaining moves: misplaced entries + max(0, predicted gap), 0 when solved."""
@@ -158,10 +197,7 @@ class CostModel:
     params: Any
 
     def net(self, n_modules: int) -> CostNet:
-        """The network for N modules (the attention network takes any N)."""
-        if self.config.network.kind == "paper" and n_modules != self.config.n_modules:
-            raise FormatError(f"{self.run_dir}: a paper network trained for {self.config.n_modules} modules, "
-                              f"not {n_modules}")
+        """The network for N modules (the attention encoder takes any N)."""
         return CostNet(self.config.network, EnvSpec(n_modules, self.n_rolls, len(self.type_names)))
 
     def task_arrays(self, task: Task) -> st.TaskArrays:

@@ -297,12 +297,6 @@ def make_actor_critic(cfg: NetworkConfig, spec: EnvSpec) -> ActorCritic:
     return ActorCritic(init, apply, logits)
 
 
-def make_value_network(cfg: NetworkConfig, spec: EnvSpec) -> tuple[Callable, Callable]:
-    """The critic alone, one scalar per observation: ``(init(key, obs), apply(params, obs_batch) -> (B,))``."""
-    v = _modules(cfg, spec)[1]
-    return v.init, _batched(v)
-
-
 def make_q_network(cfg: NetworkConfig, spec: EnvSpec) -> tuple[Callable, Callable]:
     """A critic with one output per action (the actor architecture): ``(init, apply) -> (B, A)``."""
     q = _modules(cfg, spec)[0]
