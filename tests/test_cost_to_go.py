@@ -80,3 +80,15 @@ def test_bad_checkpoint_paths_are_clear_errors(tmp_path, capsys):
     save_task(task, path)
     assert main(["plan", str(path), "--heuristic", "learned", "--checkpoint", str(missing)]) == 2
     assert str(missing) in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("n", [8, 16])
+def test_the_committed_models_load_and_plan(n):
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "experiments" / "cost_to_go" / f"n{n}"
+    model = load_cost_model(str(folder))
+    assert model.config.n_modules == n
+    task = generate.scrambled_task(5, n, 3).task
+    result = planners.plan(task, "astar", heuristic="learned", checkpoint=str(folder))
+    assert result.solved and rules.check_plan(task, result.actions).solved
