@@ -8,7 +8,7 @@ import jax
 from flax import struct
 
 from envs import state as st
-from reconfig.task import SuiteEntry, Task
+from reconfig.core.task import SuiteEntry, Task
 
 
 @struct.dataclass

@@ -16,7 +16,7 @@ from envs import mask as masks
 from envs import state as st
 from envs.bank import TaskBank, bank_from_tasks, check_compatible, tasks_of
 from envs.observation import Observation, observe
-from reconfig.task import SuiteEntry, Task, load_suite, load_task
+from reconfig.core.task import SuiteEntry, Task, load_suite, load_task
 
 #: ``arm_mask_fn(task, positions, rotations) -> (A,) bool``: moves the arm can execute.
 ArmMaskFn = Callable[[st.TaskArrays, jax.Array, jax.Array], jax.Array]

@@ -21,8 +21,8 @@ from envs import tables
 from envs.bank import TaskBank, check_compatible, tasks_of
 from envs.env import ArmMaskFn, Env, EnvParams, from_bank
 from envs.wrappers import pick_legal
-from reconfig import rules
-from reconfig.task import SuiteEntry, Task
+from reconfig.core import rules
+from reconfig.core.task import SuiteEntry, Task
 
 
 @struct.dataclass

@@ -111,7 +111,7 @@ def legal_world(positions: jax.Array, bounds: jax.Array) -> jax.Array:
 
 def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int) -> jax.Array:
     """The legal-action mask of DESIGN "Moves", shape (N, N, 6, n_rolls) bool, equal to
-    ``reconfig.rules.legal_mask``. ``k`` is a body face of j: its world direction is
+    ``reconfig.core.rules.legal_mask``. ``k`` is a body face of j: its world direction is
     ``FACE_DIRECTION[rot[j], k]``."""
     world = legal_world(positions, bounds)
     direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import tables
-from reconfig.task import Task
+from reconfig.core.task import Task
 
 
 @struct.dataclass

@@ -1,4 +1,4 @@
-"""Constant lookup tables of the JAX environment, derived from ``reconfig.lattice``.
+"""Constant lookup tables of the JAX environment, derived from ``reconfig.core.lattice``.
 
 Neighbourhood bits: a cell's surroundings within lattice (L1) distance 2 are the 24 offsets with
 ``|o|_1`` in {1, 2}; bit ``b`` of a neighbourhood word stands for ``NEIGHBOURHOOD[b]``, and the first
@@ -12,7 +12,7 @@ import itertools
 
 import numpy as np
 
-from reconfig import lattice
+from reconfig.core import lattice
 
 NORMALS = lattice.FACE_NORMALS.astype(np.int32)
 FACE_DIRECTION = lattice.FACE_DIRECTION.astype(np.int32)  # (24, 6): world direction of body face

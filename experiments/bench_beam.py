@@ -27,10 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from benchlib import git_commit  # noqa: E402
 
-from reconfig import rules  # noqa: E402
-from reconfig.greedy import greedy  # noqa: E402
-from reconfig.search import astar  # noqa: E402
-from reconfig.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.core import rules  # noqa: E402
+from reconfig.core.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.plan.greedy import greedy  # noqa: E402
+from reconfig.plan.search import astar  # noqa: E402
 
 
 def _row(label: str, lengths: list[int | None], seconds: list[float], optimal: list[int | None], **extra) -> dict:

@@ -8,7 +8,7 @@ with arm-aware A* where a move fails, instead of stopping). Per suite: fraction 
 executable (of all, and of those attempted: without replanning execution stops at a plan's
 first move the arm cannot do), plans executed whole, goal reached, replans, and per executed
 move the mean footholds, walking steps, relays, tool path length, motion duration and planning
-time (wall clock of ``reconfig.handling.handle_move``), plus the reasons of the moves that were
+time (wall clock of ``reconfig.arm.handling.handle_move``), plus the reasons of the moves that were
 not.
 
 ``--mode arm-aware``: per task, exact A* over all legal moves (the pure-sequence optimum), the
@@ -32,9 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reconfig import handling, planners, rules
-from reconfig.motion import executed_actions, replans, save_motion
-from reconfig.task import load_suite, write_json_atomic
+from reconfig.arm import handling
+from reconfig.arm.motion import executed_actions, replans, save_motion
+from reconfig.commands import planners
+from reconfig.core import rules
+from reconfig.core.task import load_suite, write_json_atomic
 
 DEFAULT_SUITES = ("heldout-n8", "heldout-n16", "heldout-n16-paper")
 

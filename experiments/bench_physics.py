@@ -4,7 +4,7 @@
         [--steps 200] [--reps 3] [--variants] [--out out/bench/physics.json]
 
 Trajectories are real: the stretches of arm motion of the first task of the held-out N=16 suite
-(``reconfig.handling`` executes its reference plan), cut into windows of ``--steps`` simulation
+(``reconfig.arm.handling`` executes its reference plan), cut into windows of ``--steps`` simulation
 steps over 16 structure slots and repeated to fill each batch. A timed run is a whole
 validation (initial states, simulation, verdict metrics folded per trajectory); MJX times
 exclude compilation (one untimed run per shape first). ``--variants`` also times, at
@@ -27,9 +27,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from reconfig import handling, mjmodel
-from reconfig import validate as val
-from reconfig.task import load_suite, write_json_atomic
+from reconfig.arm import handling
+from reconfig.core.task import load_suite, write_json_atomic
+from reconfig.physics import mjmodel
+from reconfig.physics import validate as val
 
 SUITE = Path(__file__).parent / "suites" / "heldout-n16.json"
 N_SLOTS = 16
@@ -74,7 +75,7 @@ def time_cpu(batch: val.Batch, reps: int, model=None, free_space: bool = True, n
     """Median wall and process CPU seconds of a validation (CPU seconds count every thread,
     so they show the cost on a machine shared with other work), thread count, the folded
     metrics of the last run and the simulator's routing counts."""
-    from reconfig.validate_cpu import Simulator
+    from reconfig.physics.validate_cpu import Simulator
 
     sim = Simulator(N_SLOTS, model=model, free_space=free_space, nthread=nthread)
     if padding is not None:
@@ -92,7 +93,7 @@ def time_cpu(batch: val.Batch, reps: int, model=None, free_space: bool = True, n
 def time_mjx(batch: val.Batch, reps: int, model=None) -> float:
     import jax
 
-    from reconfig import validate_mjx
+    from reconfig.physics import validate_mjx
 
     run = validate_mjx.make_validator(N_SLOTS, model=model)
     data = jax.device_put(validate_mjx.device_batch(batch))
@@ -127,7 +128,7 @@ def row(backend, device, batch, steps, seconds, variant="default", cpu_seconds=N
 def differing(reduced: dict, reference: dict) -> dict:
     """How many trajectories' verdicts (pass or fail, reason) differ, and the largest
     difference of any verdict number."""
-    from reconfig import verdict
+    from reconfig.physics import verdict
 
     pairs = list(zip(verdict.verdicts(reduced), verdict.verdicts(reference)))
     return {

@@ -13,11 +13,12 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from reconfig import generate, handling  # noqa: E402
-from reconfig.playback import Playback  # noqa: E402
-from reconfig.render import SceneRenderer, render  # noqa: E402
-from reconfig.task import Plan, write_json_atomic  # noqa: E402
-from reconfig.viewer import write_viewer  # noqa: E402
+from reconfig.arm import handling
+from reconfig.core import generate  # noqa: E402
+from reconfig.core.task import Plan, write_json_atomic  # noqa: E402
+from reconfig.view.playback import Playback  # noqa: E402
+from reconfig.view.render import SceneRenderer, render  # noqa: E402
+from reconfig.view.viewer import write_viewer  # noqa: E402
 
 
 def _draw_rate(pb: Playback, frames: int, width: int, height: int) -> float:

@@ -26,8 +26,8 @@ from jax.sharding import PartitionSpec
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import envs  # noqa: E402
-from reconfig import generate  # noqa: E402
-from reconfig.task import write_json_atomic  # noqa: E402
+from reconfig.core import generate  # noqa: E402
+from reconfig.core.task import write_json_atomic  # noqa: E402
 from train import sharding  # noqa: E402
 from train.config import load, replace  # noqa: E402
 from train.loop import make_train  # noqa: E402

@@ -1,5 +1,5 @@
 """Arm and physics against N: greedy plans of the held-out suites executed by the walking arm
-(``reconfig.handling.execute_plan``) and validated in C MuJoCo (``reconfig.validate``).
+(``reconfig.arm.handling.execute_plan``) and validated in C MuJoCo (``reconfig.physics.validate``).
 
     python experiments/bench_scaling_arm.py [--suites heldout-n8 heldout-n16 heldout-n32 heldout-n64]
         [--limit 2] [--plan-seconds 60] [--dt 0.05] [--out out/bench/scaling_arm.json]
@@ -25,8 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from benchlib import git_commit  # noqa: E402
 
-from reconfig import handling, mjmodel, planners, validate  # noqa: E402
-from reconfig.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.arm import handling  # noqa: E402
+from reconfig.commands import planners
+from reconfig.core.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.physics import mjmodel, validate
 
 
 def bench_suite(name: str, limit: int, plan_seconds: float, dt: float) -> dict:

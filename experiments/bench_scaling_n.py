@@ -11,7 +11,7 @@ bytes per state, dense action form (N <= 32, ``envs.mask``) and factorised form 
 A step is: the mask(s) of the current state, a uniformly random legal move drawn from them, the
 move, and the goal distance (``envs.state.distance``), for ``--batch`` envs at once (vmap) over
 ``--steps`` steps of a ``lax.scan``, compiled once and timed over ``--repeats`` runs (best).
-Structures are random typed polycubes (``reconfig.generate.random_goal_task``). Bytes per state:
+Structures are random typed polycubes (``reconfig.core.generate.random_goal_task``). Bytes per state:
 the env state (task arrays and configuration) and the action mask of its observation (dense:
 N*N*6*R booleans; factorised: N + 6N). Prints a table and writes JSON (default
 out/bench/scaling_n.json).
@@ -38,8 +38,8 @@ from envs import factored  # noqa: E402
 from envs import mask as masks  # noqa: E402
 from envs import state as st  # noqa: E402
 from envs.wrappers import pick_legal  # noqa: E402
-from reconfig import generate  # noqa: E402
-from reconfig.task import write_json_atomic  # noqa: E402
+from reconfig.core import generate  # noqa: E402
+from reconfig.core.task import write_json_atomic  # noqa: E402
 
 #: ``--preset gpu``: one GPU, batches large enough to fill it, every N.
 PRESETS = {"gpu": {"n": [8, 16, 32, 64, 128, 256], "batch": 4096, "steps": 50, "repeats": 3}}

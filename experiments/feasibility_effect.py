@@ -19,9 +19,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from reconfig import feasibility, rules
-from reconfig.greedy import greedy
-from reconfig.task import load_suite, write_json_atomic
+from reconfig.arm import feasibility
+from reconfig.core import rules
+from reconfig.core.task import load_suite, write_json_atomic
+from reconfig.plan.greedy import greedy
 
 SUITES = Path(__file__).parent / "suites"
 MASK = jax.jit(feasibility.feasibility_mask, static_argnums=2)

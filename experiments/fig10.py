@@ -3,7 +3,7 @@
     .venv/bin/python experiments/fig10.py [--seed 0] [--modules 16] [--start F --goal F] [--out out/fig10.png]
 
 The structure is the start configuration of the paper-style 16-module task of ``--seed``
-(``reconfig.generate.paper_task``) or, with ``--modules`` other than 16, a random polycube.
+(``reconfig.core.generate.paper_task``) or, with ``--modules`` other than 16, a random polycube.
 Without ``--start``/``--goal`` the two faces farthest apart on the map are used. Nodes are
 free-face centres; edges are drawn by kind (flat, convex, concave); the path is thick.
 """
@@ -21,7 +21,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # noqa: E402
 
-from reconfig import generate, surface  # noqa: E402
+from reconfig.arm import surface
+from reconfig.core import generate  # noqa: E402
 
 EDGE_COLOURS = {"flat": "#4c72b0", "convex": "#55a868", "concave": "#c44e52"}
 

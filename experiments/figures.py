@@ -63,11 +63,13 @@ def run_script(cmd: list[str], timeout: float) -> str:
 def demo_figures(out: Path) -> str:
     """``reconfiguration.png`` (a video frame with the arm carrying) and ``viewer.png``."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from reconfig import generate, handling, planners
-    from reconfig.playback import Playback
-    from reconfig.render import render
-    from reconfig.task import Plan
-    from reconfig.viewer import write_viewer
+    from reconfig.arm import handling
+    from reconfig.commands import planners
+    from reconfig.core import generate
+    from reconfig.core.task import Plan
+    from reconfig.view.playback import Playback
+    from reconfig.view.render import render
+    from reconfig.view.viewer import write_viewer
 
     entry = generate.paper_task(0, 20)
     result = planners.plan(entry.task, "astar", time_budget=60)  # what the demo executes

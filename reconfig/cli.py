@@ -14,8 +14,8 @@ import importlib
 import os
 import sys
 
-from reconfig import gl
-from reconfig.task import FormatError, same_file
+from reconfig.core.task import FormatError, same_file
+from reconfig.view import gl
 
 gl.set_default()  # before any command module imports mujoco
 

@@ -45,10 +45,10 @@ from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
-from reconfig import generate, rules
 from reconfig.commands import task as task_command
-from reconfig.planners import shipped_policy
-from reconfig.task import (
+from reconfig.commands.planners import shipped_policy
+from reconfig.core import generate, rules
+from reconfig.core.task import (
     FormatError,
     Plan,
     SuiteEntry,
@@ -215,7 +215,7 @@ class Demo:
         return f"plan.json from {best.planner}: {len(best.plan.actions)} moves"
 
     def handle(self) -> str:
-        from reconfig.motion import load_motion
+        from reconfig.arm.motion import load_motion
 
         path = self.out / "motion.npz"
         path.unlink(missing_ok=True)

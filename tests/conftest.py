@@ -2,7 +2,7 @@
 
 MuJoCo fixes its GL back end when first imported, and test modules import it while they are
 collected, so the back end that renders here (EGL, else OSMesa) is chosen now, in a child
-process (``reconfig.gl``), and passed on to pytest-xdist workers through the environment.
+process (``reconfig.view.gl``), and passed on to pytest-xdist workers through the environment.
 Tests that need a part this machine lacks (GL, OSMesa, Chromium) skip with the reason, or
 fail where ``RECONFIG_REQUIRE_SYSTEM_DEPS`` is set (CI, which installs them all).
 """
@@ -13,7 +13,7 @@ import shutil
 
 import pytest
 
-from reconfig import gl
+from reconfig.view import gl
 
 #: Set by the session (here) when no headless back end renders: why not.
 GL_UNAVAILABLE_ENV = "RECONFIG_GL_UNAVAILABLE"

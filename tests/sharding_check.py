@@ -12,8 +12,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from reconfig import generate
-from reconfig.task import save_suite
+from reconfig.core import generate
+from reconfig.core.task import save_suite
 from train import sharding
 from train.config import from_dict
 from train.loop import make_train

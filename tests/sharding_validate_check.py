@@ -6,8 +6,10 @@ import json
 
 import numpy as np
 
-from reconfig import generate, handling, sharding, validate_mjx
-from reconfig import validate as val
+from reconfig.arm import handling
+from reconfig.core import generate, sharding
+from reconfig.physics import validate as val
+from reconfig.physics import validate_mjx
 
 
 def main() -> None:

@@ -12,9 +12,11 @@ import sys
 import numpy as np
 import pytest
 
-from reconfig import cli, generate, handling
-from reconfig.motion import save_motion
-from reconfig.task import Plan, save_plan, save_suite, save_task
+from reconfig import cli
+from reconfig.arm import handling
+from reconfig.arm.motion import save_motion
+from reconfig.core import generate
+from reconfig.core.task import Plan, save_plan, save_suite, save_task
 
 
 @pytest.fixture(scope="module")
@@ -189,7 +191,7 @@ def test_closed_output_pipe_ends_quietly(files):
 
 
 def test_atomic_writes_use_unique_temporary_names(tmp_path):
-    from reconfig.task import temporary_sibling, write_bytes_atomic
+    from reconfig.core.task import temporary_sibling, write_bytes_atomic
 
     out = tmp_path / "r.mp4"
     a, b = temporary_sibling(out, ".partial.mp4"), temporary_sibling(out, ".partial.mp4")

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from envs import state as st
-from reconfig import generate, planners, rules
-from reconfig.search import astar
+from reconfig.commands import planners
+from reconfig.core import generate, rules
+from reconfig.plan.search import astar
 from train.beam import SearchOptions, state_hash
 
 
@@ -123,7 +124,7 @@ def test_bad_options_are_errors():
 
 
 def test_unknown_type_names_are_one_clear_error(checkpoint):
-    from reconfig.task import FormatError
+    from reconfig.core.task import FormatError
 
     task = generate.paper_task(0, 4).task  # the paper's 16 functions: not in the catalogue vocabulary
     with pytest.raises(FormatError, match=r"types \[.*'lidar'.*\] were not seen in training"):

@@ -6,8 +6,9 @@ import sys
 
 import pytest
 
-from reconfig import cli, generate
-from reconfig.task import Plan, load_suite, save_plan, save_task
+from reconfig import cli
+from reconfig.core import generate
+from reconfig.core.task import Plan, load_suite, save_plan, save_task
 
 
 def run_cli(*args):

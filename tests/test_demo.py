@@ -4,9 +4,9 @@ import io
 import json
 import os
 
-from reconfig import generate, rules
+from reconfig.core import generate, rules
+from reconfig.core.task import load_plan, load_task
 from reconfig.demo import main, run_demo
-from reconfig.task import load_plan, load_task
 
 
 def _tiny():

@@ -11,8 +11,8 @@ import pytest
 
 import envs
 from envs import wrappers
-from reconfig import generate, rules
-from reconfig.task import save_suite, save_task
+from reconfig.core import generate, rules
+from reconfig.core.task import save_suite, save_task
 
 N = 6
 

@@ -11,7 +11,7 @@ from scipy import stats
 
 import envs
 from envs import wrappers
-from reconfig import generate
+from reconfig.core import generate
 
 
 def _want(mask: np.ndarray, rank_of) -> int:

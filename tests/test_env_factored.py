@@ -9,8 +9,8 @@ import pytest
 
 import envs
 from envs import factored
-from reconfig import generate, rules
-from reconfig.successors import MoveModel, articulation_points
+from reconfig.core import generate, rules
+from reconfig.core.successors import MoveModel, articulation_points
 
 
 def _states(n: int, roll: bool, count: int = 4, walk: int = 6):

@@ -8,7 +8,7 @@ import pytest
 
 import envs
 from envs import generator
-from reconfig import generate, rules
+from reconfig.core import generate, rules
 
 
 def _host_task(goals, walk, b):

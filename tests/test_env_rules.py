@@ -1,4 +1,4 @@
-"""The JAX mask and step against the NumPy reference (reconfig.rules) on hundreds of states."""
+"""The JAX mask and step against the NumPy reference (reconfig.core.rules) on hundreds of states."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 import envs
 from envs import state as st
-from reconfig import generate, lattice, rules
-from reconfig.task import GoalEntry, Task
+from reconfig.core import generate, lattice, rules
+from reconfig.core.task import GoalEntry, Task
 
 # N from 3 to 16, with and without roll actions; one compile per entry.
 CONFIGS = [(3, False), (3, True), (6, True), (9, False), (12, True), (16, False), (16, True)]

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reconfig import generate, rules
 from reconfig.cli import main
-from reconfig.experts import build_experts, load_experts, save_experts
-from reconfig.task import FormatError, save_suite
+from reconfig.core import generate, rules
+from reconfig.core.experts import build_experts, load_experts, save_experts
+from reconfig.core.task import FormatError, save_suite
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 
 from envs import env as envs_env
-from reconfig import feasibility, generate, handling, planners, rules
+from reconfig.arm import feasibility, handling
+from reconfig.arm.motion import executed_actions, load_motion, replans
 from reconfig.cli import main
-from reconfig.motion import executed_actions, load_motion, replans
-from reconfig.successors import MoveModel
-from reconfig.task import Plan, parse_task, save_plan, save_task
+from reconfig.commands import planners
+from reconfig.core import generate, rules
+from reconfig.core.successors import MoveModel
+from reconfig.core.task import Plan, parse_task, save_plan, save_task
 
 MASK = jax.jit(feasibility.feasibility_mask, static_argnums=2)
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from reconfig import generate, rules
-from reconfig.task import parse_task
+from reconfig.core import generate, rules
+from reconfig.core.task import parse_task
 
 
 @pytest.mark.parametrize("roll_actions", [False, True])

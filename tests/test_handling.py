@@ -4,11 +4,12 @@ grasp and release, walking frames, relays, the CLI."""
 import numpy as np
 import pytest
 
-from reconfig import generate, handling, lattice, surface
-from reconfig import kinematics as kin
+from reconfig.arm import handling, surface
+from reconfig.arm import kinematics as kin
+from reconfig.arm.motion import PHASES, load_motion, save_motion
 from reconfig.cli import main
-from reconfig.motion import PHASES, load_motion, save_motion
-from reconfig.task import Plan, parse_task, save_plan, save_task
+from reconfig.core import generate, lattice
+from reconfig.core.task import Plan, parse_task, save_plan, save_task
 
 DT = 0.05
 
@@ -240,7 +241,7 @@ def test_arm_links_stay_out_of_the_structure(executed):
 
 @pytest.mark.parametrize("planner,seed", [("greedy", 40), ("greedy", 41), ("astar", 42)])
 def test_plans_from_the_planners_are_executed_or_reported(planner, seed):
-    from reconfig import planners
+    from reconfig.commands import planners
 
     entry = generate.scrambled_task(seed, 8, 4)
     result = planners.plan(entry.task, planner)

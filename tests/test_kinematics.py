@@ -4,8 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from reconfig import kinematics as kin
-from reconfig.mjmodel import arm_spec
+from reconfig.arm import kinematics as kin
+from reconfig.physics.mjmodel import arm_spec
 
 
 def random_q(rng, n):

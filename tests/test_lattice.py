@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from reconfig import lattice
+from reconfig.core import lattice
 
 
 def test_face_order_and_opposites():

@@ -5,8 +5,8 @@ batch. MJX compiles slowly on a CPU: one tiny batch (4 trajectories of 5 steps),
 import numpy as np
 import pytest
 
-from reconfig import mjmodel, verdict
-from reconfig import validate as val
+from reconfig.physics import mjmodel, verdict
+from reconfig.physics import validate as val
 
 CELLS = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [1, 0, 2]])
 BASE = np.eye(4)

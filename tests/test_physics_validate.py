@@ -5,10 +5,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from reconfig import generate, handling, mjmodel, verdict
-from reconfig import kinematics as kin
-from reconfig import trajectory as traj
-from reconfig import validate as val
+from reconfig.arm import handling
+from reconfig.arm import kinematics as kin
+from reconfig.arm import trajectory as traj
+from reconfig.core import generate
+from reconfig.physics import mjmodel, verdict
+from reconfig.physics import validate as val
 
 # A column of modules beside the foothold (the +z face of module 0 at the origin).
 CELLS = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [1, 0, 2]])
@@ -79,7 +81,7 @@ def test_too_fast_carry_exceeds_the_torque_limit():
 
 
 def test_carried_module_is_held_at_the_tool():
-    sim = __import__("reconfig.validate_cpu", fromlist=["Simulator"]).Simulator(len(CELLS), nthread=1)
+    sim = __import__("reconfig.physics.validate_cpu", fromlist=["Simulator"]).Simulator(len(CELLS), nthread=1)
     q = quintic(np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3]))
     batch = val.make_batch([val.Trajectory(q, BASE, CELLS, True)])
     _, state, _ = sim.simulate(batch)
@@ -149,7 +151,7 @@ def test_structure_after_release_has_the_module_in_its_new_cell():
     # Regression: the lift-off after a release used the structure from before the move, so the
     # arm seemed to pass through the module's old cell (scramble-n8-f3-s1, move 1: "link3
     # penetrates the structure by 0.501").
-    from reconfig.motion import structure_timeline
+    from reconfig.arm.motion import structure_timeline
 
     entry = generate.scrambled_task(1, 8, 3)
     motion = handling.execute_plan(entry.task, entry.reference_plan)

@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reconfig import generate, planners, rules
-from reconfig.search import astar
-from reconfig.task import FormatError, parse_task
+from reconfig.commands import planners
+from reconfig.core import generate, rules
+from reconfig.core.task import FormatError, parse_task
+from reconfig.plan.search import astar
 
 
 def _identity(task, state):

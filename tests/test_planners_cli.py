@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from reconfig import generate
 from reconfig.cli import main
-from reconfig.task import load_plan, save_task
+from reconfig.core import generate
+from reconfig.core.task import load_plan, save_task
 
 
 @pytest.fixture()
@@ -60,7 +60,7 @@ def test_policy_without_checkpoint_names_the_shipped_ones(tmp_path, capsys):
 
 
 def test_policy_refuses_type_names_outside_its_vocabulary_in_one_line(tmp_path, capsys):
-    from reconfig.planners import shipped_policy
+    from reconfig.commands.planners import shipped_policy
 
     path = tmp_path / "paper.json"
     save_task(generate.paper_task(0, 4).task, path)  # 16 functions; the shipped n8 policy knows 7
@@ -73,7 +73,7 @@ def test_planners_do_not_import_train_until_the_policy_is_asked_for():
     import subprocess
     import sys
 
-    code = ("import sys, reconfig.planners, reconfig.experts, reconfig.commands.plan, reconfig.commands.experts; "
+    code = ("import sys, reconfig.commands.planners, reconfig.core.experts, reconfig.commands.plan, reconfig.commands.experts; "
             "print(sorted(m for m in sys.modules if m == 'train' or m.startswith('train.')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
@@ -88,8 +88,9 @@ def test_policy_with_a_directory_that_is_no_run_is_reported(task_file, tmp_path,
 def test_policy_planner_runs_a_trained_checkpoint_and_its_plan_is_checked(tmp_path, capsys):
     from train_helpers import tiny_config, tiny_suite
 
-    from reconfig import planners, rules
-    from reconfig.task import load_suite
+    from reconfig.commands import planners
+    from reconfig.core import rules
+    from reconfig.core.task import load_suite
     from train import loop
 
     suite = tiny_suite(tmp_path)

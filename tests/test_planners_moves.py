@@ -1,4 +1,4 @@
-"""The fast move generator and the heuristics against the NumPy rules (reconfig.rules)."""
+"""The fast move generator and the heuristics against the NumPy rules (reconfig.core.rules)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import itertools
 import numpy as np
 import pytest
 
-from reconfig import generate, lattice, rules
-from reconfig.search import Assignment, Misplaced
-from reconfig.successors import MoveModel, articulation_points
+from reconfig.core import generate, lattice, rules
+from reconfig.core.successors import MoveModel, articulation_points
+from reconfig.plan.search import Assignment, Misplaced
 
 
 def _states(task, steps, seed):

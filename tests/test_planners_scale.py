@@ -6,7 +6,8 @@ import tracemalloc
 
 import pytest
 
-from reconfig import generate, planners, rules
+from reconfig.commands import planners
+from reconfig.core import generate, rules
 
 
 @pytest.mark.parametrize("planner", ["astar", "wastar", "greedy"])
@@ -26,7 +27,7 @@ def test_huge_bounds_plan_in_small_memory(planner):
 def test_large_suites_are_regenerated_not_edited():
     """The first task of each part of heldout-n32 is what ``suite make-all`` generates."""
     from reconfig.commands.suite import MIXED_SUITES
-    from reconfig.task import load_suite
+    from reconfig.core.task import load_suite
 
     n, bounds, parts = MIXED_SUITES["heldout-n32"]
     _name, entries = load_suite("experiments/suites/heldout-n32.json")
@@ -41,7 +42,7 @@ def test_large_suites_are_regenerated_not_edited():
 
 def test_greedy_plans_check_at_64_modules():
     """Greedy solves a scramble and an independent pair of heldout-n64 with legal plans."""
-    from reconfig.task import load_suite
+    from reconfig.core.task import load_suite
 
     entries = load_suite("experiments/suites/heldout-n64.json")[1]
     for entry in (entries[0], entries[15]):
@@ -53,8 +54,8 @@ def test_greedy_plans_check_at_64_modules():
 @pytest.mark.parametrize("roll", [False, True])
 def test_greedy_candidate_filter_keeps_every_lowering_move(roll):
     """Every successor that lowers the assignment bound is among the moves greedy generates."""
-    from reconfig.greedy import _Greedy
-    from reconfig.successors import MoveModel
+    from reconfig.core.successors import MoveModel
+    from reconfig.plan.greedy import _Greedy
 
     for seed in range(3):
         entry = generate.scrambled_task(seed, 10, 6, bounds=4, roll_actions=roll)

@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from reconfig import generate, gl, handling, kinematics, lattice, rules
+from reconfig.arm import handling, kinematics
 from reconfig.cli import main
-from reconfig.playback import Playback, joint_frames
-from reconfig.render import SceneRenderer, render
-from reconfig.task import Plan, save_plan, save_task
+from reconfig.core import generate, lattice, rules
+from reconfig.core.task import Plan, save_plan, save_task
+from reconfig.view import gl
+from reconfig.view.playback import Playback, joint_frames
+from reconfig.view.render import SceneRenderer, render
 
 
 def cli_env(**changes) -> dict:

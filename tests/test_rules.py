@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from reconfig import generate, lattice, rules
-from reconfig.task import GoalEntry, Task
+from reconfig.core import generate, lattice, rules
+from reconfig.core.task import GoalEntry, Task
 
 
 def make_task(cells, bounds=3, roll_actions=False):

@@ -4,7 +4,8 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from reconfig import generate, lattice, surface
+from reconfig.arm import surface
+from reconfig.core import generate, lattice
 
 
 def surface_of(cells, rotations=None):

@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from reconfig import generate
-from reconfig.task import (
+from reconfig.core import generate
+from reconfig.core.task import (
     FormatError,
     Plan,
     load_plan,

@@ -6,9 +6,10 @@ import time
 
 import pytest
 
-from reconfig import cli, generate, rules
+from reconfig import cli
 from reconfig.commands.task import _labels, legal_move_count, satisfied_entries
-from reconfig.task import parse_task, save_task
+from reconfig.core import generate, rules
+from reconfig.core.task import parse_task, save_task
 
 
 def block_task(side: int, bounds: int, hollow: bool = False, types=("s",)):

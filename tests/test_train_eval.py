@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from reconfig import generate, rules
+from reconfig.core import generate, rules
 from train.evaluate import revisit_mask, reward_curve, summary
 
 
@@ -42,8 +42,8 @@ def test_summary_and_reward_curve():
 def test_expert_file_gives_legal_observed_pairs(tmp_path):
     from train_helpers import tiny_config, tiny_suite
 
-    from reconfig.experts import build_experts, save_experts
-    from reconfig.task import load_suite
+    from reconfig.core.experts import build_experts, save_experts
+    from reconfig.core.task import load_suite
     from train.loop import make_env, make_expert
 
     suite = tiny_suite(tmp_path)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from train_helpers import tiny_config, tiny_suite
 
-from reconfig import rules
-from reconfig.task import load_suite
+from reconfig.core import rules
+from reconfig.core.task import load_suite
 from train import loop
 from train.checkpoint import Checkpointer, load_policy
 from train.evaluate import evaluate, summary

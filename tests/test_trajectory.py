@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from reconfig import kinematics as kin
-from reconfig import trajectory as traj
+from reconfig.arm import kinematics as kin
+from reconfig.arm import trajectory as traj
 
 DT = 0.05
 

@@ -6,8 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from reconfig import generate, handling
-from reconfig import validate as val
+from reconfig.arm import handling
+from reconfig.core import generate
+from reconfig.physics import validate as val
 
 
 @pytest.fixture(scope="module")

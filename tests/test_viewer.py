@@ -19,9 +19,9 @@ import pytest
 from PIL import Image
 from websockets.sync.client import connect
 
-from reconfig import generate
-from reconfig.task import Plan
-from reconfig.viewer import html_page, scene_data, write_viewer
+from reconfig.core import generate
+from reconfig.core.task import Plan
+from reconfig.view.viewer import html_page, scene_data, write_viewer
 
 #: A task name that ends or keeps open a script element unless the page escapes it.
 HOSTILE_NAME = "<!--<script>x</script><b>&amp;"
@@ -155,7 +155,7 @@ def test_viewer_loads_in_chromium_with_one_mesh_per_module(page, viewer_file, tm
 
 def test_html_page_escapes_script_end_in_data():
     entry = generate.scrambled_task(1, 4, 2)
-    from reconfig.playback import Playback
+    from reconfig.view.playback import Playback
 
     data = scene_data(Playback(entry.task, Plan("x</script><b>", "p", entry.reference_plan), frames_per_move=2))
     for name in ("evil</script><script>alert(1)</script>", HOSTILE_NAME):
@@ -169,7 +169,7 @@ def test_html_page_escapes_script_end_in_data():
 
 
 def test_viewer_with_arm_motion_in_chromium(page, tmp_path):
-    from reconfig import handling
+    from reconfig.arm import handling
 
     entry = generate.scrambled_task(3, 5, 2)
     plan = Plan(entry.task.name, "reference", entry.reference_plan)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from reconfig import generate
-from reconfig.task import save_suite
+from reconfig.core import generate
+from reconfig.core.task import save_suite
 from train import config as train_config
 
 

@@ -9,7 +9,7 @@ by the log-probability minus ``value_weight`` times it). ``jax.lax.top_k`` over 
 candidate scores preselects ``8 W`` of them (by log-probability whatever the ranking); among those, duplicates of a better candidate and
 states already kept at an earlier depth (a closed set) are dropped, and the W best distinct
 successors form the next beam. States are compared by ``state_hash``, which merges
-interchangeable modules the way A* does (``reconfig.successors.MoveModel.key``). The search
+interchangeable modules the way A* does (``reconfig.core.successors.MoveModel.key``). The search
 stops at the first depth where a preselected successor solves the task (all paths of a depth
 are equally long, so that plan is the shortest the search found), when the beam is empty, or at
 ``max_steps``.
@@ -36,7 +36,7 @@ from flax import struct
 from envs import state as st
 from envs.bank import bank_from_tasks
 from envs.env import Env
-from reconfig.task import SuiteEntry, Task
+from reconfig.core.task import SuiteEntry, Task
 from train.distributions import masked_logits
 from train.evaluate import revisit_mask
 

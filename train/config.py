@@ -21,7 +21,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from reconfig.task import FormatError
+from reconfig.core.task import FormatError
 from train import hyper
 
 ALGORITHMS = ("a2c", "ppo", "sac", "bc", "gail")
@@ -53,7 +53,7 @@ class EnvConfig:
     progress_weight: float = 0.0
     success_bonus: float = 1.0
     step_cost: float = 0.01
-    arm_mask: bool = False  # AND the arm-feasibility mask (reconfig.feasibility) into the action mask
+    arm_mask: bool = False  # AND the arm-feasibility mask (reconfig.arm.feasibility) into the action mask
 
 
 @dataclasses.dataclass(frozen=True)

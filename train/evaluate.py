@@ -15,7 +15,7 @@ from envs import state as st
 from envs import tables
 from envs.bank import bank_from_tasks
 from envs.env import Env
-from reconfig.task import SuiteEntry, Task
+from reconfig.core.task import SuiteEntry, Task
 from train.distributions import MaskedCategorical
 
 

@@ -1,5 +1,5 @@
 """Expert (observation, action) pairs for behaviour cloning and GAIL: from a suite's reference
-plans, from an expert file of ``reconfig.experts`` (``imitation.expert``), or from walks generated
+plans, from an expert file of ``reconfig.core.experts`` (``imitation.expert``), or from walks generated
 on the device.
 
 The paper's expert is a random walk away from the goal, reversed; suites made by scrambling carry
@@ -17,9 +17,9 @@ import numpy as np
 
 from envs import state as st
 from envs.generator import make_bank
-from reconfig import rules
-from reconfig.experts import load_experts
-from reconfig.task import SuiteEntry
+from reconfig.core import rules
+from reconfig.core.experts import load_experts
+from reconfig.core.task import SuiteEntry
 
 
 def pairs_from_plans(entries: Sequence[SuiteEntry]):
@@ -49,7 +49,7 @@ def dataset(env, entries: Sequence[SuiteEntry]) -> dict:
 
 
 def from_file(env, path) -> dict:
-    """Expert pairs of a ``reconfig-experts/1`` file (``reconfig.experts``: A*, greedy or walks)."""
+    """Expert pairs of a ``reconfig-experts/1`` file (``reconfig.core.experts``: A*, greedy or walks)."""
     data = load_experts(path)
     tasks = [data.task(t) for t in range(data.n_tasks)]
     if tasks and tasks[0].n_modules != env.n_modules:

@@ -24,7 +24,7 @@ from typing import Any
 import jax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from reconfig.sharding import AXIS, data_mesh, shard_batch
+from reconfig.core.sharding import AXIS, data_mesh, shard_batch
 
 __all__ = ["AXIS", "MODES", "ShardedProgram", "choose_mode", "data_mesh", "place", "runner_shardings",
            "shard_batch", "shard_program"]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from reconfig import rules
-from reconfig.task import load_plan, load_task
+from reconfig.core import rules
+from reconfig.core.task import load_plan, load_task
 
 
 def register(sub) -> None:

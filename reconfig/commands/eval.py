@@ -38,7 +38,7 @@ def _baseline(entries, solve) -> list[int | None]:
 def run(args) -> int:
     from reconfig.cli import InputError
     from reconfig.commands.plan import search_options
-    from reconfig.task import load_suite, write_json_atomic
+    from reconfig.core.task import load_suite, write_json_atomic
     from train.beam import describe
     from train.evaluate import evaluate, reward_curve, summary
     from train.policy_planner import policy_env, shipped_checkpoint
@@ -64,7 +64,7 @@ def run(args) -> int:
               **summary(result, [len(e.reference_plan) if e.reference_plan else None for e in entries])}
     rows = [(f"policy ({planner})", report["success_rate"], report["mean_moves"])]
     if args.astar:
-        from reconfig.search import astar
+        from reconfig.plan.search import astar
 
         ref = _baseline(entries, lambda t: astar(t, node_budget=args.astar))
         s = summary(result, ref)
@@ -72,7 +72,7 @@ def run(args) -> int:
         report["astar"]["solved"] = sum(m is not None for m in ref)
         rows.append(("A*", report["astar"]["solved"] / len(entries), _mean([m for m in ref if m is not None])))
     if args.greedy:
-        from reconfig.greedy import greedy
+        from reconfig.plan.greedy import greedy
 
         ref = _baseline(entries, greedy)
         s = summary(result, ref)
@@ -104,7 +104,7 @@ def run(args) -> int:
 def _search(tasks, checkpoint: str, max_steps, options: dict):
     """Beam search or sampling of the policy on every task (one vmapped program); each plan is
     checked with the rules and counts as solved only when the check says so."""
-    from reconfig import rules
+    from reconfig.core import rules
     from train.policy_planner import search_options, search_suite
 
     cost = options.get("cost_checkpoint")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from reconfig.experts import SOURCES, build_experts, save_experts
-from reconfig.search import HEURISTICS
-from reconfig.task import load_suite
+from reconfig.core.experts import SOURCES, build_experts, save_experts
+from reconfig.core.task import load_suite
+from reconfig.plan.search import HEURISTICS
 
 
 def register(sub) -> None:

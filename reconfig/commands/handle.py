@@ -3,9 +3,11 @@ where the arm cannot execute a move (docs/motion.md)."""
 
 from __future__ import annotations
 
-from reconfig import handling, planners, rules
-from reconfig.motion import executed_actions, replans, save_motion
-from reconfig.task import Plan, load_plan, load_task, save_plan
+from reconfig.arm import handling
+from reconfig.arm.motion import executed_actions, replans, save_motion
+from reconfig.commands import planners
+from reconfig.core import rules
+from reconfig.core.task import Plan, load_plan, load_task, save_plan
 
 
 def register(sub) -> None:

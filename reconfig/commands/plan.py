@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from reconfig import lattice
-from reconfig.planners import PLANNERS, plan
-from reconfig.search import HEURISTICS
-from reconfig.task import load_task, save_plan
+from reconfig.commands.planners import PLANNERS, plan
+from reconfig.core import lattice
+from reconfig.core.task import load_task, save_plan
+from reconfig.plan.search import HEURISTICS
 
 
 def register(sub) -> None:

@@ -6,7 +6,7 @@ import os
 import subprocess
 import sys
 
-from reconfig.task import load_plan, load_task
+from reconfig.core.task import load_plan, load_task
 
 
 def _common(parser) -> None:
@@ -37,8 +37,8 @@ def register(sub) -> None:
 
 
 def _inputs(args):
+    from reconfig.arm.motion import load_motion
     from reconfig.cli import InputError
-    from reconfig.motion import load_motion
 
     if args.frames_per_move < 1 or args.max_frames < 1 or args.fps <= 0:
         raise InputError("--frames-per-move, --max-frames and --fps must be positive")
@@ -61,10 +61,10 @@ def _size(text: str) -> tuple[int, int]:
 
 def _gl_fallback(args) -> int | None:
     """None when this process's ``MUJOCO_GL`` back end renders here (probed in a child process,
-    ``reconfig.gl``); otherwise this command rerun in a child with the first back end that does
+    ``reconfig.view.gl``); otherwise this command rerun in a child with the first back end that does
     (EGL, then OSMesa), or InputError saying what is missing when none does."""
-    from reconfig import gl
     from reconfig.cli import InputError
+    from reconfig.view import gl
 
     current = os.environ["MUJOCO_GL"]
     if os.environ.get(gl.PROBED_ENV) == current:
@@ -96,7 +96,7 @@ def run_render(args) -> int:
     fallback = _gl_fallback(args)
     if fallback is not None:
         return fallback
-    from reconfig.render import render
+    from reconfig.view.render import render
 
     try:
         result = render(task, plan, args.out, motion, width=width, height=height, fps=args.fps,
@@ -110,7 +110,7 @@ def run_render(args) -> int:
 
 def run_view(args) -> int:
     from reconfig.cli import InputError
-    from reconfig.viewer import write_viewer
+    from reconfig.view.viewer import write_viewer
 
     if not args.out.lower().endswith((".html", ".htm")):
         raise InputError(f"--out: {args.out}: the viewer is an .html file")

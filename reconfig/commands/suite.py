@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from reconfig import generate
-from reconfig.task import save_suite
+from reconfig.core import generate
+from reconfig.core.task import save_suite
 
 #: The committed suites under experiments/suites: name -> generator arguments.
 STANDARD_SUITES = {

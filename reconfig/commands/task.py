@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from reconfig import generate, lattice, rules
-from reconfig.successors import articulation_points
-from reconfig.task import MAX_BOUNDS, load_task, max_modules, save_task
+from reconfig.core import generate, lattice, rules
+from reconfig.core.successors import articulation_points
+from reconfig.core.task import MAX_BOUNDS, load_task, max_modules, save_task
 
 
 def register(sub) -> None:

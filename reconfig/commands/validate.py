@@ -8,10 +8,12 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from reconfig import handling, rules, verdict
-from reconfig import validate as val
-from reconfig.motion import load_motion, mismatch
-from reconfig.task import load_plan, load_suite, load_task, write_json_atomic
+from reconfig.arm import handling
+from reconfig.arm.motion import load_motion, mismatch
+from reconfig.core import rules
+from reconfig.core.task import load_plan, load_suite, load_task, write_json_atomic
+from reconfig.physics import validate as val
+from reconfig.physics import verdict
 
 REPORT_FORMAT = "reconfig-validation/1"
 
@@ -36,13 +38,13 @@ def register(sub) -> None:
 
 
 def _backend_options(args) -> dict:
-    """MJX: a device mesh when more than one device is used (``reconfig.sharding``)."""
+    """MJX: a device mesh when more than one device is used (``reconfig.core.sharding``)."""
     if args.backend != "mjx":
         return {}
     import jax
 
     from reconfig.cli import InputError
-    from reconfig.sharding import data_mesh
+    from reconfig.core.sharding import data_mesh
 
     try:
         mesh = data_mesh(args.devices)

@@ -14,9 +14,10 @@ import dataclasses
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from reconfig import kinematics, lattice, rules
-from reconfig.motion import PHASES, Motion, span_index, structure_timeline
-from reconfig.task import Plan, Task
+from reconfig.arm import kinematics
+from reconfig.arm.motion import PHASES, Motion, span_index, structure_timeline
+from reconfig.core import lattice, rules
+from reconfig.core.task import Plan, Task
 
 #: Sixteen distinguishable colours (RGB 0..1), assigned to types in the task's type order.
 PALETTE = np.array([

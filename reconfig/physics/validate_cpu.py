@@ -25,8 +25,9 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from reconfig import kinematics, mjmodel, verdict
-from reconfig.validate import Batch
+from reconfig.arm import kinematics
+from reconfig.physics import mjmodel, verdict
+from reconfig.physics.validate import Batch
 
 _CONTROL_SPEC = int(
     mujoco.mjtState.mjSTATE_CTRL.value

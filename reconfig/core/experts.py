@@ -31,8 +31,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from reconfig import planners, rules
-from reconfig.task import FormatError, GoalEntry, SuiteEntry, Task, write_bytes_atomic
+from reconfig.commands import planners
+from reconfig.core import rules
+from reconfig.core.task import FormatError, GoalEntry, SuiteEntry, Task, write_bytes_atomic
 
 EXPERTS_FORMAT = "reconfig-experts/1"
 SOURCES = ("astar", "wastar", "greedy", "reversed_walk")

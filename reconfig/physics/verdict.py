@@ -24,8 +24,8 @@ import dataclasses
 
 import numpy as np
 
-from reconfig import mjmodel
-from reconfig.kinematics import JOINT_LIMITS
+from reconfig.arm.kinematics import JOINT_LIMITS
+from reconfig.physics import mjmodel
 
 #: Largest joint tracking error (rad) a passing trajectory may show.
 TRACKING_TOL = 0.02

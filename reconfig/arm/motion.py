@@ -1,6 +1,6 @@
 """The motion file: a whole plan as a timed joint trajectory of the walking arm, with events.
 
-Written by ``reconfig handle`` (``reconfig.handling.execute_plan``), read by physics
+Written by ``reconfig handle`` (``reconfig.arm.handling.execute_plan``), read by physics
 validation and rendering; docs/motion.md explains the handling procedure. Stored as NPZ
 (``numpy.savez_compressed``, written atomically); every array is indexed by sample ``s`` at a
 fixed time step ``dt``:
@@ -58,7 +58,7 @@ import zlib
 
 import numpy as np
 
-from reconfig.task import FormatError, check_input_file, max_file_bytes, max_modules, write_bytes_atomic
+from reconfig.core.task import FormatError, check_input_file, max_file_bytes, max_modules, write_bytes_atomic
 
 MOTION_FORMAT = "reconfig-motion/1"
 PHASES = ("idle", "walk", "approach", "grasp", "retreat", "carry", "dock", "release", "relay")

@@ -27,7 +27,7 @@ import itertools
 
 import numpy as np
 
-from reconfig import lattice
+from reconfig.core import lattice
 
 EDGE_KINDS = ("flat", "convex", "concave")
 

@@ -1,6 +1,6 @@
 """Arm-feasibility mask: the moves that the walking arm cannot execute from any single foothold.
 
-A move ``(i, j, k, r)`` is executed by one transfer (``reconfig.handling``): from a foothold
+A move ``(i, j, k, r)`` is executed by one transfer (``reconfig.arm.handling``): from a foothold
 (free face of a module other than ``i``) the tool latches a free face ``d`` of ``i``, pulls the
 module out along ``d`` (P1), carries it to P2 one cell off the target along a free direction
 ``e``, pushes it in and lets go. Here a move is *feasible* when some foothold and some grasp
@@ -33,10 +33,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from reconfig import handling, lattice
-from reconfig import kinematics as kin
-from reconfig.successors import MoveModel
-from reconfig.task import Task
+from reconfig.arm import handling
+from reconfig.arm import kinematics as kin
+from reconfig.core import lattice
+from reconfig.core.successors import MoveModel
+from reconfig.core.task import Task
 
 #: Half width of the tabulated window of cell offsets from the foothold module.
 WINDOW = int(np.ceil(kin.REACH)) + 2

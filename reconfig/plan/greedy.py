@@ -22,9 +22,9 @@ import time
 
 import numpy as np
 
-from reconfig.search import Assignment, PlanResult, best_first
-from reconfig.successors import MoveModel
-from reconfig.task import Task
+from reconfig.core.successors import MoveModel
+from reconfig.core.task import Task
+from reconfig.plan.search import Assignment, PlanResult, best_first
 
 
 class _Tiebreak:

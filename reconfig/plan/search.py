@@ -34,8 +34,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from reconfig.successors import MoveModel
-from reconfig.task import Plan, Task
+from reconfig.core.successors import MoveModel
+from reconfig.core.task import Plan, Task
 
 HEURISTICS = ("misplaced", "assignment")
 _EXCLUDED = 10**6  # cost of a module-entry pair that can never hold

@@ -16,16 +16,16 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from reconfig import rules
-from reconfig.greedy import greedy
-from reconfig.search import PlanResult, astar
-from reconfig.task import Task
+from reconfig.core import rules
+from reconfig.core.task import Task
+from reconfig.plan.greedy import greedy
+from reconfig.plan.search import PlanResult, astar
 
 __all__ = ["PLANNERS", "SHIPPED_POLICIES", "PlanResult", "arm_replanner", "plan", "plan_arm_aware", "planner_options",
            "search_of", "shipped_policy"]
 
 #: Released policy checkpoints, one folder ``n<N>`` per module count (experiments/checkpoints/README.md).
-SHIPPED_POLICIES = Path(__file__).resolve().parents[1] / "experiments" / "checkpoints"
+SHIPPED_POLICIES = Path(__file__).resolve().parents[2] / "experiments" / "checkpoints"
 
 
 def shipped_policy(n_modules: int) -> Path | None:
@@ -52,7 +52,7 @@ def search_of(name: str, **options) -> Callable[..., PlanResult]:
 def arm_replanner(search: Callable[..., PlanResult]) -> Callable[[Task, set], PlanResult]:
     """``handling.execute_plan``'s ``replan``: ``search`` over the moves of
     ``feasibility.ArmAwareModel`` (arm-feasible, not forbidden)."""
-    from reconfig.feasibility import ArmAwareModel
+    from reconfig.arm.feasibility import ArmAwareModel
 
     return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden))
 
@@ -66,8 +66,8 @@ def plan_arm_aware(task: Task, search: Callable[..., PlanResult]) -> PlanResult:
     no optimality bound with respect to all legal moves (``lower_bound`` is the misplaced
     count); ``extra`` records ``arm_aware``, ``replans``, the moves replanning replaced and
     ``optimal_among_kept`` (exact A*, no replan: optimal among the moves the mask keeps)."""
-    from reconfig import handling
-    from reconfig.motion import executed_actions, replans
+    from reconfig.arm import handling
+    from reconfig.arm.motion import executed_actions, replans
 
     start = time.perf_counter()
     replanner = arm_replanner(search)

@@ -16,15 +16,15 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from reconfig.motion import Motion
-from reconfig.playback import Playback, type_colours
-from reconfig.task import Plan, Task, write_bytes_atomic
+from reconfig.arm.motion import Motion
+from reconfig.core.task import Plan, Task, write_bytes_atomic
+from reconfig.view.playback import Playback, type_colours
 
 ASSETS = "viewer_assets"
 
 
 def _asset(name: str) -> str:
-    return resources.files("reconfig").joinpath(ASSETS, name).read_text(encoding="utf-8")
+    return resources.files("reconfig.view").joinpath(ASSETS, name).read_text(encoding="utf-8")
 
 
 def _hex(rgb) -> str:

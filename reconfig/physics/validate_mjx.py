@@ -1,6 +1,6 @@
 """MJX back end of physics validation: ``jax.vmap`` over trajectories, ``lax.scan`` over time.
 
-The compiled model is the one of ``reconfig.mjmodel``; each trajectory only sets data fields
+The compiled model is the one of ``reconfig.physics.mjmodel``; each trajectory only sets data fields
 (arm and payload ``qpos``, slot ``mocap_pos``/``mocap_quat``, the weld's ``eq_active``). Per-step metrics come out of the scan and are folded on the device, so only
 (B,) numbers leave it. Works in float32, as MJX does by default.
 """
@@ -14,8 +14,9 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from reconfig import mjmodel, sharding, verdict
-from reconfig.validate import Batch
+from reconfig.core import sharding
+from reconfig.physics import mjmodel, verdict
+from reconfig.physics.validate import Batch
 
 
 def device_batch(batch: Batch) -> dict:
@@ -78,7 +79,7 @@ def cached_validator(n_slots: int):
 
 
 def reduce(batch: Batch, mesh=None) -> dict:
-    """Folded metrics (B,) as NumPy arrays. With a ``reconfig.sharding.data_mesh`` the batch is
+    """Folded metrics (B,) as NumPy arrays. With a ``reconfig.core.sharding.data_mesh`` the batch is
     split over its devices (padded to a multiple of their number), one program for all."""
     arrays = device_batch(batch)
     size = batch.q_ref.shape[0]

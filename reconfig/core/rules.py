@@ -11,8 +11,8 @@ import dataclasses
 
 import numpy as np
 
-from reconfig import lattice
-from reconfig.task import Task
+from reconfig.core import lattice
+from reconfig.core.task import Task
 
 RULES = ("R1", "R2", "R3", "R4", "R5", "R6", "R7", "R8")
 RULE_TEXT = {

@@ -34,7 +34,7 @@ import functools
 import mujoco
 import numpy as np
 
-from reconfig.kinematics import JOINT_LIMITS, LINKS
+from reconfig.arm.kinematics import JOINT_LIMITS, LINKS
 
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
 #: Bodies of the chain, base to tool; joint ``JOINT_NAMES[k]`` sits at the origin of body k+1.

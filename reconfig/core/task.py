@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from reconfig import lattice
+from reconfig.core import lattice
 
 TASK_FORMAT = "reconfig-task/1"
 PLAN_FORMAT = "reconfig-plan/1"

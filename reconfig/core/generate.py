@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from reconfig import lattice, rules
-from reconfig.successors import MoveModel
-from reconfig.task import GoalEntry, SuiteEntry, Task, parse_task
+from reconfig.core import lattice, rules
+from reconfig.core.successors import MoveModel
+from reconfig.core.task import GoalEntry, SuiteEntry, Task, parse_task
 
 #: Module types and their functional body face (None: orientation-free).
 CATALOGUE: dict[str, int | None] = {

@@ -1,5 +1,5 @@
 #!/bin/sh
-# Rebuild three.bundle.min.js, the vendored three.js that reconfig/viewer.py inlines into its
+# Rebuild three.bundle.min.js, the vendored three.js that reconfig/view/viewer.py inlines into its
 # HTML pages, from the npm registry. Needs node and npm; the viewer itself needs neither.
 set -eu
 THREE_VERSION=0.187.0

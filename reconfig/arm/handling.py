@@ -26,14 +26,15 @@ import time
 
 import numpy as np
 
-from reconfig import kinematics as kin
-from reconfig import lattice, rules, surface
-from reconfig import trajectory as traj
-from reconfig.mjmodel import ARM_RADIUS
-from reconfig.motion import PHASES, Motion
-from reconfig.successors import MoveModel
-from reconfig.task import Task
-from reconfig.verdict import PENETRATION_TOL
+from reconfig.arm import kinematics as kin
+from reconfig.arm import surface
+from reconfig.arm import trajectory as traj
+from reconfig.arm.motion import PHASES, Motion
+from reconfig.core import lattice, rules
+from reconfig.core.successors import MoveModel
+from reconfig.core.task import Task
+from reconfig.physics.mjmodel import ARM_RADIUS
+from reconfig.physics.verdict import PENETRATION_TOL
 
 #: Distance (module edges) the tool approaches and lifts off a face before and after latching.
 LATCH_CLEARANCE = 0.3

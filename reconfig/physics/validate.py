@@ -1,11 +1,11 @@
 """Physics validation of arm trajectories: batches of reference joint trajectories, simulated
-with the one model of ``reconfig.mjmodel`` on C MuJoCo (``validate_cpu``) or MJX
-(``validate_mjx``), judged by ``reconfig.verdict``.
+with the one model of ``reconfig.physics.mjmodel`` on C MuJoCo (``validate_cpu``) or MJX
+(``validate_mjx``), judged by ``reconfig.physics.verdict``.
 
 A ``Trajectory`` is one stretch of motion with a fixed foothold, a fixed structure and a fixed
 carried state: reference angles ``q`` sampled at ``mjmodel.TIMESTEP``, the base frame, the
 occupied cells (world lattice) and whether a module is held. The simulation runs in the base
-frame (see ``reconfig.mjmodel``): ``make_batch`` moves the cells there. ``trajectories_from_motion`` cuts a motion file
+frame (see ``reconfig.physics.mjmodel``): ``make_batch`` moves the cells there. ``trajectories_from_motion`` cuts a motion file
 into such stretches (at every walk, grasp, release and move boundary) and resamples it;
 ``make_batch`` pads them into arrays. The arm starts on its reference at rest.
 """
@@ -17,10 +17,10 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from reconfig import mjmodel
-from reconfig.kinematics import forward_kinematics
-from reconfig.motion import PHASES, Motion, span_index, structure_timeline
-from reconfig.verdict import Verdict
+from reconfig.arm.kinematics import forward_kinematics
+from reconfig.arm.motion import PHASES, Motion, span_index, structure_timeline
+from reconfig.physics import mjmodel
+from reconfig.physics.verdict import Verdict
 
 BACKENDS = ("cpu", "mjx")
 #: Phases whose clearance counts: the transit between leaving a cell and docking.
@@ -166,11 +166,11 @@ def trajectories_from_motion(motion: Motion) -> list[Trajectory]:
 def validate(batch: Batch, backend: str = "cpu", **options) -> list[Verdict]:
     """Simulate and judge every trajectory of ``batch`` on ``backend`` ("cpu" or "mjx")."""
     if backend == "cpu":
-        from reconfig import validate_cpu
+        from reconfig.physics import validate_cpu
 
         return validate_cpu.validate(batch, **options)
     if backend == "mjx":
-        from reconfig import validate_mjx
+        from reconfig.physics import validate_mjx
 
         return validate_mjx.validate(batch, **options)
     raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")

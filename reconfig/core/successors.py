@@ -15,8 +15,8 @@ import bisect
 
 import numpy as np
 
-from reconfig import lattice
-from reconfig.task import Task
+from reconfig.core import lattice
+from reconfig.core.task import Task
 
 _FACE_DIRECTION = lattice.FACE_DIRECTION.tolist()
 _ROLL = lattice.ROLL.tolist()

@@ -7,7 +7,7 @@ gets a caption (move, module, from, to, distance to goal), a legend of types and
 bar of the plan, drawn with Pillow. MP4 goes through imageio-ffmpeg's packaged ffmpeg.
 
 Headless rendering needs ``MUJOCO_GL=egl`` (or ``osmesa``) set before mujoco is imported
-(``reconfig.gl``); ``check_gl`` finds out in a child process whether it works here.
+(``reconfig.view.gl``); ``check_gl`` finds out in a child process whether it works here.
 """
 
 from __future__ import annotations
@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from reconfig import gl, lattice
-from reconfig.motion import Motion
-from reconfig.playback import Frame, Playback, type_colours
-from reconfig.task import Plan, Task, check_output, temporary_sibling
+from reconfig.arm.motion import Motion
+from reconfig.core import lattice
+from reconfig.core.task import Plan, Task, check_output, temporary_sibling
+from reconfig.view import gl
+from reconfig.view.playback import Frame, Playback, type_colours
 
 gl.set_default()
 import mujoco  # noqa: E402  (MUJOCO_GL must be set first)
@@ -190,7 +191,7 @@ class SceneRenderer:
 
 def check_gl() -> None:
     """Raise RuntimeError (one line, why) when this process's ``MUJOCO_GL`` back end cannot
-    render here; probed in a child process (``reconfig.gl.probe``), so a GL abort cannot kill us."""
+    render here; probed in a child process (``reconfig.view.gl.probe``), so a GL abort cannot kill us."""
     reason = gl.probe(os.environ["MUJOCO_GL"])
     if reason is not None:
         raise RuntimeError(gl.explain({os.environ["MUJOCO_GL"]: reason}))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from reconfig import kinematics as kin
+from reconfig.arm import kinematics as kin
 
 #: Peak speed and acceleration of a rest-to-rest quintic over unit distance and unit time.
 QUINTIC_PEAK_SPEED = 15.0 / 8.0
