@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchlib import git_commit  # noqa: E402
 
 from reconfig.core import rules  # noqa: E402
-from reconfig.core.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import load_suite  # noqa: E402
 from reconfig.plan.greedy import greedy  # noqa: E402
 from reconfig.plan.search import astar  # noqa: E402
 

@@ -35,7 +35,7 @@ from benchlib import git_commit  # noqa: E402
 
 from envs.wrappers import DRAWS  # noqa: E402
 from reconfig.core import generate, rules  # noqa: E402
-from reconfig.core.task import write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
 
 #: ``--preset gpu``: the rows of issue 14 on one GPU (N = 16, the rank draw at B = 4096 to 2**20
 #: with checks and parts) and the arg-max draw beside it at 65536 (``compare_draws``: checks, no

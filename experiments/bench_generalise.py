@@ -19,7 +19,8 @@ from bench_beam import bench_suite, print_suite  # noqa: E402
 from benchlib import git_commit  # noqa: E402
 
 from reconfig.core import generate  # noqa: E402
-from reconfig.core.task import save_suite, write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import save_suite  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -36,7 +36,8 @@ from reconfig.arm import handling
 from reconfig.arm.motion import executed_actions, replans, save_motion
 from reconfig.commands import planners
 from reconfig.core import rules
-from reconfig.core.task import load_suite, write_json_atomic
+from reconfig.core.io import write_json_atomic
+from reconfig.core.task import load_suite
 
 DEFAULT_SUITES = ("heldout-n8", "heldout-n16", "heldout-n16-paper")
 

@@ -28,7 +28,9 @@ import mujoco
 import numpy as np
 
 from reconfig.arm import handling
-from reconfig.core.task import load_suite, write_json_atomic
+from reconfig.core.io import write_json_atomic
+from reconfig.core.task import load_suite
+from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel
 from reconfig.physics import validate as val
 
@@ -36,25 +38,25 @@ SUITE = Path(__file__).parent / "suites" / "heldout-n16.json"
 N_SLOTS = 16
 
 
-def stretches() -> list[val.Trajectory]:
+def stretches() -> list[physics_batch.Trajectory]:
     """The real motion stretches of one N=16 task (its reference plan executed by the arm)."""
     _, entries = load_suite(SUITE)
     entry = next(e for e in entries if e.reference_plan)
-    return val.trajectories_from_motion(handling.execute_plan(entry.task, entry.reference_plan, dt=0.05))
+    return physics_batch.trajectories_from_motion(handling.execute_plan(entry.task, entry.reference_plan, dt=0.05))
 
 
-def windows(steps: int, whole: list[val.Trajectory]) -> list[val.Trajectory]:
+def windows(steps: int, whole: list[physics_batch.Trajectory]) -> list[physics_batch.Trajectory]:
     """Windows of ``steps`` samples of the stretches ``whole``."""
     out = []
     for t in whole:
         for start in range(0, len(t.q) - steps + 1, steps):
             mask = None if t.clearance_mask is None else t.clearance_mask[start : start + steps]
-            out.append(val.Trajectory(t.q[start : start + steps], t.base_frame, t.cells, t.carried, mask))
+            out.append(physics_batch.Trajectory(t.q[start : start + steps], t.base_frame, t.cells, t.carried, mask))
     return out
 
 
-def batch_of(pool: list[val.Trajectory], size: int) -> val.Batch:
-    return val.make_batch([pool[b % len(pool)] for b in range(size)], n_slots=N_SLOTS)
+def batch_of(pool: list[physics_batch.Trajectory], size: int) -> physics_batch.Batch:
+    return physics_batch.make_batch([pool[b % len(pool)] for b in range(size)], n_slots=N_SLOTS)
 
 
 def model_variant(iterations: int | None = None, contacts: int | None = None, integrator: str | None = None):
@@ -70,7 +72,7 @@ def model_variant(iterations: int | None = None, contacts: int | None = None, in
     return model
 
 
-def time_cpu(batch: val.Batch, reps: int, model=None, free_space: bool = True, nthread: int | None = None,
+def time_cpu(batch: physics_batch.Batch, reps: int, model=None, free_space: bool = True, nthread: int | None = None,
              padding: float | None = None):
     """Median wall and process CPU seconds of a validation (CPU seconds count every thread,
     so they show the cost on a machine shared with other work), thread count, the folded
@@ -90,7 +92,7 @@ def time_cpu(batch: val.Batch, reps: int, model=None, free_space: bool = True, n
     return float(np.median(times)), float(np.median(cpu)), sim.nthread, reduced, sim.stats
 
 
-def time_mjx(batch: val.Batch, reps: int, model=None) -> float:
+def time_mjx(batch: physics_batch.Batch, reps: int, model=None) -> float:
     import jax
 
     from reconfig.physics import validate_mjx
@@ -196,7 +198,7 @@ def main() -> None:
                 rows.append(row(backend, device_name("mjx"), batch, args.steps, seconds, name))
                 print(f"  {backend} {name} batch {batch.size}: {rows[-1]['steps_per_s']:.3g} steps/s", flush=True)
         if args.whole and backend == "cpu":
-            batch = val.make_batch(whole, n_slots=N_SLOTS)
+            batch = physics_batch.make_batch(whole, n_slots=N_SLOTS)
             seconds, cpu_seconds, nthread, reference, stats = time_cpu(batch, args.reps)
             rows.append(row(backend, device_name("cpu", nthread), batch, None, seconds, "whole motion",
                             cpu_seconds, routing=stats, verdicts_differ=0))

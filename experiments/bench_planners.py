@@ -30,7 +30,8 @@ from benchlib import git_commit  # noqa: E402
 
 from reconfig.commands import planners
 from reconfig.core import generate, rules  # noqa: E402
-from reconfig.core.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import load_suite  # noqa: E402
 
 #: Planner label -> (registry name, options); the budgets are added from the command line.
 PLANNER_RUNS = {

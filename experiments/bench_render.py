@@ -15,7 +15,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from reconfig.arm import handling
 from reconfig.core import generate  # noqa: E402
-from reconfig.core.task import Plan, write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import Plan  # noqa: E402
 from reconfig.view.playback import Playback  # noqa: E402
 from reconfig.view.render import SceneRenderer, render  # noqa: E402
 from reconfig.view.viewer import write_viewer  # noqa: E402

@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import envs  # noqa: E402
 from reconfig.core import generate  # noqa: E402
-from reconfig.core.task import write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
 from train import sharding  # noqa: E402
 from train.config import load, replace  # noqa: E402
 from train.loop import make_train  # noqa: E402

@@ -27,7 +27,9 @@ from benchlib import git_commit  # noqa: E402
 
 from reconfig.arm import handling  # noqa: E402
 from reconfig.commands import planners
-from reconfig.core.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import load_suite  # noqa: E402
+from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel, validate
 
 
@@ -46,9 +48,9 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float) -> dict:
         motion = handling.execute_plan(entry.task, result.actions, dt=dt)
         arm_s += time.perf_counter() - start
         reports += motion.report
-        trajectories = validate.trajectories_from_motion(motion)
+        trajectories = physics_batch.trajectories_from_motion(motion)
         if trajectories:
-            batch = validate.make_batch(trajectories)
+            batch = physics_batch.make_batch(trajectories)
             start = time.perf_counter()
             validate.validate(batch, "cpu")
             sim_s += time.perf_counter() - start

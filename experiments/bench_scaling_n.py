@@ -39,7 +39,7 @@ from envs import mask as masks  # noqa: E402
 from envs import state as st  # noqa: E402
 from envs.wrappers import pick_legal  # noqa: E402
 from reconfig.core import generate  # noqa: E402
-from reconfig.core.task import write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
 
 #: ``--preset gpu``: one GPU, batches large enough to fill it, every N.
 PRESETS = {"gpu": {"n": [8, 16, 32, 64, 128, 256], "batch": 4096, "steps": 50, "repeats": 3}}

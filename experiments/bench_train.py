@@ -183,7 +183,7 @@ def main(argv=None) -> int:
     import jax
     from benchlib import git_commit
 
-    from reconfig.core.task import write_json_atomic
+    from reconfig.core.io import write_json_atomic
 
     device = jax.devices()[0]
     machine = f"{device.platform}: {getattr(device, 'device_kind', '')} ({platform.node()})"

@@ -21,7 +21,8 @@ import numpy as np
 
 from reconfig.arm import feasibility
 from reconfig.core import rules
-from reconfig.core.task import load_suite, write_json_atomic
+from reconfig.core.io import write_json_atomic
+from reconfig.core.task import load_suite
 from reconfig.plan.greedy import greedy
 
 SUITES = Path(__file__).parent / "suites"

@@ -19,7 +19,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from reconfig.core.task import write_json_atomic
+from reconfig.core.io import write_json_atomic
 from train import config as train_config
 from train.loop import make_train
 

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reconfig.core.task import load_suite, write_json_atomic
+from reconfig.core.io import write_json_atomic
+from reconfig.core.task import load_suite
 from train.checkpoint import load_config
 from train.evaluate import evaluate
 from train.policy_planner import policy_env

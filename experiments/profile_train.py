@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from benchlib import git_commit  # noqa: E402
 
-from reconfig.core.task import write_json_atomic  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
 from train import a2c, hyper, loop, ppo  # noqa: E402
 from train import config as train_config  # noqa: E402
 from train.rollout import collect  # noqa: E402

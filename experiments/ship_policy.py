@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT / "experiments"))
 from bench_beam import bench_suite, print_suite  # noqa: E402
 from benchlib import git_commit  # noqa: E402
 
-from reconfig.core.task import write_bytes_atomic, write_json_atomic  # noqa: E402
+from reconfig.core.io import write_bytes_atomic, write_json_atomic  # noqa: E402
 
 MAX_BYTES = 10 * 1024 * 1024
 

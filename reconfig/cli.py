@@ -14,7 +14,8 @@ import importlib
 import os
 import sys
 
-from reconfig.core.task import FormatError, same_file
+from reconfig.commands.errors import InputError
+from reconfig.core.io import FormatError, same_file
 from reconfig.view import gl
 
 gl.set_default()  # before any command module imports mujoco
@@ -26,10 +27,6 @@ OUTPUT_ARGS = ("out", "json")
 INPUT_ARGS = ("task", "plan", "input", "suite", "motion", "config", "checkpoint")
 #: Exit status after a closed output pipe, as for a process killed by SIGPIPE.
 BROKEN_PIPE_STATUS = 141
-
-
-class InputError(ValueError):
-    """A bad command-line argument or input file; the message says which."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,7 +8,7 @@ import numpy as np
 
 from reconfig.arm import handling
 from reconfig.core import generate, sharding
-from reconfig.physics import validate as val
+from reconfig.physics import batch as physics_batch
 from reconfig.physics import validate_mjx
 
 
@@ -17,8 +17,8 @@ def main() -> None:
     motion = handling.execute_plan(entry.task, entry.reference_plan)
     # the first 40 steps of 6 stretches (MJX compiles slowly on a CPU); padded to 8 over 4 devices
     trajectories = [dataclasses.replace(t, q=t.q[:40], clearance_mask=t.clearance_mask[:40])
-                    for t in val.trajectories_from_motion(motion)[:6]]
-    batch = val.make_batch(trajectories, n_steps=40)
+                    for t in physics_batch.trajectories_from_motion(motion)[:6]]
+    batch = physics_batch.make_batch(trajectories, n_steps=40)
     plain = validate_mjx.reduce(batch)
     split = validate_mjx.reduce(batch, sharding.data_mesh(4))
     verdicts = [v.passed for v in validate_mjx.validate(batch)]

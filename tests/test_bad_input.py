@@ -191,7 +191,7 @@ def test_closed_output_pipe_ends_quietly(files):
 
 
 def test_atomic_writes_use_unique_temporary_names(tmp_path):
-    from reconfig.core.task import temporary_sibling, write_bytes_atomic
+    from reconfig.core.io import temporary_sibling, write_bytes_atomic
 
     out = tmp_path / "r.mp4"
     a, b = temporary_sibling(out, ".partial.mp4"), temporary_sibling(out, ".partial.mp4")

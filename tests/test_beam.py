@@ -124,7 +124,7 @@ def test_bad_options_are_errors():
 
 
 def test_unknown_type_names_are_one_clear_error(checkpoint):
-    from reconfig.core.task import FormatError
+    from reconfig.core.io import FormatError
 
     task = generate.paper_task(0, 4).task  # the paper's 16 functions: not in the catalogue vocabulary
     with pytest.raises(FormatError, match=r"types \[.*'lidar'.*\] were not seen in training"):

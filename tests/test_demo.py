@@ -4,9 +4,9 @@ import io
 import json
 import os
 
+from reconfig.commands.demo import main, run_demo
 from reconfig.core import generate, rules
 from reconfig.core.task import load_plan, load_task
-from reconfig.demo import main, run_demo
 
 
 def _tiny():
@@ -55,7 +55,7 @@ def test_demo_failed_stage_is_reported_and_demo_goes_on(tmp_path):
 def test_demo_stage_time_limit_and_budget(tmp_path):
     import sys
 
-    from reconfig.demo import Demo
+    from reconfig.commands.demo import Demo
 
     demo = Demo(tmp_path, budget=30, log=io.StringIO())
     assert not demo.stage("sleep", lambda: demo.run("sleep", [sys.executable, "-c", "import time; time.sleep(30)"],
@@ -97,7 +97,7 @@ def test_figures_runner_reports_each_script(tmp_path):
 
 
 def test_demo_plans_with_the_shipped_policy_for_the_task_size(tmp_path):
-    from reconfig.demo import Demo, _plan_shipped
+    from reconfig.commands.demo import Demo, _plan_shipped
 
     demo = Demo(tmp_path, budget=300, log=io.StringIO())
     small = generate.scrambled_task(3, 5, 3).task

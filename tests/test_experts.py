@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from reconfig.cli import main
+from reconfig.commands.experts import build_experts
 from reconfig.core import generate, rules
-from reconfig.core.experts import build_experts, load_experts, save_experts
-from reconfig.core.task import FormatError, save_suite
+from reconfig.core.experts import load_experts, save_experts
+from reconfig.core.io import FormatError
+from reconfig.core.task import save_suite
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from envs import env as envs_env
-from reconfig.arm import feasibility, handling
+from reconfig.arm import collision, feasibility, handling, recorder
 from reconfig.arm.motion import executed_actions, load_motion, replans
 from reconfig.cli import main
 from reconfig.commands import planners
@@ -84,9 +84,9 @@ def test_mask_relation_to_the_handling_on_every_legal_move():
     for a in legal:
         try:
             handling.handle_move(task, state, rules.unflatten(task, int(a)), handling.initial_arm(state),
-                                 handling.Recorder(0.05), 0, max_relays=0)
+                                 recorder.Recorder(0.05), 0, max_relays=0)
             verdicts[int(a)] = True
-        except handling.HandlingError:
+        except collision.HandlingError:
             verdicts[int(a)] = False
     executed = {a for a, ok in verdicts.items() if ok}
     kept = {int(a) for a in legal if mask[a]}

@@ -4,11 +4,11 @@ grasp and release, walking frames, relays, the CLI."""
 import numpy as np
 import pytest
 
-from reconfig.arm import handling, surface
+from reconfig.arm import collision, constants, geometry, handling, recorder, surface, walking
 from reconfig.arm import kinematics as kin
 from reconfig.arm.motion import PHASES, load_motion, save_motion
 from reconfig.cli import main
-from reconfig.core import generate, lattice
+from reconfig.core import generate, lattice, rules
 from reconfig.core.task import Plan, parse_task, save_plan, save_task
 
 DT = 0.05
@@ -70,10 +70,10 @@ def test_carried_module_leaves_its_cell_and_lands_in_the_target(executed):
             s_grasp, s_release = g["sample"], r["sample"]
             assert np.all(motion.carried[s_grasp:s_release] == i)
             assert motion.carried[s_release] == -1
-            start = handling.module_pose(motion.positions[move][i], motion.rotations[move][i])
+            start = geometry.module_pose(motion.positions[move][i], motion.rotations[move][i])
             if g is not grasps[0] and grasps[grasps.index(g) - 1]["move"] == move:
                 prev = releases[grasps.index(g) - 1]  # regrasp after a relay
-                start = handling.module_pose(prev["cell"], motion.rotations[move][i])
+                start = geometry.module_pose(prev["cell"], motion.rotations[move][i])
             grip = np.linalg.inv(tool_world(motion, s_grasp)) @ start
             placed = tool_world(motion, s_release - 1) @ grip
             np.testing.assert_allclose(placed[:3, 3], r["cell"], atol=1e-6)
@@ -98,7 +98,7 @@ def test_carried_module_never_enters_the_structure(executed):
             g = max(e["sample"] for e in grasps if e["sample"] <= s)
             if g != first_grasp[move]:
                 continue  # after a relay the module starts from its relay cell
-            start = handling.module_pose(motion.positions[move][i], motion.rotations[move][i])
+            start = geometry.module_pose(motion.positions[move][i], motion.rotations[move][i])
             pose = tool_world(motion, s) @ np.linalg.inv(tool_world(motion, g)) @ start
             points = grid @ pose[:3, :3].T + pose[:3, 3]
             others = np.delete(motion.positions[move], i, axis=0)
@@ -153,28 +153,28 @@ def test_moves_after_an_unexecutable_one_are_reported_not_attempted():
 def test_walk_reaches_the_far_end_of_a_line():
     task, _ = line_task(8)
     surf = surface.build_surface_map(task.positions, task.rotations)
-    arm = handling.initial_arm(handling.rules.State.of(task))
+    arm = handling.initial_arm(rules.State.of(task))
     goal = surface.face_id(7, 4)
-    rec = handling.Recorder(DT)
-    arm, steps = handling.walk(arm, surf, task.positions.astype(float), goal, rec, 0)
+    rec = recorder.Recorder(DT)
+    arm, steps = walking.walk(arm, surf, task.positions.astype(float), goal, rec, 0)
     assert arm.face == goal and steps >= 2
-    np.testing.assert_allclose(arm.frame, handling.foothold_frame(surf, goal))
+    np.testing.assert_allclose(arm.frame, geometry.foothold_frame(surf, goal))
     assert len([e for e in rec.events if e["kind"] == "walk"]) == steps
 
 
 def test_module_hits_separating_axis_cases():
     cells = np.array([[1.0, 0.0, 0.0]])
     pose = np.eye(4)
-    assert not handling.module_hits(pose[None], cells)  # touching face to face
+    assert not collision.module_hits(pose[None], cells)  # touching face to face
     pose[:3, 3] = [0.5, 0, 0]
-    assert handling.module_hits(pose[None], cells)
+    assert collision.module_hits(pose[None], cells)
     turned = np.eye(4)
     c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
     turned[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
     turned[:3, 3] = [-0.1, 0, 0]
-    assert handling.module_hits(turned[None], cells)  # corner of the turned cube pokes in
+    assert collision.module_hits(turned[None], cells)  # corner of the turned cube pokes in
     turned[:3, 3] = [-0.25, 0, 0]
-    assert not handling.module_hits(turned[None], cells)
+    assert not collision.module_hits(turned[None], cells)
 
 
 def test_handle_cli_writes_motion_and_reports_each_move(tmp_path, capsys):
@@ -193,19 +193,19 @@ def test_arm_hits_a_module_in_its_way_and_free_move_goes_around():
     base = np.eye(4)
     base[:3, 3] = [0.0, 0.0, 0.5]  # top face of a module at the origin
     straight = np.zeros((1, 5))
-    assert not handling.arm_hits(base, straight, np.array([[0.0, 0.0, 0.0]]))
-    assert handling.arm_hits(base, straight, np.array([[0.0, 0.0, 3.0]]))
-    assert not handling.arm_hits(base, straight, np.array([[1.0, 0.0, 3.0]]))  # beside the link
+    assert not collision.arm_hits(base, straight, np.array([[0.0, 0.0, 0.0]]))
+    assert collision.arm_hits(base, straight, np.array([[0.0, 0.0, 3.0]]))
+    assert not collision.arm_hits(base, straight, np.array([[1.0, 0.0, 3.0]]))  # beside the link
     # turning J1 half a turn with the arm bent sweeps through a module beside it: the free move
     # stands the arm up, turns and bends down again
     q0 = np.array([0.0, 1.0, 0.6, 0.4, 0.0])
     q1 = np.array([np.pi, 1.0, 0.6, 0.4, 0.0])
     side = kin.joint_positions(q0 * [0, 1, 1, 1, 1] + [np.pi / 2, 0, 0, 0, 0])[3] + base[:3, 3]
     cells = np.array([[0.0, 0.0, 0.0], np.round(side)])
-    assert handling.arm_hits(base, handling._interpolate(q0, q1), cells)
-    samples = handling.free_move(base, q0, q1, cells, DT)
+    assert collision.arm_hits(base, collision.interpolate(q0, q1), cells)
+    samples = collision.free_move(base, q0, q1, cells, DT)
     np.testing.assert_allclose(samples[-1], q1)
-    assert not handling.arm_hits(base, samples, cells)
+    assert not collision.arm_hits(base, samples, cells)
     assert np.abs(samples[:, 1:4]).sum(axis=1).min() < 1e-9  # it stood straight up on the way
 
 
@@ -232,10 +232,10 @@ def test_arm_links_stay_out_of_the_structure(executed):
             for joint, length in zip((1, 2, 3), kin.LINKS[1:]):
                 start = frame[:3, 3]
                 frame = frame @ kin.rot_y(q[joint]) @ kin.trans_z(float(length))
-                u = np.linspace(handling.ARM_RADIUS, length - handling.ARM_RADIUS, 80)[:, None] / length
+                u = np.linspace(constants.ARM_RADIUS, length - constants.ARM_RADIUS, 80)[:, None] / length
                 points = start + u * (frame[:3, 3] - start)
                 gap = np.linalg.norm(np.maximum(np.abs(points[:, None] - cells[None]) - 0.5, 0), axis=2)
-                assert gap.min() >= handling.ARM_RADIUS - handling.PENETRATION_TOL - 0.01, (s, joint)
+                assert gap.min() >= constants.ARM_RADIUS - constants.PENETRATION_TOL - 0.01, (s, joint)
         releases.clear()
 
 

@@ -6,7 +6,8 @@ from reconfig import cli
 from reconfig.arm import handling
 from reconfig.arm.motion import save_motion
 from reconfig.core import generate
-from reconfig.core.task import Plan, read_json, save_plan, save_suite, save_task
+from reconfig.core.io import read_json
+from reconfig.core.task import Plan, save_plan, save_suite, save_task
 
 
 def test_plan_and_motion_give_the_same_report(tmp_path, capsys):

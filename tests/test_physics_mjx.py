@@ -5,6 +5,7 @@ batch. MJX compiles slowly on a CPU: one tiny batch (4 trajectories of 5 steps),
 import numpy as np
 import pytest
 
+from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel, verdict
 from reconfig.physics import validate as val
 
@@ -30,8 +31,8 @@ def both():
         (edge_pose(mjmodel.ARM_RADIUS + 0.05), False),  # 0.05 clear of it
         (np.array([0.0, -0.6, -0.6, -0.3, 0.0]), True),  # holding a module
     ]
-    trajectories = [val.Trajectory(np.tile(q, (steps, 1)), BASE, CELLS, held) for q, held in cases]
-    batch = val.make_batch(trajectories)
+    trajectories = [physics_batch.Trajectory(np.tile(q, (steps, 1)), BASE, CELLS, held) for q, held in cases]
+    batch = physics_batch.make_batch(trajectories)
     return val.validate(batch, "cpu"), val.validate(batch, "mjx")
 
 

@@ -9,6 +9,7 @@ from reconfig.arm import handling
 from reconfig.arm import kinematics as kin
 from reconfig.arm import trajectory as traj
 from reconfig.core import generate
+from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel, verdict
 from reconfig.physics import validate as val
 
@@ -26,7 +27,7 @@ def quintic(q0, q1):
 
 
 def run(trajectories):
-    return val.validate(val.make_batch(trajectories), "cpu")
+    return val.validate(physics_batch.make_batch(trajectories), "cpu")
 
 
 def test_arm_model_follows_design_kinematics():
@@ -45,14 +46,14 @@ def test_arm_model_follows_design_kinematics():
 
 
 def test_smooth_reaching_move_passes():
-    (v,) = run([val.Trajectory(quintic(ZERO, np.array([0.5, -1.2, -0.6, -0.3, 0.4])), BASE, CELLS, False)])
+    (v,) = run([physics_batch.Trajectory(quintic(ZERO, np.array([0.5, -1.2, -0.6, -0.3, 0.4])), BASE, CELLS, False)])
     assert v.passed, v.reason
     assert 0 < v.max_error < verdict.TRACKING_TOL
     assert v.penetration == 0.0 and v.clearance == pytest.approx(mjmodel.ENVELOPE)
 
 
 def test_swing_into_the_structure_fails_as_collision():
-    (v,) = run([val.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), BASE, CELLS, False)])
+    (v,) = run([physics_batch.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), BASE, CELLS, False)])
     assert not v.passed
     assert v.reason.startswith("collision: link2")
     assert v.penetration > 0.2 and v.clearance == 0.0
@@ -60,13 +61,13 @@ def test_swing_into_the_structure_fails_as_collision():
 
 
 def test_same_swing_without_the_column_passes():
-    (v,) = run([val.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), BASE, CELLS[:2], False)])
+    (v,) = run([physics_batch.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), BASE, CELLS[:2], False)])
     assert v.passed, v.reason
 
 
 def test_commanding_past_a_joint_limit_fails():
     q = quintic(ZERO, np.array([kin.JOINT_LIMITS[0, 1] + 0.2, 0, 0, 0, 0]))
-    (v,) = run([val.Trajectory(q, BASE, CELLS, False)])
+    (v,) = run([physics_batch.Trajectory(q, BASE, CELLS, False)])
     assert not v.passed and v.reason.startswith("joint limit")
     assert v.joint_excess == pytest.approx(0.2, abs=2e-3)
 
@@ -75,7 +76,7 @@ def test_too_fast_carry_exceeds_the_torque_limit():
     start, end = np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3])
     slow = quintic(start, end)
     fast = traj.quintic(start, end, 0.3, mjmodel.TIMESTEP * np.arange(31))[0]
-    ok, bad = run([val.Trajectory(slow, BASE, CELLS, True), val.Trajectory(fast, BASE, CELLS, True)])
+    ok, bad = run([physics_batch.Trajectory(slow, BASE, CELLS, True), physics_batch.Trajectory(fast, BASE, CELLS, True)])
     assert ok.passed, ok.reason
     assert not bad.passed and bad.reason.startswith("torque limit")
 
@@ -83,7 +84,7 @@ def test_too_fast_carry_exceeds_the_torque_limit():
 def test_carried_module_is_held_at_the_tool():
     sim = __import__("reconfig.physics.validate_cpu", fromlist=["Simulator"]).Simulator(len(CELLS), nthread=1)
     q = quintic(np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3]))
-    batch = val.make_batch([val.Trajectory(q, BASE, CELLS, True)])
+    batch = physics_batch.make_batch([physics_batch.Trajectory(q, BASE, CELLS, True)])
     _, state, _ = sim.simulate(batch)
     payload = state[0, -1, 1 + sim.layout.payload_qpos : 1 + sim.layout.payload_qpos + 3]
     tool = kin.forward_kinematics(state[0, -1, 1 + sim.layout.arm_qpos])
@@ -97,7 +98,7 @@ def test_carried_module_face_to_face_passes_but_rolled_into_its_neighbour_fails(
     column = np.array([[0, 0, 0]] + [[1, 0, z] for z in range(8)])
     square = np.zeros((20, 5))
     rolled = np.tile([0, 0, 0, 0, np.pi / 4], (20, 1))
-    ok, bad = run([val.Trajectory(square, BASE, column, True), val.Trajectory(rolled, BASE, column, True)])
+    ok, bad = run([physics_batch.Trajectory(square, BASE, column, True), physics_batch.Trajectory(rolled, BASE, column, True)])
     assert ok.passed, ok.reason
     assert ok.penetration < verdict.PENETRATION_TOL
     assert not bad.passed and bad.reason.startswith("collision: carried module")
@@ -114,21 +115,21 @@ def test_structure_is_placed_in_the_base_frame():
     cells = np.array([[0, 0, 0], [0, 0, 1], [-1, 0, 1], [-2, 0, 1]])  # column beside it along -x
     # in that base frame the column sits at base x = +1 (world z = 1)
     assert np.allclose(rot.T @ (np.array([-1.0, 0, 1]) - frame[:3, 3]), [1, 0, 0.5])
-    hit, = run([val.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), frame, cells, False)])
+    hit, = run([physics_batch.Trajectory(quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0])), frame, cells, False)])
     assert not hit.passed and "collision" in hit.reason
 
 
 def test_motion_is_cut_at_walks_grasps_and_moves():
     entry = generate.scrambled_task(0, 6, 3)
     motion = handling.execute_plan(entry.task, entry.reference_plan, dt=0.05)
-    stretches = val.trajectories_from_motion(motion)
+    stretches = physics_batch.trajectories_from_motion(motion)
     assert sum(t.label["stop"] - t.label["start"] for t in stretches) == motion.n_samples
     for t in stretches:
         span = slice(t.label["start"], t.label["stop"])
         assert len(set(motion.foothold[span])) == 1 and len(set(motion.carried[span])) == 1
         assert t.carried == (t.label["carried"] >= 0)
         assert len(t.cells) == motion.positions.shape[1] - t.carried
-    results = val.validate(val.make_batch(stretches), "cpu")
+    results = val.validate(physics_batch.make_batch(stretches), "cpu")
     reports = val.move_reports(stretches, results)
     assert [r["move"] for r in reports] == list(range(len(entry.reference_plan)))
     assert all(r["passed"] for r in reports), reports
@@ -157,10 +158,10 @@ def test_structure_after_release_has_the_module_in_its_new_cell():
     motion = handling.execute_plan(entry.task, entry.reference_plan)
     spans = structure_timeline(motion)
     assert [sp.moves_done for sp in spans] == list(range(len(entry.reference_plan) + 1))
-    trajectories = val.trajectories_from_motion(motion)
+    trajectories = physics_batch.trajectories_from_motion(motion)
     after_release = [t for t in trajectories if t.label["move"] == 1 and t.label["start"] == spans[2].start]
     assert after_release, "no stretch starts at the release of move 1"
     moved = entry.reference_plan[1][0]
     cells = {tuple(c) for c in after_release[0].cells}
     assert tuple(motion.positions[2][moved]) in cells and tuple(motion.positions[1][moved]) not in cells
-    assert all(r.passed for r in val.validate(val.make_batch(after_release), "cpu"))
+    assert all(r.passed for r in val.validate(physics_batch.make_batch(after_release), "cpu"))

@@ -8,7 +8,8 @@ import pytest
 
 from reconfig.commands import planners
 from reconfig.core import generate, rules
-from reconfig.core.task import FormatError, parse_task
+from reconfig.core.io import FormatError
+from reconfig.core.task import parse_task
 from reconfig.plan.search import astar
 
 

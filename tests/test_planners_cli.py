@@ -60,7 +60,7 @@ def test_policy_without_checkpoint_names_the_shipped_ones(tmp_path, capsys):
 
 
 def test_policy_refuses_type_names_outside_its_vocabulary_in_one_line(tmp_path, capsys):
-    from reconfig.commands.planners import shipped_policy
+    from train.shipped import shipped_policy
 
     path = tmp_path / "paper.json"
     save_task(generate.paper_task(0, 4).task, path)  # 16 functions; the shipped n8 policy knows 7

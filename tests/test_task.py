@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from reconfig.core import generate
+from reconfig.core.io import FormatError
 from reconfig.core.task import (
-    FormatError,
     Plan,
     load_plan,
     load_suite,

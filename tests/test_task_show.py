@@ -7,8 +7,8 @@ import time
 import pytest
 
 from reconfig import cli
-from reconfig.commands.task import _labels, legal_move_count, satisfied_entries
 from reconfig.core import generate, rules
+from reconfig.core.describe import _labels, legal_move_count, satisfied_entries
 from reconfig.core.task import parse_task, save_task
 
 

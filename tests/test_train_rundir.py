@@ -12,7 +12,8 @@ import pytest
 from train_helpers import tiny_config, tiny_suite
 
 from reconfig.cli import main
-from reconfig.core.task import FormatError, load_suite, save_task
+from reconfig.core.io import FormatError
+from reconfig.core.task import load_suite, save_task
 from train import loop
 from train.checkpoint import Checkpointer, interrupts_recorded
 from train.config import ConfigError

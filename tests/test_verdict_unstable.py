@@ -8,6 +8,7 @@ import pytest
 
 from reconfig.arm import handling
 from reconfig.core import generate
+from reconfig.physics import batch as physics_batch
 from reconfig.physics import validate as val
 
 
@@ -15,7 +16,7 @@ from reconfig.physics import validate as val
 def stretch():
     entry = generate.scrambled_task(3, 5, 2)
     motion = handling.execute_plan(entry.task, entry.reference_plan)
-    return max(val.trajectories_from_motion(motion), key=lambda t: len(t.q))
+    return max(physics_batch.trajectories_from_motion(motion), key=lambda t: len(t.q))
 
 
 def _with_q(t, value):
@@ -25,7 +26,7 @@ def _with_q(t, value):
 
 
 def test_non_finite_and_diverging_trajectories_fail_with_their_reason(stretch):
-    good, nan, huge = val.validate(val.make_batch([stretch, _with_q(stretch, np.nan), _with_q(stretch, 1e11)]), "cpu")
+    good, nan, huge = val.validate(physics_batch.make_batch([stretch, _with_q(stretch, np.nan), _with_q(stretch, 1e11)]), "cpu")
     half = len(stretch.q) // 2
     assert good.passed and good.non_finite == 0 and good.stalled == 0
     assert not nan.passed and nan.reason.startswith("unstable simulation: non-finite joint angles")

@@ -28,7 +28,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from reconfig.core.task import FormatError, write_json_atomic
+from reconfig.core.io import FormatError, write_json_atomic
 from train.config import Config, from_dict
 
 

@@ -21,7 +21,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from reconfig.core.task import FormatError
+from reconfig.core.io import FormatError
 from train import hyper
 
 ALGORITHMS = ("a2c", "ppo", "sac", "bc", "gail")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from tensorboardX import SummaryWriter
 
-from reconfig.core.task import write_bytes_atomic
+from reconfig.core.io import write_bytes_atomic
 
 
 def _fmt_duration(seconds: float) -> str:

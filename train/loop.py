@@ -30,7 +30,8 @@ from envs.env import Env, EnvParams, from_suite
 from envs.generator import WalkGenerator, from_generator, make_bank
 from reconfig.arm.feasibility import with_arm_mask
 from reconfig.core import generate
-from reconfig.core.task import load_suite, write_json_atomic
+from reconfig.core.io import write_json_atomic
+from reconfig.core.task import load_suite
 from train import a2c, bc, gail, hyper, ppo, rundir, sac, sharding
 from train import expert as expert_data
 from train.checkpoint import Checkpointer, interrupts_recorded

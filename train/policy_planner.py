@@ -9,13 +9,14 @@ from pathlib import Path
 
 from envs.bank import bank_from_tasks
 from envs.env import EnvParams, from_bank
-from reconfig.commands.planners import SHIPPED_POLICIES, shipped_policy
 from reconfig.core import rules
-from reconfig.core.task import FormatError, Plan, Task
+from reconfig.core.io import FormatError
+from reconfig.core.task import Plan, Task
 from train.beam import COST_RANKINGS, SearchOptions, run_search
 from train.checkpoint import load_policy, load_spec
 from train.cost_to_go import load_cost_model
 from train.networks import EnvSpec, make_actor_critic
+from train.shipped import SHIPPED_POLICIES, shipped_policy
 
 
 def shipped_checkpoint(n_modules: int) -> Path:

@@ -20,7 +20,7 @@ import socket
 from pathlib import Path
 from typing import Any
 
-from reconfig.core.task import FormatError
+from reconfig.core.io import FormatError
 from train.checkpoint import load_config, load_spec, save_config, save_spec
 from train.config import RESUME_SAFE, Config, ConfigError, changed_keys, unsafe_changes
 

@@ -33,8 +33,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from reconfig.arm import handling
 from reconfig.arm import kinematics as kin
+from reconfig.arm.constants import LATCH_CLEARANCE, PULL_DISTANCE
+from reconfig.arm.geometry import canonical_x
 from reconfig.core import lattice
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
@@ -42,8 +43,8 @@ from reconfig.core.task import Task
 #: Half width of the tabulated window of cell offsets from the foothold module.
 WINDOW = int(np.ceil(kin.REACH)) + 2
 #: Tool positions along the face normal, from the cell centre: latched, pre-grasp/post-dock.
-SHIFTS = (0.5, 0.5 + handling.LATCH_CLEARANCE)
-if handling.PULL_DISTANCE != 1.0:
+SHIFTS = (0.5, 0.5 + LATCH_CLEARANCE)
+if PULL_DISTANCE != 1.0:
     raise ImportError("feasibility assumes the handling pulls a module out by one cell")
 
 
@@ -72,7 +73,7 @@ def _reachable(offset: np.ndarray, d: int, shift: float) -> bool:
     if np.linalg.norm(position) > kin.REACH + 1e-9:
         return False
     z = -normal
-    x = lattice.FACE_NORMALS[handling.canonical_x(d)].astype(np.float64)
+    x = lattice.FACE_NORMALS[canonical_x(d)].astype(np.float64)
     pose = np.eye(4)
     pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, np.cross(z, x), z, position
     return kin.inverse_kinematics(pose).reachable

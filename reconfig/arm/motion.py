@@ -58,7 +58,8 @@ import zlib
 
 import numpy as np
 
-from reconfig.core.task import FormatError, check_input_file, max_file_bytes, max_modules, write_bytes_atomic
+from reconfig.core.io import FormatError, check_input_file, max_file_bytes, write_bytes_atomic
+from reconfig.core.task import max_modules
 
 MOTION_FORMAT = "reconfig-motion/1"
 PHASES = ("idle", "walk", "approach", "grasp", "retreat", "carry", "dock", "release", "relay")

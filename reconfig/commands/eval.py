@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 import time
 
+from reconfig.commands.errors import InputError
+
 
 def register(sub) -> None:
     parser = sub.add_parser("eval", help="evaluate a trained policy on a task suite")
@@ -36,9 +38,9 @@ def _baseline(entries, solve) -> list[int | None]:
 
 
 def run(args) -> int:
-    from reconfig.cli import InputError
     from reconfig.commands.plan import search_options
-    from reconfig.core.task import load_suite, write_json_atomic
+    from reconfig.core.io import write_json_atomic
+    from reconfig.core.task import load_suite
     from train.beam import describe
     from train.evaluate import evaluate, reward_curve, summary
     from train.policy_planner import policy_env, shipped_checkpoint

@@ -1,12 +1,46 @@
-"""``reconfig experts SUITE --source {astar,wastar,greedy,reversed_walk} --out FILE``."""
+"""``reconfig experts SUITE --source {astar,wastar,greedy,reversed_walk} --out FILE``, and
+``build_experts``: the expert data of a suite from a planner of the registry or its reversed walks."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
 
-from reconfig.core.experts import SOURCES, build_experts, save_experts
-from reconfig.core.task import load_suite
+from reconfig.commands import planners
+from reconfig.commands.errors import InputError
+from reconfig.core.experts import SOURCES, ExpertData, experts_from_plans, save_experts
+from reconfig.core.io import FormatError
+from reconfig.core.task import SuiteEntry, load_suite
 from reconfig.plan.search import HEURISTICS
+
+
+def _plan_for(entry: SuiteEntry, source: str, options: dict):
+    if source == "reversed_walk":
+        if entry.reference_plan is None:
+            raise FormatError(f"{entry.task.name}: no reference_plan (reversed random walk) in the suite")
+        return entry.reference_plan
+    result = planners.plan(entry.task, source, **options)
+    return result.actions if result.solved else None
+
+
+def build_experts(
+    suite_name: str,
+    entries: Sequence[SuiteEntry],
+    source: str,
+    options: dict | None = None,
+    progress: Callable[[int, SuiteEntry, tuple | None], None] | None = None,
+) -> ExpertData:
+    """Trajectories of every suite entry from ``source`` (one of ``SOURCES``); ``options`` go to
+    the planner; ``progress(t, entry, actions or None)`` is called after each task."""
+    if source not in SOURCES:
+        raise ValueError(f"unknown expert source {source!r} (choose from {', '.join(SOURCES)})")
+    plans = []
+    for t, entry in enumerate(entries):
+        plans.append(_plan_for(entry, source, options or {}))
+        if progress is not None:
+            progress(t, entry, plans[-1])
+    return experts_from_plans(suite_name, entries, source, plans)
 
 
 def register(sub) -> None:
@@ -24,8 +58,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from reconfig.cli import InputError
-
     name, entries = load_suite(args.suite)
     given = {"weight": args.weight, "heuristic": args.heuristic, "node_budget": args.node_budget,
              "time_budget": args.time_budget}

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 from reconfig.arm import handling
 from reconfig.arm.motion import executed_actions, replans, save_motion
+from reconfig.arm.recorder import MoveReport
 from reconfig.commands import planners
+from reconfig.commands.errors import InputError
 from reconfig.core import rules
 from reconfig.core.task import Plan, load_plan, load_task, save_plan
 
@@ -26,7 +28,7 @@ def register(sub) -> None:
     parser.set_defaults(run=run)
 
 
-def _line(r: handling.MoveReport) -> str:
+def _line(r: MoveReport) -> str:
     head = f"move {r.move:3d} {list(r.action)}"
     if not r.executable:
         return f"{head}: NOT EXECUTABLE: {r.reason}"
@@ -35,8 +37,6 @@ def _line(r: handling.MoveReport) -> str:
 
 
 def run(args) -> int:
-    from reconfig.cli import InputError
-
     if not args.dt > 0:
         raise InputError(f"--dt: must be positive, got {args.dt}")
     if args.max_relays < 0:

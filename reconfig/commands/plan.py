@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from reconfig.commands.errors import InputError
 from reconfig.commands.planners import PLANNERS, plan
 from reconfig.core import lattice
 from reconfig.core.task import load_task, save_plan
@@ -50,8 +51,6 @@ def add_search_arguments(parser) -> None:
 
 def search_options(args) -> dict:
     """Policy search options given on the command line; InputError for values out of range."""
-    from reconfig.cli import InputError
-
     given = {"beam": args.beam, "samples": args.samples, "rank": args.rank, "value_weight": args.value_weight,
              "temperature": args.temperature, "max_steps": getattr(args, "max_steps", None),
              "cost_checkpoint": args.cost_checkpoint}
@@ -67,8 +66,6 @@ def search_options(args) -> dict:
 
 
 def _options(args) -> dict:
-    from reconfig.cli import InputError
-
     given = {
         "weight": args.weight, "heuristic": args.heuristic, "node_budget": args.node_budget,
         "time_budget": args.time_budget, "checkpoint": args.checkpoint,
@@ -88,8 +85,6 @@ def _options(args) -> dict:
 
 
 def run(args) -> int:
-    from reconfig.cli import InputError
-
     task = load_task(args.task)
     try:
         result = plan(task, args.planner, **_options(args))

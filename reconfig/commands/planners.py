@@ -21,18 +21,7 @@ from reconfig.core.task import Task
 from reconfig.plan.greedy import greedy
 from reconfig.plan.search import PlanResult, astar
 
-__all__ = ["PLANNERS", "SHIPPED_POLICIES", "PlanResult", "arm_replanner", "plan", "plan_arm_aware", "planner_options",
-           "search_of", "shipped_policy"]
-
-#: Released policy checkpoints, one folder ``n<N>`` per module count (experiments/checkpoints/README.md).
-SHIPPED_POLICIES = Path(__file__).resolve().parents[2] / "experiments" / "checkpoints"
-
-
-def shipped_policy(n_modules: int) -> Path | None:
-    """The shipped policy checkpoint for ``n_modules`` modules, or None."""
-    folder = SHIPPED_POLICIES / f"n{n_modules}"
-    return folder if (folder / "config.json").is_file() else None
-
+__all__ = ["PLANNERS", "PlanResult", "arm_replanner", "plan", "plan_arm_aware", "planner_options", "search_of"]
 
 _SEARCHES: dict[str, Callable[..., PlanResult]] = {
     "astar": astar,

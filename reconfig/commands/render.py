@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+from reconfig.commands.errors import InputError
 from reconfig.core.task import load_plan, load_task
 
 
@@ -38,8 +39,6 @@ def register(sub) -> None:
 
 def _inputs(args):
     from reconfig.arm.motion import load_motion
-    from reconfig.cli import InputError
-
     if args.frames_per_move < 1 or args.max_frames < 1 or args.fps <= 0:
         raise InputError("--frames-per-move, --max-frames and --fps must be positive")
     task, plan = load_task(args.task), load_plan(args.plan)
@@ -48,8 +47,6 @@ def _inputs(args):
 
 
 def _size(text: str) -> tuple[int, int]:
-    from reconfig.cli import InputError
-
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
@@ -63,7 +60,6 @@ def _gl_fallback(args) -> int | None:
     """None when this process's ``MUJOCO_GL`` back end renders here (probed in a child process,
     ``reconfig.view.gl``); otherwise this command rerun in a child with the first back end that does
     (EGL, then OSMesa), or InputError saying what is missing when none does."""
-    from reconfig.cli import InputError
     from reconfig.view import gl
 
     current = os.environ["MUJOCO_GL"]
@@ -87,8 +83,6 @@ def _gl_fallback(args) -> int | None:
 
 
 def run_render(args) -> int:
-    from reconfig.cli import InputError
-
     width, height = _size(args.size)
     task, plan, motion = _inputs(args)
     if not args.out.lower().endswith((".mp4", ".gif", ".png")):
@@ -109,7 +103,6 @@ def run_render(args) -> int:
 
 
 def run_view(args) -> int:
-    from reconfig.cli import InputError
     from reconfig.view.viewer import write_viewer
 
     if not args.out.lower().endswith((".html", ".htm")):

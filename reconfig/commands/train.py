@@ -21,7 +21,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from reconfig.core.task import load_suite, write_json_atomic
+    from reconfig.core.io import write_json_atomic
+    from reconfig.core.task import load_suite
     from train import config as train_config
     from train.distributed import initialize_from_environment, is_main_process
     from train.evaluate import evaluate, summary

@@ -10,8 +10,11 @@ from pathlib import Path
 
 from reconfig.arm import handling
 from reconfig.arm.motion import load_motion, mismatch
+from reconfig.commands.errors import InputError
 from reconfig.core import rules
-from reconfig.core.task import load_plan, load_suite, load_task, write_json_atomic
+from reconfig.core.io import write_json_atomic
+from reconfig.core.task import load_plan, load_suite, load_task
+from reconfig.physics import batch as physics_batch
 from reconfig.physics import validate as val
 from reconfig.physics import verdict
 
@@ -43,7 +46,6 @@ def _backend_options(args) -> dict:
         return {}
     import jax
 
-    from reconfig.cli import InputError
     from reconfig.core.sharding import data_mesh
 
     try:
@@ -54,8 +56,6 @@ def _backend_options(args) -> dict:
 
 
 def _motion_of(task, path: str, dt: float):
-    from reconfig.cli import InputError
-
     if Path(path).suffix == ".npz":
         motion = load_motion(path)
         reason = mismatch(motion, task)
@@ -95,8 +95,6 @@ def _line(m: dict) -> str:
 
 
 def run(args) -> int:
-    from reconfig.cli import InputError
-
     if not args.dt > 0:
         raise InputError(f"--dt: must be positive, got {args.dt}")
     if args.motions and not args.suite:
@@ -127,12 +125,12 @@ def run(args) -> int:
             raise InputError("TASK and PLAN|MOTION are required (or --suite)")
         task = load_task(args.task)
         jobs, skipped = [(task.name, _motion_of(task, args.input, args.dt))], 0
-    per_job = [val.trajectories_from_motion(m) for _, m in jobs]
+    per_job = [physics_batch.trajectories_from_motion(m) for _, m in jobs]
     flat = [t for ts in per_job for t in ts]
     results = []
     if flat:
         start = time.perf_counter()
-        batch = val.make_batch(flat)
+        batch = physics_batch.make_batch(flat)
         results = val.validate(batch, args.backend, **_backend_options(args))
         elapsed = time.perf_counter() - start
         print(f"simulated {batch.size} stretches x {batch.n_steps} steps on {args.backend} in {elapsed:.1f} s")

@@ -1,4 +1,5 @@
 """Expert datasets: (state, action) trajectories of one suite from a planner or the reversed walks.
+The file format and its type; ``reconfig.commands.experts.build_experts`` plans them.
 
 File layout (``numpy.savez``, written atomically), format ``reconfig-experts/1``; T tasks of N
 modules each, S steps in all, K module types:
@@ -27,13 +28,13 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from reconfig.commands import planners
 from reconfig.core import rules
-from reconfig.core.task import FormatError, GoalEntry, SuiteEntry, Task, write_bytes_atomic
+from reconfig.core.io import FormatError, write_bytes_atomic
+from reconfig.core.task import GoalEntry, SuiteEntry, Task
 
 EXPERTS_FORMAT = "reconfig-experts/1"
 SOURCES = ("astar", "wastar", "greedy", "reversed_walk")
@@ -85,28 +86,21 @@ class ExpertData:
         return tuple(rules.unflatten(task, int(x)) for x in a["action"][lo:lo + int(a["lengths"][t])])
 
 
-def _plan_for(entry: SuiteEntry, source: str, options: dict):
-    if source == "reversed_walk":
-        if entry.reference_plan is None:
-            raise FormatError(f"{entry.task.name}: no reference_plan (reversed random walk) in the suite")
-        return entry.reference_plan
-    result = planners.plan(entry.task, source, **options)
-    return result.actions if result.solved else None
-
-
-def build_experts(
+def experts_from_plans(
     suite_name: str,
     entries: Sequence[SuiteEntry],
     source: str,
-    options: dict | None = None,
-    progress: Callable[[int, SuiteEntry, tuple | None], None] | None = None,
+    plans: Sequence[Sequence | None],
 ) -> ExpertData:
-    """Trajectories of every suite entry from ``source`` (one of ``SOURCES``); ``options`` go to
-    the planner; ``progress(t, entry, actions or None)`` is called after each task."""
+    """The expert data of ``entries`` from ``plans`` (one action list per entry, None where
+    ``source``, one of ``SOURCES``, did not solve it); each plan is replayed with the rules, so
+    an illegal or unsolving plan raises ValueError."""
     if source not in SOURCES:
         raise ValueError(f"unknown expert source {source!r} (choose from {', '.join(SOURCES)})")
     if not entries:
         raise ValueError("no suite entries")
+    if len(plans) != len(entries):
+        raise ValueError(f"{len(plans)} plans for {len(entries)} suite entries")
     n = entries[0].task.n_modules
     vocabulary: dict[str, int | None] = {}
     for entry in entries:
@@ -118,9 +112,8 @@ def build_experts(
     names = list(vocabulary)
     per_task: dict[str, list] = {k: [] for k in _TASK_KEYS}
     per_step: dict[str, list] = {k: [] for k in _STEP_KEYS}
-    for t, entry in enumerate(entries):
+    for t, (entry, actions) in enumerate(zip(entries, plans)):
         task = entry.task
-        actions = _plan_for(entry, source, options or {})
         if actions is not None:
             check = rules.check_plan(task, actions)
             if not check.ok:
@@ -147,8 +140,6 @@ def build_experts(
         per_task["lengths"].append(0 if actions is None else len(actions))
         per_task["reference_lengths"].append(-1 if entry.reference_plan is None else len(entry.reference_plan))
         per_task["scramble_depth"].append(-1 if entry.scramble_depth is None else entry.scramble_depth)
-        if progress is not None:
-            progress(t, entry, actions)
     arrays = {
         "type_names": np.array(names, dtype=str),
         "type_faces": np.array([-1 if vocabulary[k] is None else vocabulary[k] for k in names], dtype=np.int64),

@@ -34,13 +34,12 @@ import functools
 import mujoco
 import numpy as np
 
+from reconfig.arm.constants import ARM_RADIUS
 from reconfig.arm.kinematics import JOINT_LIMITS, LINKS
 
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
 #: Bodies of the chain, base to tool; joint ``JOINT_NAMES[k]`` sits at the origin of body k+1.
 ARM_BODIES = ("base", "link1", "link2", "link3", "link4", "tool")
-#: Radius of the arm's capsule links (module edges).
-ARM_RADIUS = 0.1
 #: Inflation of the collision envelopes: clearances below it are measured.
 ENVELOPE = 0.1
 #: Arm links that can touch the structure; L1 stands in the free cell above its foothold.

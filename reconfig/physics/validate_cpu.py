@@ -27,7 +27,7 @@ from mujoco import rollout
 
 from reconfig.arm import kinematics
 from reconfig.physics import mjmodel, verdict
-from reconfig.physics.validate import Batch
+from reconfig.physics.batch import Batch
 
 _CONTROL_SPEC = int(
     mujoco.mjtState.mjSTATE_CTRL.value

@@ -16,7 +16,7 @@ from mujoco import mjx
 
 from reconfig.core import sharding
 from reconfig.physics import mjmodel, verdict
-from reconfig.physics.validate import Batch
+from reconfig.physics.batch import Batch
 
 
 def device_batch(batch: Batch) -> dict:

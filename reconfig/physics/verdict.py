@@ -24,6 +24,7 @@ import dataclasses
 
 import numpy as np
 
+from reconfig.arm.constants import PENETRATION_TOL
 from reconfig.arm.kinematics import JOINT_LIMITS
 from reconfig.physics import mjmodel
 
@@ -33,8 +34,6 @@ TRACKING_TOL = 0.02
 JOINT_TOL = 1e-3
 #: Servo torque demand may reach this fraction of the joint torque limit.
 TORQUE_TOL = 1.0
-#: Deepest tolerated overlap of arm or carried module with the structure (module edges).
-PENETRATION_TOL = 0.02
 #: The two back ends agree within these absolute differences (tested).
 AGREEMENT = {"max_error": 2e-3, "rms_error": 1e-3, "torque_ratio": 0.02, "penetration": 5e-3, "clearance": 5e-3}
 

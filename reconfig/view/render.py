@@ -25,7 +25,8 @@ from PIL import Image, ImageDraw, ImageFont
 
 from reconfig.arm.motion import Motion
 from reconfig.core import lattice
-from reconfig.core.task import Plan, Task, check_output, temporary_sibling
+from reconfig.core.io import check_output, temporary_sibling
+from reconfig.core.task import Plan, Task
 from reconfig.view import gl
 from reconfig.view.playback import Frame, Playback, type_colours
 

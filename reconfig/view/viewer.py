@@ -17,7 +17,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from reconfig.arm.motion import Motion
-from reconfig.core.task import Plan, Task, write_bytes_atomic
+from reconfig.core.io import write_bytes_atomic
+from reconfig.core.task import Plan, Task
 from reconfig.view.playback import Playback, type_colours
 
 ASSETS = "viewer_assets"

@@ -1,0 +1,234 @@
+"""One transfer of a module from a single foothold (paper Section IV.B, Fig. 11): approach the
+grasp face of module ``i`` and latch (tool z against the face normal ``d``), pull the module
+straight out along ``d`` to ``P1``, carry it to ``P2`` one cell off the target cell along the
+approach direction ``e`` (a quintic in joint space; when the module would hit the structure,
+through the free cells of the A* face path of the surface map without ``i``), push it straight
+in along ``-e``, release and lift off. Every sample is within the joint, speed and acceleration
+limits and every pose solved by the closed-form IK."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from reconfig.arm import kinematics as kin
+from reconfig.arm import surface
+from reconfig.arm import trajectory as traj
+from reconfig.arm.collision import HandlingError, carry_clear, clear_line, free_move
+from reconfig.arm.constants import LATCH_CLEARANCE, PULL_DISTANCE
+from reconfig.arm.geometry import canonical_x, foothold_frame, frame, module_pose, shifted, to_local, unit
+from reconfig.arm.recorder import ArmState, MoveReport, Recorder
+from reconfig.arm.walking import walk
+from reconfig.core import lattice, rules
+from reconfig.core.task import Task
+
+
+@dataclasses.dataclass(frozen=True)
+class Transfer:
+    """The world tool poses of one grasp-carry-release of module ``module`` and what it needs."""
+
+    module: int
+    grasp_dir: int
+    poses: dict  # name -> world tool pose (4, 4)
+    grip: np.ndarray  # module pose in the tool frame
+    keep_clear: tuple  # cells a foothold must not look into
+
+
+def _transfer_options(before: rules.State, after: rules.State, i: int, axis: int) -> list[Transfer]:
+    occupied = {tuple(int(x) for x in p) for m, p in enumerate(before.positions) if m != i}
+    src = before.positions[i]
+    dst = after.positions[i]
+    out = []
+    for d in range(6):
+        if tuple(int(x) for x in src + lattice.FACE_NORMALS[d]) in occupied:
+            continue
+        body = lattice.POSES[before.rotations[i]][d]
+        d_after = int(lattice.FACE_DIRECTION[after.rotations[i], body])
+        if tuple(int(x) for x in dst + lattice.FACE_NORMALS[d_after]) in occupied:
+            continue
+        dock_dirs = [axis, d_after] + list(range(6))
+        for e in dict.fromkeys(dock_dirs):
+            if e == lattice.OPPOSITE_FACE[d_after]:
+                continue
+            if tuple(int(x) for x in dst + lattice.FACE_NORMALS[e]) in occupied:
+                continue
+            x = unit(canonical_x(d))
+            grasp = frame(src + 0.5 * unit(d), -unit(d), x)
+            roll = lattice.ROTATIONS[after.rotations[i]] @ lattice.ROTATIONS[before.rotations[i]].T
+            dock = frame(dst + 0.5 * unit(d_after), -unit(d_after), roll @ x)
+            poses = {
+                "pre_grasp": shifted(grasp, LATCH_CLEARANCE * unit(d)),
+                "grasp": grasp,
+                "p1": shifted(grasp, PULL_DISTANCE * unit(d)),
+                "p2": shifted(dock, PULL_DISTANCE * unit(e)),
+                "dock": dock,
+                "post_dock": shifted(dock, LATCH_CLEARANCE * unit(d_after)),
+            }
+            grip = np.linalg.solve(grasp, module_pose(src, before.rotations[i]))
+            keep = tuple(
+                tuple(int(x) for x in c)
+                for c in (src + lattice.FACE_NORMALS[d], dst, dst + lattice.FACE_NORMALS[e],
+                          dst + lattice.FACE_NORMALS[d_after])
+            )
+            out.append(Transfer(i, d, poses, grip, keep))
+    return out
+
+
+def _reaches(base: np.ndarray, pose: np.ndarray) -> bool:
+    local = to_local(base, pose)
+    if np.linalg.norm(local[:3, 3]) > kin.REACH + 1e-9:
+        return False
+    return kin.inverse_kinematics(local).reachable
+
+
+def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, dt: float):
+    """Joint samples of each phase of transfer ``t`` from the foothold frame ``base``, or
+    raise HandlingError. ``world`` holds the occupied cells ``before``, ``without`` (the
+    carried module) and ``after``; ``carry_cells`` are the A* waypoint cells of a blocked carry."""
+    cells = world["without"]
+    local = {name: to_local(base, pose) for name, pose in t.poses.items()}
+    first = kin.inverse_kinematics(local["pre_grasp"])
+    if not first.reachable:
+        raise HandlingError(f"grasp unreachable: {first.reason}")
+    last_error = "no IK branch"
+    for q_pre in first.solutions:
+        try:
+            approach = clear_line(local["pre_grasp"], local["grasp"], q_pre, dt, "approach", base, world["before"])
+            retreat = clear_line(local["grasp"], local["p1"], approach[-1], dt, "pull-out", base, cells)
+            carry = _plan_carry(base, t, local, retreat[-1], cells, carry_cells, dt)
+            dock = clear_line(local["p2"], local["dock"], carry[-1][-1], dt, "dock", base, cells)
+            lift = clear_line(local["dock"], local["post_dock"], dock[-1], dt, "lift-off", base, world["after"])
+            return q_pre, approach, retreat, carry, dock, lift
+        except (traj.SegmentError, HandlingError) as err:
+            last_error = str(err)
+    raise HandlingError(last_error)
+
+
+def _plan_carry(base, t: Transfer, local, q_p1, cells, carry_cells, dt) -> list[np.ndarray]:
+    """Quintic joint segments from P1 to P2; through waypoint cells when the direct way hits."""
+    p2 = kin.inverse_kinematics(local["p2"])
+    if not p2.reachable:
+        raise HandlingError(f"carry: P2 unreachable: {p2.reason}")
+    targets = sorted((kin.shift_rolls(q, q_p1) for q in p2.solutions), key=lambda q: np.max(np.abs(q - q_p1)))
+    for q_p2 in targets:
+        if carry_clear(base, t.grip, q_p1, q_p2, cells):
+            return [traj.joint_segment(q_p1, q_p2, dt)]
+    # Blocked: hop through the free cells of the surface path, farthest clear hop first.
+    waypoints = [_waypoint_solutions(base, t, c, cells) for c in carry_cells]
+    q, segments, at = np.asarray(q_p1), [], -1
+    while True:
+        for q_p2 in targets:
+            if carry_clear(base, t.grip, q, q_p2, cells):
+                segments.append(traj.joint_segment(q, q_p2, dt))
+                return segments
+        hop = None
+        for w in range(len(waypoints) - 1, at, -1):
+            for q_w in sorted((kin.shift_rolls(s, q) for s in waypoints[w]), key=lambda s: np.max(np.abs(s - q))):
+                if carry_clear(base, t.grip, q, q_w, cells):
+                    hop = (w, q_w)
+                    break
+            if hop:
+                break
+        if hop is None:
+            raise HandlingError("carry blocked: the module would hit the structure on every way to P2")
+        at, q_w = hop
+        segments.append(traj.joint_segment(q, q_w, dt))
+        q = q_w
+
+
+def _waypoint_solutions(base, t: Transfer, cell, cells) -> list[np.ndarray]:
+    """IK solutions holding the module at ``cell`` in any lattice orientation with the tool
+    on a side whose neighbouring cell is free."""
+    occupied = {tuple(int(x) for x in c) for c in cells}
+    out = []
+    release = np.linalg.inv(t.grip)
+    for rotation in range(len(lattice.ROTATIONS)):
+        tool = module_pose(cell, rotation) @ release
+        tool_side = np.rint(2 * (tool[:3, 3] - cell)).astype(np.int64)
+        if tuple(int(x) for x in np.asarray(cell) + tool_side) in occupied:
+            continue
+        result = kin.inverse_kinematics(to_local(base, tool))
+        out.extend(result.solutions)
+    return out
+
+
+def _candidate_footholds(before: rules.State, surf: surface.SurfaceMap, arm: ArmState, t: Transfer):
+    keep = set(t.keep_clear)
+    reach_points = [t.poses[n][:3, 3] for n in ("grasp", "dock", "p1", "p2")]
+    dist = surface.hop_distances(surf, arm.face)
+    out = []
+    for f in surf.nodes:
+        m, _ = surface.split_face_id(f)
+        if m == t.module or surf.cell[f] in keep or f not in dist:
+            continue
+        if any(np.linalg.norm(p - surf.centre[f]) > kin.REACH for p in reach_points):
+            continue
+        out.append(f)
+    return sorted(out, key=lambda f: (dist[f], f))
+
+
+def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
+              release_phase: str = "release"):
+    """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first;
+    the release is recorded as ``release_phase`` (``relay`` when the module is only put down)."""
+    i, j, k, _r = action
+    after = rules.apply(task, before, action)
+    axis = rules.docking_direction(before, j, k)
+    surf_before = surface.build_surface_map(before.positions, before.rotations)
+    surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
+    world = {
+        "before": before.positions.astype(np.float64),
+        "without": np.delete(before.positions, i, axis=0).astype(np.float64),
+        "after": after.positions.astype(np.float64),
+    }
+    carry_cells = carry_waypoints(surf_without, before, i, j, k)
+    reasons: dict[str, int] = {}
+    for t in _transfer_options(before, after, i, axis):
+        for f in _candidate_footholds(before, surf_before, arm, t):
+            base = foothold_frame(surf_before, f)
+            if not all(_reaches(base, t.poses[n]) for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")):
+                reasons["ends out of reach"] = reasons.get("ends out of reach", 0) + 1
+                continue
+            try:
+                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, world, carry_cells, rec.dt)
+            except HandlingError as err:
+                key = str(err).split(":")[0]
+                reasons[key] = reasons.get(key, 0) + 1
+                continue
+            mark = rec.mark()
+            try:
+                arm_there, steps = walk(arm, surf_before, world["before"], f, rec, move)
+                to_pre = free_move(arm_there.frame, arm_there.q, q_pre, world["before"], rec.dt)
+            except HandlingError as err:
+                rec.rollback(mark)
+                key = str(err).split(":")[0]
+                reasons[key] = reasons.get(key, 0) + 1
+                continue
+            arm = arm_there
+            report.walking_steps += steps
+            report.footholds.append(f)
+            rec.add(to_pre, "approach", arm, -1, move)
+            rec.add(approach, "approach", arm, -1, move)
+            rec.event("grasp", move, i, face=int(surface.face_id(i, lattice.POSES[before.rotations[i]][t.grasp_dir])))
+            rec.hold(dataclasses.replace(arm, q=approach[-1]), "grasp", i, move)
+            rec.add(retreat, "retreat", arm, i, move)
+            for seg in carry:
+                rec.add(seg, "carry", arm, i, move)
+            rec.add(dock, "dock", arm, i, move)
+            rec.event("release", move, i, cell=[int(x) for x in after.positions[i]])
+            rec.hold(dataclasses.replace(arm, q=dock[-1]), release_phase, -1, move)
+            rec.add(lift, release_phase, arm, -1, move)
+            return dataclasses.replace(arm, q=lift[-1]), after
+    tried = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) or "no candidate foothold in reach"
+    raise HandlingError(f"no single foothold reaches grasp and dock ({tried})")
+
+
+def carry_waypoints(surf_without, before: rules.State, i: int, j: int, k: int) -> list:
+    """Free cells of the A* face path from a face that ``i`` touched to the target face."""
+    starts = surf_without.faces_into(before.positions[i])
+    goal = surface.face_id(j, k)
+    if not starts or goal not in surf_without.direction:
+        return []
+    path = surface.shortest_path(surf_without, starts[0], goal)
+    return [] if path is None else surface.path_cells(surf_without, path)[1:-1]
