@@ -16,7 +16,7 @@ it with the signature ``envs`` takes as its optional extra mask (``with_arm_mask
 env: TOML ``env.arm_mask``). ``ArmAwareModel`` is the search planners' move model restricted to
 the moves the mask keeps and not forbidden (moves the handling found it cannot execute).
 
-Relation to the handling (tested on small tasks, ``tests/test_feasibility.py``): the mask is
+Relation to the handling (tested on small tasks, ``tests/arm/test_feasibility.py``): the mask is
 exact about reach (the roll joints J1 and J5 span two turns, so the base and tool frames' turn
 about their z axes does not matter); it is **conservative** in that a move it masks out can
 still be executed by relays (put down elsewhere, regrasp); it is **optimistic** in that a

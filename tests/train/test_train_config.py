@@ -8,7 +8,7 @@ from reconfig.cli import main
 from train import config as train_config
 from train.config import ConfigError
 
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 
 
 @pytest.mark.parametrize(

@@ -16,7 +16,7 @@ from train_helpers import tiny_config, tiny_suite, tiny_toml
 from train import loop
 from train.checkpoint import Checkpointer, load_policy
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _train(toml: Path, out: Path) -> subprocess.Popen:

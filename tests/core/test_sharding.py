@@ -1,7 +1,7 @@
 """Data parallelism on 4 forced CPU devices: a sharded training chunk equals the unsharded one.
 
 XLA_FLAGS must be set before jax initialises, so the comparison runs in a subprocess
-(tests/sharding_check.py).
+(tests/core/sharding_check.py).
 """
 
 import json

@@ -1,4 +1,4 @@
-"""Run by tests/test_sharding.py in a subprocess with 4 forced host devices (XLA_FLAGS must be set
+"""Run by tests/core/test_sharding.py in a subprocess with 4 forced host devices (XLA_FLAGS must be set
 before jax starts): a sharded training chunk against the unsharded one, in both layouts.
 
 Prints one JSON object: the largest parameter difference per layout and the device counts.

@@ -124,7 +124,7 @@ def test_fig10_draws_the_map_and_path(tmp_path, capsys):
     import importlib.util
     from pathlib import Path
 
-    spec = importlib.util.spec_from_file_location("fig10", Path(__file__).parents[1] / "experiments" / "fig10.py")
+    spec = importlib.util.spec_from_file_location("fig10", Path(__file__).parents[2] / "experiments" / "fig10.py")
     fig10 = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(fig10)
     out = tmp_path / "fig10.png"

@@ -51,5 +51,5 @@ def test_committed_suites_are_regenerated_not_edited(tmp_path):
 
     name = "heldout-n8"
     write_suite(name, tmp_path / "s.json", **STANDARD_SUITES[name])
-    committed = Path(__file__).parent.parent / "experiments" / "suites" / f"{name}.json"
+    committed = Path(__file__).parents[2] / "experiments" / "suites" / f"{name}.json"
     assert committed.read_text() == (tmp_path / "s.json").read_text()

@@ -1,4 +1,4 @@
-"""Run by tests/test_sharding.py with 4 forced host devices: MJX validation of a small batch,
+"""Run by tests/core/test_sharding.py with 4 forced host devices: MJX validation of a small batch,
 sharded over the 4 devices and not, gives the same verdicts. Prints one JSON object."""
 
 import dataclasses
