@@ -179,7 +179,7 @@ def test_malformed_input_is_one_line(case, files, oob, capsys, monkeypatch):
 
 def test_closed_output_pipe_ends_quietly(files):
     """``reconfig task show TASK | head -1``: no BrokenPipeError traceback."""
-    from tests.test_task_show import block_task
+    from tests.core.test_task_show import block_task
 
     save_task(block_task(8, 20), files / "block.json")  # a long output: more than a pipe holds
     proc = subprocess.Popen([sys.executable, "-m", "reconfig", "task", "show", str(files / "block.json")],

@@ -18,7 +18,10 @@ HERE = Path(__file__).parent
 
 
 def run_on_four_devices(script: str, *args: str) -> dict:
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
+    # PYTHONPATH: the script imports this checkout's packages, not those of another install
+    path = os.pathsep.join([str(HERE.parents[1]), *filter(None, [os.environ.get("PYTHONPATH")])])
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu",
+           "PYTHONPATH": path}
     # A guard against hangs only: on a quiet 2-core machine the file takes about 2.5 min; at load
     # average 19 (seven jobs at once) it took just over 900 s, so the guard is far above that.
     proc = subprocess.run([sys.executable, str(HERE / script), *args], capture_output=True, text=True, env=env,
