@@ -35,8 +35,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_beam import _row, policy_row  # noqa: E402
 from benchlib import git_commit  # noqa: E402
 
-from reconfig import planners, rules  # noqa: E402
-from reconfig.task import load_suite, write_json_atomic  # noqa: E402
+from reconfig.commands import planners  # noqa: E402
+from reconfig.core import rules
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import load_suite  # noqa: E402
 
 RANKS = ("logp", "cost", "logp+cost")
 

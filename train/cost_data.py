@@ -13,11 +13,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from reconfig import rules
-from reconfig.generate import CATALOGUE, PAPER_TYPES, independent_task, paper_task, scrambled_task
-from reconfig.search import Assignment, astar
-from reconfig.successors import MoveModel
-from reconfig.task import SuiteEntry, Task
+from reconfig.core import rules
+from reconfig.core.generate import CATALOGUE, PAPER_TYPES, independent_task, paper_task, scrambled_task
+from reconfig.core.successors import MoveModel
+from reconfig.core.task import SuiteEntry, Task
+from reconfig.plan.search import Assignment, astar
 
 #: Type vocabularies a cost model can be trained on.
 VOCABULARIES = {"catalogue": CATALOGUE, "paper": PAPER_TYPES}

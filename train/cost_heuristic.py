@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reconfig.search import Assignment
-from reconfig.successors import MoveModel
+from reconfig.core.successors import MoveModel
+from reconfig.plan.search import Assignment
 from train.cost_to_go import CostModel, load_cost_model
 
 LEARNED = "learned"

@@ -33,7 +33,8 @@ import orbax.checkpoint as ocp
 
 from envs import state as st
 from envs.observation import observe
-from reconfig.task import FormatError, Task, write_json_atomic
+from reconfig.core.io import FormatError, write_json_atomic
+from reconfig.core.task import Task
 from train.checkpoint import unreadable
 from train.config import NetworkConfig
 from train.cost_data import VOCABULARIES, LabelledStates, label_states, training_tasks

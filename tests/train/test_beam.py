@@ -165,7 +165,7 @@ def test_eval_command_runs_the_beam_on_a_suite(checkpoint, tmp_path, capsys):
 def test_the_cost_ranking_plans_legal_moves(checkpoint, tmp_path_factory):
     from train_helpers import tiny_cost_model
 
-    from reconfig.task import FormatError
+    from reconfig.core.io import FormatError
 
     cost = tiny_cost_model(tmp_path_factory.getbasetemp() / "beam-cost")
     for task in _tasks(4, count=2, depth=4, seed=90):

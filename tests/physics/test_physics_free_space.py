@@ -6,25 +6,27 @@ check of the simulated motion is left to catch it."""
 import mujoco
 import numpy as np
 import pytest
-
-from reconfig import generate, handling, mjmodel, validate_cpu, verdict
-from reconfig import validate as val
 from test_physics_validate import BASE, CELLS, ZERO, quintic
+
+from reconfig.arm import handling
+from reconfig.core import generate
+from reconfig.physics import batch as physics_batch
+from reconfig.physics import mjmodel, validate_cpu, verdict
 
 COLUMN = np.array([[0, 0, 0]] + [[1, 0, z] for z in range(8)])
 
 
-def cases() -> list[val.Trajectory]:
+def cases() -> list[physics_batch.Trajectory]:
     """Free-space motions next to each planted collision of ``test_physics_validate``."""
     rolled = np.tile([0, 0, 0, 0, np.pi / 4], (20, 1))
     swing = quintic(ZERO, np.array([0.0, 1.2, 0.0, 0.0, 0.0]))
     return [
-        val.Trajectory(quintic(ZERO, np.array([0.5, -1.2, -0.6, -0.3, 0.4])), BASE, CELLS, False),  # free
-        val.Trajectory(swing, BASE, CELLS, False),  # link2 into the column
-        val.Trajectory(swing, BASE, CELLS[:2], False),  # the same swing, no column
-        val.Trajectory(np.zeros((20, 5)), BASE, COLUMN, True),  # module face to face: passes
-        val.Trajectory(rolled, BASE, COLUMN, True),  # module rolled into the column
-        val.Trajectory(quintic(np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3])),
+        physics_batch.Trajectory(quintic(ZERO, np.array([0.5, -1.2, -0.6, -0.3, 0.4])), BASE, CELLS, False),  # free
+        physics_batch.Trajectory(swing, BASE, CELLS, False),  # link2 into the column
+        physics_batch.Trajectory(swing, BASE, CELLS[:2], False),  # the same swing, no column
+        physics_batch.Trajectory(np.zeros((20, 5)), BASE, COLUMN, True),  # module face to face: passes
+        physics_batch.Trajectory(rolled, BASE, COLUMN, True),  # module rolled into the column
+        physics_batch.Trajectory(quintic(np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3])),
                        BASE, CELLS, True),  # carrying in free space
     ]
 
@@ -42,7 +44,7 @@ def run(batch, **options):
 
 
 def test_pre_pass_changes_no_verdict_and_routes_free_motion_off_the_full_model():
-    batch = val.make_batch(cases())
+    batch = physics_batch.make_batch(cases())
     with_pass, stats = run(batch)
     without, _ = run(batch, free_space=False)
     same(with_pass, without)
@@ -56,7 +58,7 @@ def test_pre_pass_changes_no_verdict_and_routes_free_motion_off_the_full_model()
 def test_check_of_the_simulated_motion_catches_what_a_wrong_bound_lets_through(monkeypatch):
     # every trajectory routed without collision detection: the planted collisions must come back
     monkeypatch.setattr(validate_cpu, "ROUTE_MARGIN", -1e9)
-    batch = val.make_batch(cases())
+    batch = physics_batch.make_batch(cases())
     routed, stats = run(batch)
     monkeypatch.undo()
     without, _ = run(batch, free_space=False)
@@ -66,8 +68,8 @@ def test_check_of_the_simulated_motion_catches_what_a_wrong_bound_lets_through(m
 
 def test_pre_pass_keeps_the_verdicts_of_a_real_motion():
     entry = generate.scrambled_task(0, 6, 3)
-    stretches = val.trajectories_from_motion(handling.execute_plan(entry.task, entry.reference_plan, dt=0.05))
-    batch = val.make_batch(stretches)
+    stretches = physics_batch.trajectories_from_motion(handling.execute_plan(entry.task, entry.reference_plan, dt=0.05))
+    batch = physics_batch.make_batch(stretches)
     with_pass, stats = run(batch)
     same(with_pass, run(batch, free_space=False)[0])
     assert sum(stats["slots"].values()) == batch.size
@@ -80,7 +82,7 @@ def test_gap_bound_never_exceeds_the_true_distance():
     envelopes = [model.geom(name).id for name in mjmodel.ENVELOPE_GEOMS]
     rng = np.random.default_rng(3)
     q = rng.uniform(-1.5, 1.5, (40, 1, 5))
-    batch = val.make_batch([val.Trajectory(qi, BASE, COLUMN, True) for qi in q])
+    batch = physics_batch.make_batch([physics_batch.Trajectory(qi, BASE, COLUMN, True) for qi in q])
     bound = validate_cpu.envelope_gaps(batch, batch.q_ref, every=1)  # (40, S)
     touching = 0
     for b in range(len(q)):

@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reconfig import generate, planners, rules
-from reconfig.search import astar
-from reconfig.task import FormatError, save_task
+from reconfig.commands import planners
+from reconfig.core import generate, rules
+from reconfig.core.io import FormatError
+from reconfig.core.task import save_task
+from reconfig.plan.search import astar
 from train.cost_data import label_states
 from train.cost_to_go import admissibility, load_cost_model
 
