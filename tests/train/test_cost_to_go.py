@@ -88,7 +88,7 @@ def test_bad_checkpoint_paths_are_clear_errors(tmp_path, capsys):
 def test_the_committed_models_load_and_plan(n):
     from pathlib import Path
 
-    folder = Path(__file__).resolve().parents[1] / "experiments" / "cost_to_go" / f"n{n}"
+    folder = Path(__file__).resolve().parents[2] / "experiments" / "cost_to_go" / f"n{n}"
     model = load_cost_model(str(folder))
     assert model.config.n_modules == n
     task = generate.scrambled_task(5, n, 3).task
