@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import subprocess
 import sys
@@ -44,8 +43,10 @@ from pathlib import Path
 
 from reconfig.core import generate, rules
 from reconfig.core.describe import describe
-from reconfig.core.io import FormatError, write_json_atomic
+from reconfig.core.io import write_json_atomic
 from reconfig.core.task import Plan, SuiteEntry, Task, load_plan, save_plan, save_task
+from reconfig.physics.report import load_report, task_moves
+from train.heldout import load_heldout
 from train.shipped import shipped_policy
 
 #: Search planners of ``reconfig plan`` tried by the demo, best guarantee first.
@@ -219,7 +220,7 @@ class Demo:
         # exit 1: the report is written but some move fails
         self.run("validate", ["validate", str(self.out / "task.json"), str(self.out / "motion.npz"),
                               "--backend", "cpu", "--json", str(path)], LIMITS["validate"], ok_codes=(0, 1))
-        moves = _validated_moves(json.loads(path.read_text()))
+        moves = task_moves(load_report(path))
         passed = sum(bool(m["passed"]) for m in moves)
         self.facts["validation"] = f"{passed}/{len(moves)} moves pass"
         failed = [m for m in moves if not m["passed"]]
@@ -235,12 +236,12 @@ class Demo:
             saved = f"after {chunks[-1]} saved chunk(s)" if chunks else "before its first chunk"
             self.facts["policy_training"] = f"cut off {saved} ({err})"
             raise StageError(f"training cut off {saved}: {err}") from None
-        heldout = run_dir / "heldout.json"
-        if not heldout.exists():
+        h = load_heldout(run_dir)
+        if h is None:
             return last
-        h = json.loads(heldout.read_text())
+        moves = "none solved" if h["mean_moves"] is None else f"{h['mean_moves']:.1f} moves on average"
         self.facts["policy_heldout"] = (f"{100 * h['success_rate']:.0f}% of {h['tasks']} held-out tasks solved, "
-                                        f"{h['mean_moves']:.1f} moves on average ({h['suite']})")
+                                        f"{moves} ({h['suite']})")
         return f"{config}: {self.facts['policy_heldout']}"
 
     def visual(self, name: str, target: str, extra: list[str]) -> str:
@@ -301,17 +302,6 @@ def _plan_shipped(demo: Demo, task: Task, folder: Path, widths) -> None:
         args = ["--checkpoint", str(ckpt)] + ([] if w == 1 else ["--beam", str(w)])
         demo.stage(f"plan {row}" + ("" if folder == demo.out else f" ({folder.name})"),
                    lambda row=row, args=args: demo.plan_with_cli(task, "policy", args, folder, row))
-
-
-def _validated_moves(report) -> list[dict]:
-    """The per-move verdicts of the one task of a ``reconfig-validation/1`` report."""
-    try:
-        moves = report["tasks"][0]["moves"]
-        if all("passed" in m and "move" in m for m in moves):
-            return moves
-    except (KeyError, IndexError, TypeError):
-        pass
-    raise FormatError("validation report: expected tasks[0].moves with 'move' and 'passed'")
 
 
 def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_PLANNERS,

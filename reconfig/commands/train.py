@@ -21,11 +21,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from reconfig.core.io import write_json_atomic
     from reconfig.core.task import load_suite
     from train import config as train_config
     from train.distributed import initialize_from_environment, is_main_process
     from train.evaluate import evaluate, summary
+    from train.heldout import save_heldout
     from train.loop import run as train_run
     from train.policy_planner import policy_env
 
@@ -38,7 +38,7 @@ def run(args) -> int:
         env, logits, params = policy_env([e.task for e in entries], out)
         result = summary(evaluate(env, logits, params, entries),
                          [len(e.reference_plan) if e.reference_plan else None for e in entries])
-        write_json_atomic(out / "heldout.json", {"suite": config.env.heldout, **result})
+        save_heldout(out, config.env.heldout, result)
         print(f"held-out {config.env.heldout}: success {100 * result['success_rate']:.1f}% of {result['tasks']}, "
               f"mean moves {result['mean_moves']:.2f}")
     print(f"run directory: {out}")

@@ -12,13 +12,10 @@ from reconfig.arm import handling
 from reconfig.arm.motion import load_motion, mismatch
 from reconfig.commands.errors import InputError
 from reconfig.core import rules
-from reconfig.core.io import write_json_atomic
 from reconfig.core.task import load_plan, load_suite, load_task
 from reconfig.physics import batch as physics_batch
 from reconfig.physics import validate as val
-from reconfig.physics import verdict
-
-REPORT_FORMAT = "reconfig-validation/1"
+from reconfig.physics.report import save_report, task_report, validation_report
 
 
 def register(sub) -> None:
@@ -67,19 +64,6 @@ def _motion_of(task, path: str, dt: float):
     if check.bad_step is not None:
         raise InputError(f"{path}: {check.message}")
     return handling.execute_plan(task, plan.actions, dt=dt)
-
-
-def _task_report(name: str, motion, trajectories, results) -> dict:
-    physics = {r["move"]: r for r in val.move_reports(trajectories, results)}
-    moves = []
-    for r in motion.report:
-        entry = {"move": r["move"], "action": r.get("action"), "executable": bool(r["executable"])}
-        if not r["executable"]:
-            entry.update(passed=False, reason=f"not executable by the arm: {r['reason']}")
-        else:
-            entry.update(physics.get(r["move"], {"passed": True, "reason": None}))
-        moves.append(entry)
-    return {"task": name, "passed": all(m["passed"] for m in moves), "moves": moves}
 
 
 def _line(m: dict) -> str:
@@ -136,19 +120,14 @@ def run(args) -> int:
         print(f"simulated {batch.size} stretches x {batch.n_steps} steps on {args.backend} in {elapsed:.1f} s")
     reports, k = [], 0
     for (name, motion), ts in zip(jobs, per_job):
-        reports.append(_task_report(name, motion, ts, results[k : k + len(ts)]))
+        reports.append(task_report(name, motion, ts, results[k : k + len(ts)]))
         k += len(ts)
     for r in reports:
         print(f"{r['task']}: {'PASS' if r['passed'] else 'FAIL'}")
         for m in r["moves"]:
             print("  " + _line(m))
     if args.json:
-        write_json_atomic(args.json, {
-            "format": REPORT_FORMAT, "backend": args.backend,
-            "tolerances": {"tracking_rad": verdict.TRACKING_TOL, "joint_rad": verdict.JOINT_TOL,
-                           "torque_ratio": verdict.TORQUE_TOL, "penetration": verdict.PENETRATION_TOL},
-            "tasks": reports,
-        })
+        save_report(validation_report(args.backend, reports), args.json)
     passed = sum(r["passed"] for r in reports)
     missing = f" ({skipped} skipped: no motion file)" if skipped else ""
     print(f"{passed}/{len(reports)} tasks pass physics validation{missing}")

@@ -8,6 +8,7 @@ from reconfig.arm.motion import save_motion
 from reconfig.core import generate
 from reconfig.core.io import read_json
 from reconfig.core.task import Plan, save_plan, save_suite, save_task
+from reconfig.physics.report import load_report
 
 
 def test_plan_and_motion_give_the_same_report(tmp_path, capsys):
@@ -20,7 +21,7 @@ def test_plan_and_motion_give_the_same_report(tmp_path, capsys):
     assert code == 0, out
     assert out.count("move ") == len(entry.reference_plan) and "1/1 tasks pass" in out
     assert cli.main(["validate", str(tmp_path / "task.json"), str(tmp_path / "motion.npz"), "--json", str(tmp_path / "b.json")]) == 0
-    a, b = read_json(tmp_path / "a.json"), read_json(tmp_path / "b.json")
+    a, b = load_report(tmp_path / "a.json"), load_report(tmp_path / "b.json")
     assert a["format"] == "reconfig-validation/1"
     assert [m["passed"] for m in a["tasks"][0]["moves"]] == [m["passed"] for m in b["tasks"][0]["moves"]]
     np.testing.assert_allclose([m["max_error"] for m in a["tasks"][0]["moves"]],

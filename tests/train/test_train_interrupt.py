@@ -15,6 +15,7 @@ from train_helpers import tiny_config, tiny_suite, tiny_toml
 
 from train import loop
 from train.checkpoint import Checkpointer, load_policy
+from train.heldout import load_heldout
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -64,7 +65,8 @@ def test_kill_9_during_a_checkpoint_write_then_the_same_command_resumes_bit_exac
     loop.run(tiny_config(suite, whole, **sections), out=whole, print_fn=lambda *_: None)
 
     out = tmp_path / "killed"
-    toml = tiny_toml(tmp_path / "tiny.toml", suite, out, **sections)
+    # env.heldout: the finished command also writes heldout.json (resume-safe, not in the whole run)
+    toml = tiny_toml(tmp_path / "tiny.toml", suite, out, **sections, env={"heldout": str(suite.absolute())})
     proc = _train(toml, out)
     seen: list[str] = []
     deadline = time.monotonic() + 600
@@ -86,3 +88,5 @@ def test_kill_9_during_a_checkpoint_write_then_the_same_command_resumes_bit_exac
     chex.assert_trees_all_equal(load_policy(whole)[1]["params"], load_policy(out)[1]["params"])
     lines = (out / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 6
+    heldout = load_heldout(out)
+    assert heldout["tasks"] == 8 and heldout["suite"] == str(suite.absolute())
