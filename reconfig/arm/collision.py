@@ -1,9 +1,11 @@
-"""Collision tests of the arm against the structure, and the free-arm and straight-line moves
-that respect them: the carried module, sampled every ``CARRY_STEP`` of joint travel, never
-overlaps a module of the structure (separating-axis test, touching is fine); the links L2..L4,
-capsules of radius ``ARM_RADIUS`` as in the physics model, never enter the structure deeper
-than ``PENETRATION_TOL``. A free-arm joint move that would hit goes by way of the arm standing
-straight up from its base."""
+"""Collision tests of the arm, the same parts and pairs as the physics model's, and the
+free-arm and straight-line moves that respect them: the carried module, sampled every
+``CARRY_STEP`` of joint travel, never overlaps a module of the structure (separating-axis test,
+touching is fine); the links L1..L4 (capsules of radius ``ARM_RADIUS``) never enter the structure
+deeper than ``PENETRATION_TOL``, the tool plate (a disc) never deeper than half of it (its
+points are sampled more sparsely); no two parts of ``SELF_COLLIDING`` (links that are not chain
+neighbours, the plate and the held module against L1..L3) meet deeper than ``PENETRATION_TOL``.
+A free-arm joint move that would hit goes by way of the arm standing straight up from its base."""
 
 from __future__ import annotations
 
@@ -11,7 +13,36 @@ import numpy as np
 
 from reconfig.arm import kinematics as kin
 from reconfig.arm import trajectory as traj
-from reconfig.arm.constants import ARM_RADIUS, CARRY_STEP, CONTACT_TOLERANCE, PENETRATION_TOL
+from reconfig.arm.constants import (
+    ARM_RADIUS,
+    CARRY_STEP,
+    CONTACT_TOLERANCE,
+    PENETRATION_TOL,
+    PLATE_HALF,
+    PLATE_RADIUS,
+    SELF_COLLIDING,
+)
+
+_LINKS = ("link1", "link2", "link3", "link4")
+#: ``SELF_COLLIDING`` as link indices (0 = L1): link pairs, links against the plate, links
+#: against the held module.
+SELF_LINK_PAIRS = tuple((_LINKS.index(a), _LINKS.index(b)) for a, b in SELF_COLLIDING if b in _LINKS)
+PLATE_LINKS = tuple(_LINKS.index(a) for a, b in SELF_COLLIDING if b == "tool")
+MODULE_LINKS = tuple(_LINKS.index(a) for a, b in SELF_COLLIDING if b == "module")
+
+
+def _plate_points() -> np.ndarray:
+    """Points (P, 3) of the tool plate in the tool frame: rings on both faces and the middle."""
+    out = []
+    for z in (0.0, -PLATE_HALF, -2 * PLATE_HALF):
+        out.append([0.0, 0.0, z])
+        for radius, n in ((PLATE_RADIUS / 3, 8), (2 * PLATE_RADIUS / 3, 12), (PLATE_RADIUS, 24)):
+            a = 2 * np.pi * np.arange(n) / n
+            out.extend(np.stack([radius * np.cos(a), radius * np.sin(a), np.full(n, z)], 1))
+    return np.array(out)
+
+
+PLATE_POINTS = _plate_points()
 
 
 class HandlingError(ValueError):
@@ -41,25 +72,88 @@ def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     return bool(overlap.any())
 
 
-def arm_hits(base: np.ndarray, q: np.ndarray, cells: np.ndarray, spacing: float = 0.05) -> bool:
-    """Whether links L2..L4 (capsules of radius ``ARM_RADIUS`` spanning each link, as in the
-    physics model) enter any unit cube at ``cells`` deeper than ``PENETRATION_TOL`` at any of
-    the joint configurations ``q`` (S, 5) of an arm based at ``base``; points every ``spacing``."""
-    if len(cells) == 0 or len(q) == 0:
-        return False
+def link_points(base: np.ndarray, q: np.ndarray, spacing: float = 0.05, links=(0, 1, 2, 3)) -> np.ndarray:
+    """Points (S, n, 3) every ``spacing`` along the axes of ``links`` (0 = L1) between their end
+    caps' centres, for joint angles ``q`` (S, 5) of an arm based at ``base``."""
     joints = kin.joint_positions(np.atleast_2d(q)) @ base[:3, :3].T + base[:3, 3]  # (S, 5, 3)
     points = []
-    for k in (1, 2, 3):
+    for k in links:
         a, b = joints[:, k], joints[:, k + 1]
         length = float(kin.LINKS[k])
         u = (ARM_RADIUS + np.linspace(0.0, 1.0, int(np.ceil(length / spacing)) + 1) * (length - 2 * ARM_RADIUS)) / length
         points.append(a[:, None] + u[None, :, None] * (b - a)[:, None])
-    points = np.concatenate(points, axis=1).reshape(-1, 3)
-    cells = np.asarray(cells, dtype=np.float64)
+    return np.concatenate(points, axis=1)
+
+
+def arm_hits(base: np.ndarray, q: np.ndarray, cells: np.ndarray, spacing: float = 0.05,
+             self_check: bool = True) -> bool:
+    """Whether, at any of the joint configurations ``q`` (S, 5) of an arm based at ``base``, the
+    links L1..L4 (capsules of radius ``ARM_RADIUS``, points every ``spacing``) enter a unit cube
+    at ``cells`` (K, 3) deeper than ``PENETRATION_TOL``, the tool plate deeper than half of it,
+    or (``self_check``) the arm's parts meet each other (``self_hits``)."""
+    q = np.atleast_2d(q)
+    if len(q) == 0:
+        return False
+    if self_check and self_hits(q, spacing=spacing):
+        return True
+    cells = np.asarray(cells, dtype=np.float64).reshape(-1, 3)
+    if len(cells) == 0:
+        return False
+    points = link_points(base, q, spacing).reshape(-1, 3)
     for chunk in range(0, len(points), 4096):
         gap = np.maximum(np.abs(points[chunk:chunk + 4096, None] - cells[None]) - 0.5, 0.0)
         if np.any(np.linalg.norm(gap, axis=2) < ARM_RADIUS - PENETRATION_TOL):
             return True
+    tools = base @ kin.forward_kinematics(q)  # (S, 4, 4)
+    plate = (np.einsum("sij,pj->spi", tools[:, :3, :3], PLATE_POINTS) + tools[:, None, :3, 3]).reshape(-1, 3)
+    for chunk in range(0, len(plate), 4096):
+        depth = 0.5 - np.max(np.abs(plate[chunk:chunk + 4096, None] - cells[None]), axis=2)
+        if np.any(depth > PENETRATION_TOL / 2):
+            return True
+    return False
+
+
+def segment_distance(p1, q1, p2, q2) -> np.ndarray:
+    """Distance between the segments p1-q1 and p2-q2 (..., 3), both of non-zero length."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e = np.sum(d1 * d1, -1), np.sum(d2 * d2, -1)
+    b, c, f = np.sum(d1 * d2, -1), np.sum(d1 * r, -1), np.sum(d2 * r, -1)
+    denom = a * e - b * b
+    s = np.where(denom > 1e-12, np.clip((b * f - c * e) / np.maximum(denom, 1e-12), 0.0, 1.0), 0.0)
+    t = (b * s + f) / e
+    s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    return np.linalg.norm(p1 + s[..., None] * d1 - p2 - t[..., None] * d2, axis=-1)
+
+
+def self_hits(q: np.ndarray, grip: np.ndarray | None = None, spacing: float = 0.05) -> bool:
+    """Whether, at any of the joint configurations ``q`` (S, 5), two parts of ``SELF_COLLIDING``
+    meet deeper than ``PENETRATION_TOL``: links that are not chain neighbours (capsules), the
+    tool plate (a disc) and, with ``grip`` (the held module's pose in the tool frame), the held
+    module (a unit cube) against the links they may reach."""
+    q = np.atleast_2d(q)
+    joints = kin.joint_positions(q)
+    shrink = ARM_RADIUS / kin.LINKS[:, None]  # the capsules' axes end at their caps' centres
+    cores = [(joints[:, k] + shrink[k] * (joints[:, k + 1] - joints[:, k]),
+              joints[:, k + 1] - shrink[k] * (joints[:, k + 1] - joints[:, k])) for k in range(4)]
+    for i, j in SELF_LINK_PAIRS:
+        if np.any(segment_distance(*cores[i], *cores[j]) < 2 * ARM_RADIUS - PENETRATION_TOL):
+            return True
+    tools = kin.forward_kinematics(q)
+    links = sorted(set(PLATE_LINKS) | (set(MODULE_LINKS) if grip is not None else set()))
+    points = {k: link_points(np.eye(4), q, spacing, (k,)) for k in links}
+    tool_frame = {k: np.einsum("sji,snj->sni", tools[:, :3, :3], p - tools[:, None, :3, 3]) for k, p in points.items()}
+    for k in PLATE_LINKS:
+        local = tool_frame[k]
+        radial = np.maximum(np.linalg.norm(local[..., :2], axis=-1) - PLATE_RADIUS, 0.0)
+        axial = np.maximum(np.abs(local[..., 2] + PLATE_HALF) - PLATE_HALF, 0.0)
+        if np.any(np.hypot(radial, axial) < ARM_RADIUS - PENETRATION_TOL):
+            return True
+    if grip is not None:
+        for k in MODULE_LINKS:
+            cube = (tool_frame[k] - grip[:3, 3]) @ grip[:3, :3]
+            if np.any(np.linalg.norm(np.maximum(np.abs(cube) - 0.5, 0.0), axis=-1) < ARM_RADIUS - PENETRATION_TOL):
+                return True
     return False
 
 
@@ -70,8 +164,11 @@ def interpolate(q0, q1) -> np.ndarray:
 
 
 def carry_clear(base: np.ndarray, grip: np.ndarray, q0, q1, cells: np.ndarray) -> bool:
+    """Whether the joint move ``q0`` -> ``q1`` holding a module at ``grip`` (its pose in the tool
+    frame) keeps the module and the arm out of ``cells`` and the module off the arm's links."""
     qs = interpolate(q0, q1)
-    return not module_hits(base @ kin.forward_kinematics(qs) @ grip, cells) and not arm_hits(base, qs, cells)
+    return (not module_hits(base @ kin.forward_kinematics(qs) @ grip, cells)
+            and not arm_hits(base, qs, cells, self_check=False) and not self_hits(qs, grip))
 
 
 def free_move(base: np.ndarray, q0, q1, cells: np.ndarray, dt: float) -> np.ndarray:

@@ -17,3 +17,14 @@ LATCH_TIME = 0.5
 CARRY_STEP = 0.02
 #: Overlap below this depth counts as touching, not collision (module edges).
 CONTACT_TOLERANCE = 1e-6
+#: The tool plate, a disc on the tool behind the tool frame: radius and half-thickness.
+PLATE_RADIUS = 0.3
+PLATE_HALF = 0.02
+#: Parts of the arm, and the module it holds, that can collide with each other (links
+#: "link1".."link4", the tool plate "tool", the held module "module"); every other pair touches
+#: by design (chain neighbours at their joints, L4 and the plate against the held module).
+SELF_COLLIDING = (
+    ("link1", "link3"), ("link1", "link4"), ("link2", "link4"),
+    ("link1", "tool"), ("link2", "tool"), ("link3", "tool"),
+    ("link1", "module"), ("link2", "module"), ("link3", "module"),
+)

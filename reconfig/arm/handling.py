@@ -1,8 +1,8 @@
 """Executing moves with the walking arm and whole plans (paper Section IV.B, Fig. 11).
 
 A move is one transfer (``transfer``) when a single foothold reaches both ends; otherwise a
-relay: the module is first put down on a free cell along the A* path (a legal move of its own),
-the arm walks (``walking``), regrasps and finishes. A plan runs move by move; where the arm
+relay: the module is first put down on a free cell along the A* path (a legal move of its own;
+then on other free cells within reach, nearest the target on the surface map), the arm walks (``walking``), regrasps and finishes. A plan runs move by move; where the arm
 cannot execute a move, an optional replanner gives the rest of the plan from there.
 """
 
@@ -24,11 +24,16 @@ from reconfig.core import rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
 
+#: Relay cells tried beyond those of the surface path (each costs a search over footholds).
+MAX_REACH_RELAYS = 6
 
-def _relay_actions(task: Task, before: rules.State, action, carry_cells) -> list:
-    """Legal moves that put module ``i`` down on a free cell of the A* path, farthest first."""
-    i = action[0]
-    out = []
+
+def _relay_actions(task: Task, before: rules.State, action, carry_cells, surf_without) -> tuple[list, list]:
+    """Legal moves that put module ``i`` down first: on a free cell of the A* face path, farthest
+    first; then (at most ``MAX_REACH_RELAYS``) on other free cells within the arm's reach of its
+    cell, nearest the target face on the surface map first."""
+    i, j, k, _r = action
+    path = []
     for cell in reversed(carry_cells):
         legal = [
             (i, j2, k2, 0)
@@ -37,8 +42,21 @@ def _relay_actions(task: Task, before: rules.State, action, carry_cells) -> list
             if j2 != i and tuple(int(x) for x in rules.target_cell(before, j2, k2)) == tuple(cell)
             and rules.broken_rule(task, before, (i, j2, k2, 0)) is None
         ]
-        out.extend(legal[:1])
-    return out
+        path.extend(legal[:1])
+    seen = {tuple(int(x) for x in rules.target_cell(before, a[1], a[2])) for a in path}
+    seen.add(tuple(int(x) for x in rules.target_cell(before, j, k)))
+    goal = surface.face_id(j, k)
+    hops = surface.hop_distances(surf_without, goal) if goal in surf_without.direction else {}
+    reach = []
+    for j2 in range(task.n_modules):
+        for k2 in range(6):
+            cell = tuple(int(x) for x in rules.target_cell(before, j2, k2))
+            if j2 == i or cell in seen or np.linalg.norm(np.subtract(cell, before.positions[i])) > kin.REACH:
+                continue
+            if rules.broken_rule(task, before, (i, j2, k2, 0)) is None:
+                seen.add(cell)
+                reach.append((hops.get(surface.face_id(j2, k2), len(hops) + 1), cell, (i, j2, k2, 0)))
+    return path, [a for *_, a in sorted(reach)[:MAX_REACH_RELAYS]]
 
 
 def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int,
@@ -56,7 +74,8 @@ def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Rec
         i, j, k, _r = action
         surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
         mark = rec.mark()
-        for relay in _relay_actions(task, before, action, carry_waypoints(surf_without, before, i, j, k)):
+        path, reach = _relay_actions(task, before, action, carry_waypoints(surf_without, before, i, j, k), surf_without)
+        for relay in path + reach:
             try:
                 saved = dataclasses.replace(report, footholds=list(report.footholds))
                 arm1, mid = transfer_move(task, before, relay, arm, rec, move, report, "relay")
@@ -73,7 +92,8 @@ def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Rec
             report.relays += 1 + sub.relays
             break
         else:
-            raise HandlingError(f"{direct}; no relay works") from None
+            raise HandlingError(f"{direct}; no relay works ({len(path)} on the surface path, "
+                                f"{len(reach)} elsewhere in reach tried)") from None
     report.duration = (rec.n - first) * rec.dt
     report.path_length = _tool_path_length(rec, first)
     report.planning_time = time.perf_counter() - start

@@ -17,12 +17,23 @@ The same compiled model serves C MuJoCo and MJX; what differs between trajectori
 Each joint has a position servo (``kp``) and a velocity servo (``kv``, driven by the reference
 velocity) whose sum is clamped by the joint's torque limit (``actfrcrange``). Gravity is zero.
 
-Collisions are probed with envelope geoms: each arm link that can reach the structure (L2, L3,
-L4) and the payload carry a copy inflated by ``ENVELOPE``; envelopes collide with structure
-boxes only (contype/conaffinity) and their contacts are probes (impedance 1e-4, direct
-stiffness 1e-6: forces near 1e-5 N), so a colliding path is measured as commanded. A contact sensor per envelope reports its deepest contact: clearance is
-``ENVELOPE + dist`` and the true geometry penetrates by ``-(ENVELOPE + dist)`` when positive.
-MJX reports no distance for separated boxes; the inflation gives clearances below ENVELOPE.
+Collisions are probed with envelope geoms: the links L1..L4, the tool plate and the payload
+carry a copy inflated by ``ENVELOPE`` (L1's starts ``L1_PROBE_START`` along L1, above the
+foothold's face; the payload's is a grown box); envelopes collide with structure boxes only
+(contype/conaffinity) and their contacts are probes (impedance 1e-4, direct stiffness 1e-6:
+forces near 1e-5 N), so a colliding path is measured as commanded. A contact sensor per
+envelope reports its deepest contact: clearance is ``ENVELOPE + dist`` and the true geometry
+penetrates by ``-(ENVELOPE + dist)`` when positive. MJX reports no distance for separated boxes;
+the inflation gives clearances below ENVELOPE. The tool plate (a disc, which no grown primitive
+bounds tightly) is probed by an exact copy with a contact margin of ``ENVELOPE`` instead
+(``tool_probe``: its distance is the true one), on C MuJoCo only: MJX has no cylinder-box
+collision (``for_mjx``).
+
+Self-collision: the links' own capsules, the tool plate and the payload's own box form a
+second collision class that meets only itself (probe contacts too), except the allowed
+pairs ``ALLOWED_SELF_PAIRS`` (neighbours in the chain, and the tool and L4 against the module the
+tool holds, which they touch by design). A contact sensor per such geom reports its deepest
+contact: the parts penetrate each other by ``-dist``.
 """
 
 from __future__ import annotations
@@ -34,7 +45,7 @@ import functools
 import mujoco
 import numpy as np
 
-from reconfig.arm.constants import ARM_RADIUS
+from reconfig.arm.constants import ARM_RADIUS, PLATE_HALF, PLATE_RADIUS, SELF_COLLIDING
 from reconfig.arm.kinematics import JOINT_LIMITS, LINKS
 
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
@@ -42,8 +53,21 @@ JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
 ARM_BODIES = ("base", "link1", "link2", "link3", "link4", "tool")
 #: Inflation of the collision envelopes: clearances below it are measured.
 ENVELOPE = 0.1
-#: Arm links that can touch the structure; L1 stands in the free cell above its foothold.
+#: Arm links whose envelopes (capsules) are probed against the structure, in sensor order.
 PROBED_LINKS = ("link2", "link3", "link4")
+#: L1's envelope starts this far along L1 (its cap this far less the envelope radius above
+#: the foothold's face, which the base stands on).
+L1_PROBE_START = 0.35
+#: Bodies whose self geoms are probed against each other (sensor order); the payload is the
+#: held module of ``SELF_COLLIDING``.
+SELF_BODIES = ("link1", "link2", "link3", "link4", "tool", "payload")
+_COLLIDING = {frozenset("payload" if part == "module" else part for part in pair) for pair in SELF_COLLIDING}
+#: Body pairs that may touch, excluded from collisions: the pairs of ``SELF_BODIES`` that
+#: ``reconfig.arm.constants.SELF_COLLIDING`` leaves out (chain neighbours, the plate and L4
+#: against the held module).
+ALLOWED_SELF_PAIRS = tuple(
+    (a, b) for i, a in enumerate(SELF_BODIES) for b in SELF_BODIES[i + 1:] if frozenset((a, b)) not in _COLLIDING
+)
 LINK_MASS = 5.0
 MODULE_MASS = 10.0
 #: Rotor inertia reflected through the joint gear (kg m^2), the same on every joint.
@@ -87,27 +111,35 @@ def type_colour(name: str) -> tuple[float, float, float, float]:
     return (0.3 + 0.6 * (h % 7) / 6, 0.3 + 0.6 * (h % 5) / 4, 0.3 + 0.6 * (h % 3) / 2, 1.0)
 
 
-def _capsule(body, name: str, length: float, inflate: float, *, group: int, rgba, probe: bool, mass: float):
-    """A link capsule along body z whose ``ARM_RADIUS`` core spans 0..``length``, inflated by ``inflate``."""
+def _capsule(body, name: str, length: float, inflate: float, *, group: int, rgba, probe: bool, mass: float,
+             start: float = 0.0, self_class: bool = False):
+    """A link capsule along body z whose ``ARM_RADIUS`` core spans ``start``..``length``,
+    inflated by ``inflate``."""
     geom = body.add_geom(
         name=name,
         type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        fromto=[0, 0, ARM_RADIUS, 0, 0, length - ARM_RADIUS],
+        fromto=[0, 0, start + ARM_RADIUS, 0, 0, length - ARM_RADIUS],
         size=[ARM_RADIUS + inflate, 0, 0],
         group=group,
         rgba=rgba,
         mass=mass,
     )
-    _collision_role(geom, probe)
+    _collision_role(geom, probe, self_class)
     return geom
 
 
-def _collision_role(geom, probe: bool) -> None:
-    """Envelopes collide with structure boxes only (softly); other geoms with nothing."""
-    geom.contype = 1 if probe else 0
-    geom.conaffinity = 0
+#: Collision classes (contype/conaffinity bits): envelopes meet structure boxes, self geoms meet
+#: self geoms, nothing else meets anything.
+_PROBE_BIT, _SELF_BIT = 1, 2
+
+
+def _collision_role(geom, probe: bool, self_class: bool = False) -> None:
+    """Envelopes collide with structure boxes only, self geoms with self geoms (softly); other
+    geoms with nothing."""
+    geom.contype = (_PROBE_BIT if probe else 0) | (_SELF_BIT if self_class else 0)
+    geom.conaffinity = _SELF_BIT if self_class else 0
     geom.condim = 1
-    if probe:
+    if probe or self_class:
         _soften(geom)
 
 
@@ -135,20 +167,26 @@ def add_arm(spec: mujoco.MjSpec):
         body = parent.add_body(name=ARM_BODIES[k + 1], pos=[0, 0, offset])
         _add_joint(body, k, axis)
         name = ARM_BODIES[k + 1]
-        _capsule(body, f"{name}_visual", LINKS[k], 0.0, group=VISUAL_GROUP, rgba=_ARM_RGBA, probe=False, mass=LINK_MASS)
-        if name in PROBED_LINKS:
-            _capsule(
-                body, f"{name}_envelope", LINKS[k], ENVELOPE,
-                group=ENVELOPE_GROUP, rgba=_ENVELOPE_RGBA, probe=True, mass=0.0,
-            )
+        _capsule(body, f"{name}_visual", LINKS[k], 0.0, group=VISUAL_GROUP, rgba=_ARM_RGBA, probe=False,
+                 mass=LINK_MASS, self_class=True)
+        start = L1_PROBE_START - ARM_RADIUS if name == "link1" else 0.0
+        _capsule(
+            body, f"{name}_envelope", LINKS[k], ENVELOPE,
+            group=ENVELOPE_GROUP, rgba=_ENVELOPE_RGBA, probe=True, mass=0.0, start=start,
+        )
         parent = body
     tool = parent.add_body(name="tool", pos=[0, 0, LINKS[3]])
     _add_joint(tool, 4, (0, 0, 1))
     tool.add_geom(
-        name="tool_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.3, 0.02, 0],
-        pos=[0, 0, -0.02], rgba=_ARM_RGBA, group=VISUAL_GROUP, mass=1.0,
+        name="tool_plate", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[PLATE_RADIUS, PLATE_HALF, 0],
+        pos=[0, 0, -PLATE_HALF], rgba=_ARM_RGBA, group=VISUAL_GROUP, mass=1.0,
     )
-    _collision_role(tool.geoms[0], probe=False)
+    _collision_role(tool.geoms[0], probe=False, self_class=True)
+    probe = tool.add_geom(
+        name="tool_probe", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[0, 0, -PLATE_HALF], mass=0.0,
+        size=[PLATE_RADIUS, PLATE_HALF, 0], margin=ENVELOPE, group=ENVELOPE_GROUP, rgba=_ENVELOPE_RGBA,
+    )
+    _collision_role(probe, probe=True)
     tool.add_site(name="tool", pos=[0, 0, 0], size=[0.05, 0, 0])
     return tool
 
@@ -219,7 +257,7 @@ def structure_spec(n_slots: int) -> mujoco.MjSpec:
         name="payload_visual", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5], pos=[0, 0, 0.5],
         rgba=TYPE_COLOURS["structure"], group=VISUAL_GROUP, mass=MODULE_MASS,
     )
-    _collision_role(visual, probe=False)
+    _collision_role(visual, probe=False, self_class=True)
     envelope = payload.add_geom(
         name="payload_envelope", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5 + ENVELOPE] * 3, pos=[0, 0, 0.5],
         rgba=_ENVELOPE_RGBA, group=ENVELOPE_GROUP, mass=0.0,
@@ -234,8 +272,10 @@ def structure_spec(n_slots: int) -> mujoco.MjSpec:
         data=[0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0],
         active=False,
     )
+    for body1, body2 in ALLOWED_SELF_PAIRS:
+        spec.add_exclude(bodyname1=body1, bodyname2=body2)
     _add_servos(spec)
-    for name in ENVELOPE_GEOMS:
+    for name in SENSOR_GEOMS:
         spec.add_sensor(
             name=f"contact_{name}",
             type=mujoco.mjtSensor.mjSENS_CONTACT,
@@ -249,8 +289,16 @@ def structure_spec(n_slots: int) -> mujoco.MjSpec:
     return spec
 
 
-#: Envelope geoms, in the order of the contact sensors (2 values each: found, dist).
-ENVELOPE_GEOMS = tuple(f"{name}_envelope" for name in PROBED_LINKS) + ("payload_envelope",)
+#: Probe geoms, in the order of their contact sensors (2 values each: found, dist): the links
+#: probed for clearance first, then the payload, then L1 and the tool plate (its own geometry
+#: with a margin, not an envelope).
+ENVELOPE_GEOMS = tuple(f"{name}_envelope" for name in PROBED_LINKS) + (
+    "payload_envelope", "link1_envelope", "tool_probe")
+#: Self-collision geoms of ``SELF_BODIES``, in the order of their sensors after the envelopes'.
+SELF_GEOMS = ("link1_visual", "link2_visual", "link3_visual", "link4_visual", "tool_plate", "payload_visual")
+SENSOR_GEOMS = ENVELOPE_GEOMS + SELF_GEOMS
+#: Probes whose sensor distance is the true one (a margin, not an inflated copy).
+MARGIN_PROBES = ("tool_probe",)
 _CONTACT_FOUND, _CONTACT_DIST, _REDUCE_MINDIST = 1, 8, 1
 
 
@@ -275,7 +323,7 @@ class Layout:
 
     @property
     def n_sensors(self) -> int:
-        return len(ENVELOPE_GEOMS)
+        return len(SENSOR_GEOMS)
 
 
 def layout(model: mujoco.MjModel) -> Layout:
@@ -328,3 +376,11 @@ def reduced_model(model: mujoco.MjModel, n_slots: int) -> mujoco.MjModel:
     if n_slots == 0:
         reduced.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT.value
     return reduced
+
+
+def for_mjx(model: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of ``model`` that MJX can simulate: MJX has no cylinder-box collision, so the tool
+    plate's envelope does not probe the structure there (its sensor stays empty)."""
+    out = copy.deepcopy(model)
+    out.geom_contype[out.geom("tool_probe").id] = 0
+    return out

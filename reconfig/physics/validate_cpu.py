@@ -26,6 +26,8 @@ import numpy as np
 from mujoco import rollout
 
 from reconfig.arm import kinematics
+from reconfig.arm.collision import MODULE_LINKS, PLATE_LINKS, SELF_LINK_PAIRS, segment_distance
+from reconfig.arm.constants import PLATE_HALF, PLATE_RADIUS
 from reconfig.physics import mjmodel, verdict
 from reconfig.physics.batch import Batch
 
@@ -47,13 +49,19 @@ _SPHERE = np.sqrt(3.0) / 2.0  # a structure box lies in this ball around its cen
 PADDING = 1.25
 #: Samples per block of the gap bound (one bound per block).
 GAP_BLOCK = 8
-#: Farthest point of the link envelopes (L2..L4) from the axes of J1..J5 (module edges):
-#: a joint that turns by x rad moves no envelope point further than x times this.
-_LINK_REACH = np.array([5.0, 4.0, 2.5, 1.0, 0.0]) + _ENVELOPE_RADIUS * np.array([1, 1, 1, 1, 0])
+_CHAIN = np.array([5.0, 4.0, 2.5, 1.0, 0.0])  # distance along the chain from J1..J5 to the tool
+#: Farthest point of the link envelopes from the axes of J1..J5 (module edges): a joint that
+#: turns by x rad moves no envelope point further than x times this.
+_LINK_REACH = _CHAIN + _ENVELOPE_RADIUS * np.array([1, 1, 1, 1, 0])
+#: Box halves (tool frame) around the tool plate's envelope and the plate itself, and the
+#: farthest point of that envelope from the tool frame's origin.
+_PLATE_ENVELOPE = np.array([PLATE_RADIUS, PLATE_RADIUS, PLATE_HALF]) + mjmodel.ENVELOPE
+_PLATE = np.array([PLATE_RADIUS, PLATE_RADIUS, PLATE_HALF])
+_PLATE_REACH = _CHAIN + float(np.linalg.norm(_PLATE_ENVELOPE + [0, 0, PLATE_HALF]))
 #: Farthest point of the carried module's envelope from its frame's origin (the tool frame).
 _MODULE_RADIUS = float(np.sqrt(2 * _ENVELOPE_HALF**2 + (0.5 + _ENVELOPE_HALF) ** 2))
 #: Farthest point of that envelope from the axes of J1..J5, the module held in the tool frame.
-_MODULE_REACH = np.array([5.0, 4.0, 2.5, 1.0, 0.0]) + _MODULE_RADIUS
+_MODULE_REACH = _CHAIN + _MODULE_RADIUS
 
 
 def _rotations(quat: np.ndarray) -> np.ndarray:
@@ -75,20 +83,58 @@ def _blocks(x: np.ndarray, every: int) -> np.ndarray:
     return x.reshape(x.shape[0], -1, every, *x.shape[2:])
 
 
+def _segment_box_gap(a, b, centre, rot, half) -> np.ndarray:
+    """Lower bound of the distance between segment a-b (..., 3) and the box ``centre`` (..., 3),
+    axes ``rot`` (..., 3, 3) as columns, half sizes ``half`` (3,): the larger of the segment's
+    separation from the box along the box's axes and its distance to the centre less the
+    box's circumscribed radius."""
+    a_box = np.einsum("...i,...ij->...j", a - centre, rot)
+    b_box = np.einsum("...i,...ij->...j", b - centre, rot)
+    axis = np.max(np.maximum(np.minimum(a_box, b_box) - half, -half - np.maximum(a_box, b_box)), axis=-1)
+    d = b - a
+    s = np.clip(np.sum((centre - a) * d, -1) / np.maximum(np.sum(d * d, -1), 1e-12), 0.0, 1.0)
+    sphere = np.linalg.norm(a + s[..., None] * d - centre, axis=-1) - float(np.linalg.norm(half))
+    return np.maximum(axis, sphere)
+
+
+def _box_gaps(centre, rot, half, centres) -> np.ndarray:
+    """Separating-axis lower bounds (..., S) of the distance between a box (``centre`` (..., 3)
+    and axes ``rot`` (..., 3, 3) in the lattice frame, half sizes ``half`` (3,)) and the unit
+    boxes ``centres`` (..., S, 3), along the lattice's and the box's axes."""
+    delta = centres - centre[..., None, :]  # (..., S, 3)
+    lattice = np.abs(delta) - 0.5 - (np.abs(rot) @ half)[..., None, :]
+    own = np.abs(delta @ rot) - half - 0.5 * np.sum(np.abs(rot), -2)[..., None, :]
+    return np.maximum(lattice.max(-1), own.max(-1))
+
+
+def _module_pose(payload: np.ndarray | None, q_mid, tool, turned, held, every: int):
+    """Frame (position, axes) of the carried module at the block middles, and how far its
+    envelope may move within each block."""
+    if payload is None:
+        return tool[held][..., :3, 3], tool[held][..., :3, :3], turned[held] @ _MODULE_REACH
+    blocks = _blocks(payload[held], every)
+    mid = every // 2
+    pos, quat = blocks[:, :, mid, :3], blocks[:, :, mid, 3:]
+    shift = np.linalg.norm(blocks[..., :3] - pos[:, :, None], axis=-1).max(axis=2)
+    cos = np.abs(np.sum(blocks[..., 3:] * quat[:, :, None], axis=-1)).min(axis=2)
+    return pos, _rotations(quat), shift + _MODULE_RADIUS * 2.0 * np.arccos(np.clip(cos, -1.0, 1.0))
+
+
 def envelope_gaps(batch: Batch, q: np.ndarray, payload: np.ndarray | None = None,
-                  every: int = GAP_BLOCK) -> np.ndarray:
-    """Lower bounds (B, S) over time of the distance between any collision envelope (links
-    L2..L4, the carried module when held) and each structure box of ``batch``; <= 0: they may
-    touch.
+                  every: int = GAP_BLOCK) -> tuple[np.ndarray, np.ndarray]:
+    """Lower bounds over time of the distance between the arm's collision geometry and the
+    structure: (B, S) between any envelope (links L1..L4, tool plate, the carried module when
+    held) and each structure box, and (B,) between any two parts of the arm that may collide
+    (``mjmodel.ALLOWED_SELF_PAIRS`` aside) and between the carried module and the links; <= 0:
+    they may touch.
 
     ``q`` (B, T, 5) joint angles in the base frame; ``payload`` (B, T, 7) the carried module's
     position and quaternion (its frame at the grasped face's centre), or None for a module held
     rigidly in the tool frame. Distances are bounded at the middle sample of each block of
-    ``every`` samples, less how far any envelope point can move within the block (joint
-    deviations times ``_LINK_REACH`` or ``_MODULE_REACH``, or the module's own displacement and
-    turn). A link is bounded as a capsule around its whole axis segment by the separation of the
-    segment's and the box's extents along the lattice axes, the carried module by the
-    separating-axis gaps along the lattice's and its own axes.
+    ``every`` samples, less how far any point can move within the block (joint deviations times
+    the parts' reach from each joint axis, or the module's own displacement and turn). Links are
+    capsules around their axis segments (L1's probe from ``mjmodel.L1_PROBE_START``), the plate
+    a box around its disc, modules boxes.
     """
     mid = every // 2
     q_blocks = _blocks(q, every)  # (B, K, every, 5)
@@ -96,37 +142,49 @@ def envelope_gaps(batch: Batch, q: np.ndarray, payload: np.ndarray | None = None
     turned = np.abs(q_blocks - q_mid[:, :, None]).max(axis=2)  # (B, K, 5)
     to_lattice = np.swapaxes(_rotations(batch.slot_quat), -1, -2)  # (B, 3, 3)
     centres = np.einsum("bij,bsj->bis", to_lattice, batch.slot_pos)  # (B, 3, S)
-    joints = kinematics.joint_positions(q_mid) @ np.swapaxes(to_lattice, -1, -2)[:, None]  # (B, K, 5, 3)
-    middle = 0.5 * (joints[:, :, 1:4] + joints[:, :, 2:5])  # (B, K, 3, 3): L2..L4, lattice axes
-    half = 0.5 * np.abs(joints[:, :, 2:5] - joints[:, :, 1:4])
+    joints = kinematics.joint_positions(q_mid)  # (B, K, 5, 3) base frame
+    tool = kinematics.forward_kinematics(q_mid)  # (B, K, 4, 4)
+    starts = joints[:, :, 0:4].copy()
+    starts[:, :, 0, 2] = mjmodel.L1_PROBE_START
+    lattice_joints = joints @ np.swapaxes(to_lattice, -1, -2)[:, None]
+    lattice_starts = starts @ np.swapaxes(to_lattice, -1, -2)[:, None]
+    middle = 0.5 * (lattice_starts + lattice_joints[:, :, 1:5])  # (B, K, 4, 3): L1..L4, lattice axes
+    half = 0.5 * np.abs(lattice_joints[:, :, 1:5] - lattice_starts)
     separation = None
     for i in range(3):
-        along = np.abs(middle[..., i, None] - centres[:, None, None, i]) - half[..., i, None]  # (B, K, 3, S)
+        along = np.abs(middle[..., i, None] - centres[:, None, None, i]) - half[..., i, None]  # (B, K, 4, S)
         separation = along if separation is None else np.maximum(separation, along)
-    moved = turned @ _LINK_REACH
-    gap = (separation.min(axis=2) - moved[..., None]).min(axis=1) - 0.5 - _ENVELOPE_RADIUS  # (B, S)
+    link_moved = turned @ _LINK_REACH
+    gap = (separation.min(axis=2) - link_moved[..., None]).min(axis=1) - 0.5 - _ENVELOPE_RADIUS  # (B, S)
+    lattice = to_lattice[:, None]
+    box_centres = np.swapaxes(centres, 1, 2)[:, None]  # (B, 1, S, 3)
+    plate_rot = lattice @ tool[..., :3, :3]
+    plate_centre = np.einsum("bkij,bkj->bki", lattice, tool[..., :3, 3]) - PLATE_HALF * plate_rot[..., 2]
+    plate = _box_gaps(plate_centre, plate_rot, _PLATE_ENVELOPE, box_centres) - (turned @ _PLATE_REACH)[..., None]
+    gap = np.minimum(gap, plate.min(axis=1))
+    # the arm against itself: capsules of radius ARM_RADIUS around the whole links
+    a, b = joints[:, :, 0:4], joints[:, :, 1:5]
+    self_gap = np.min([
+        segment_distance(a[:, :, i], b[:, :, i], a[:, :, j], b[:, :, j]) for i, j in SELF_LINK_PAIRS
+    ], axis=0) - 2 * mjmodel.ARM_RADIUS - 2 * link_moved
+    plate_centre = tool[..., :3, 3] - PLATE_HALF * tool[..., :3, 2]
+    plate_self = np.min([
+        _segment_box_gap(a[:, :, k], b[:, :, k], plate_centre, tool[..., :3, :3], _PLATE) for k in PLATE_LINKS
+    ], axis=0) - mjmodel.ARM_RADIUS - link_moved - turned @ _PLATE_REACH
+    self_gap = np.minimum(self_gap, plate_self).min(axis=1)  # (B,)
     held = np.nonzero(batch.carried)[0]
     if len(held):
-        if payload is None:
-            tool = kinematics.forward_kinematics(q_mid[held])
-            pos, rot = tool[..., :3, 3], tool[..., :3, :3]
-            moved = turned[held] @ _MODULE_REACH
-        else:
-            blocks = _blocks(payload[held], every)
-            pos, quat = blocks[:, :, mid, :3], blocks[:, :, mid, 3:]
-            rot = _rotations(quat)
-            shift = np.linalg.norm(blocks[..., :3] - pos[:, :, None], axis=-1).max(axis=2)
-            cos = np.abs(np.sum(blocks[..., 3:] * quat[:, :, None], axis=-1)).min(axis=2)
-            moved = shift + _MODULE_RADIUS * 2.0 * np.arccos(np.clip(cos, -1.0, 1.0))
-        lattice = to_lattice[held, None]
-        rot = lattice @ rot  # (H, K, 3, 3): the module's axes in the lattice frame
-        centre = np.einsum("hkij,hkj->hki", lattice, pos) + 0.5 * rot[..., 2]
-        delta = np.swapaxes(centres[held], 1, 2)[:, None] - centre[:, :, None]  # (H, K, S, 3)
-        lattice_gaps = np.abs(delta) - 0.5 - _ENVELOPE_HALF * np.sum(np.abs(rot), -1)[:, :, None]
-        own_gaps = np.abs(delta @ rot) - _ENVELOPE_HALF - 0.5 * np.sum(np.abs(rot), -2)[:, :, None]
-        module = np.maximum(lattice_gaps.max(-1), own_gaps.max(-1)) - moved[..., None]  # (H, K, S)
-        gap[held] = np.minimum(gap[held], module.min(axis=1))
-    return gap
+        pos, rot, moved = _module_pose(payload, q_mid, tool, turned, held, every)
+        centre = pos + 0.5 * rot[..., 2]
+        lattice_rot = lattice[held] @ rot  # (H, K, 3, 3): the module's axes in the lattice frame
+        lattice_centre = np.einsum("hkij,hkj->hki", lattice[held], centre)
+        module = _box_gaps(lattice_centre, lattice_rot, np.full(3, _ENVELOPE_HALF), box_centres[held])
+        gap[held] = np.minimum(gap[held], (module - moved[..., None]).min(axis=1))
+        module_self = np.min([
+            _segment_box_gap(a[held, :, k], b[held, :, k], centre, rot, np.full(3, 0.5)) for k in MODULE_LINKS
+        ], axis=0) - mjmodel.ARM_RADIUS - link_moved[held] - moved
+        self_gap[held] = np.minimum(self_gap[held], module_self.min(axis=1))
+    return gap, self_gap
 
 
 def _park(batch: Batch, keep: np.ndarray, n_slots: int) -> Batch:
@@ -212,16 +270,21 @@ class Simulator:
         return (states0, *self._rollout.rollout(model, data, states0, control, control_spec=_CONTROL_SPEC))
 
     def near(self, batch: Batch) -> np.ndarray:
-        """Slots (B, S) the commanded motion comes within ``ROUTE_MARGIN`` of."""
+        """Slots (B, S) the commanded motion comes within ``ROUTE_MARGIN`` of, and (B, S + 1)
+        whether the arm comes that near itself."""
         rows = max(1, 200_000 // batch.n_steps)  # bounded memory
-        return np.concatenate([
-            envelope_gaps(part, part.q_ref) <= ROUTE_MARGIN
-            for part in (batch.take(slice(start, start + rows)) for start in range(0, batch.size, rows))
-        ])
+        parts = [envelope_gaps(part, part.q_ref)
+                 for part in (batch.take(slice(start, start + rows)) for start in range(0, batch.size, rows))]
+        structure = np.concatenate([p[0] for p in parts]) <= ROUTE_MARGIN
+        arm = np.concatenate([p[1] for p in parts]) <= ROUTE_MARGIN
+        return np.concatenate([structure, arm[:, None]], axis=1)
 
     def sizes(self, near: np.ndarray) -> np.ndarray:
-        """Slots of the model each trajectory runs on, from ``near``."""
-        return np.array([_model_size(int(k), self.layout.n_slots) for k in near.sum(axis=1)], dtype=int)
+        """Slots of the model each trajectory runs on, from ``near`` (at least one, with collision
+        detection, where the arm comes near itself)."""
+        counts = near[:, :-1].sum(axis=1)
+        return np.array([_model_size(max(int(k), int(a)), self.layout.n_slots) for k, a in zip(counts, near[:, -1])],
+                        dtype=int)
 
     def simulate(self, batch: Batch, near: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Roll out the batch; returns initial states, states (B, T, nstate), sensors (B, T, ns).
@@ -243,10 +306,11 @@ class Simulator:
             if size == full:
                 states0[index], state[index], sensors[index] = self._roll(self._models[full], part)
                 continue
-            s0, s, se = self._roll(self._sized(int(size)), _park(part, near[index], max(int(size), 1)))
+            slots = near[index, :-1]
+            s0, s, se = self._roll(self._sized(int(size)), _park(part, slots, max(int(size), 1)))
             states0[index], state[index], sensors[index] = s0, s, se
-            left_out = _park(part, ~near[index], part.n_slots)
-            rerun[index] = self._simulated_gaps(left_out, s0, s).min(axis=1) <= 0.0
+            structure, arm = self._simulated_gaps(_park(part, ~slots, part.n_slots), s0, s)
+            rerun[index] = (structure.min(axis=1) <= 0.0) | ((arm <= 0.0) & (size == 0))
         if rerun.any():
             index = np.nonzero(rerun)[0]
             self.stats["reruns"] += len(index)
@@ -257,7 +321,7 @@ class Simulator:
         self.stats["slots"][size] = self.stats["slots"].get(size, 0) + n
 
     def _simulated_gaps(self, batch: Batch, states0: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """``envelope_gaps`` (B, S) over the simulated states, the initial one included."""
+        """``envelope_gaps`` over the simulated states, the initial one included."""
         states = np.concatenate([states0[:, None], state], axis=1)
         lay = self.layout
         q = states[..., self._qpos0 + lay.arm_qpos]

@@ -37,7 +37,7 @@ def device_batch(batch: Batch) -> dict:
 def make_validator(n_slots: int, model=None):
     """A jitted function of a device batch (``device_batch`` arrays) returning folded metrics (B,);
     ``model`` replaces ``mjmodel.structure_model(n_slots)`` (e.g. with other solver options)."""
-    model = mjmodel.structure_model(n_slots) if model is None else model
+    model = mjmodel.for_mjx(mjmodel.structure_model(n_slots) if model is None else model)
     lay = mjmodel.layout(model)
     mx = mjx.put_model(model)
     d0 = mjx.make_data(mx)

@@ -39,8 +39,16 @@ AGREEMENT = {"max_error": 2e-3, "rms_error": 1e-3, "torque_ratio": 0.02, "penetr
 
 STEP_METRICS = ("error", "sq_error", "joint_excess", "torque_ratio", "penetration", "deepest", "clearance",
                 "non_finite", "stalled")
-#: What each contact sensor probes, in sensor order (``Verdict.collider`` indexes it).
-COLLIDERS = (*mjmodel.PROBED_LINKS, "carried module")
+#: What each contact sensor probes, in sensor order (``Verdict.collider`` indexes it): the
+#: envelopes against the structure, then the arm's parts against each other.
+COLLIDERS = (*mjmodel.PROBED_LINKS, "carried module", "link1", "tool plate",
+             *(f"{part} (self-collision)" for part in ("link1", "link2", "link3", "link4", "tool plate", "carried module")))
+#: Added to a sensor's contact distance to give the true geometry's gap (envelopes are inflated).
+_SENSOR_OFFSET = np.array([
+    mjmodel.ENVELOPE if name in mjmodel.ENVELOPE_GEOMS and name not in mjmodel.MARGIN_PROBES else 0.0
+    for name in mjmodel.SENSOR_GEOMS
+])
+_SELF = len(mjmodel.ENVELOPE_GEOMS)
 
 
 def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata, stalled=None) -> dict:
@@ -56,7 +64,7 @@ def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata
     demand = mjmodel.KP * (q_ref - qpos_prev) + mjmodel.KV * (qd_ref - qvel_prev)
     found = sensordata[..., 0::2] > 0
     dist = sensordata[..., 1::2]
-    gap = xp.where(found, mjmodel.ENVELOPE + dist, mjmodel.ENVELOPE)
+    gap = xp.where(found, xp.asarray(_SENSOR_OFFSET) + dist, mjmodel.ENVELOPE)
     arm_gap = gap[..., : len(mjmodel.PROBED_LINKS)]
     return {
         "error": xp.max(error, axis=-1),
@@ -140,7 +148,8 @@ def _reason(r: dict) -> str | None:
     if r["torque_ratio"] > TORQUE_TOL:
         return f"torque limit: servo demand {r['torque_ratio']:.2f} x the limit"
     if r["penetration"] > PENETRATION_TOL:
-        return f"collision: {COLLIDERS[r['collider']]} penetrates the structure by {r['penetration']:.3f}"
+        what = "the arm's own parts" if r["collider"] >= _SELF else "the structure"
+        return f"collision: {COLLIDERS[r['collider']]} penetrates {what} by {r['penetration']:.3f}"
     if r["max_error"] > TRACKING_TOL:
         return f"tracking: error {r['max_error']:.3f} rad above {TRACKING_TOL} rad"
     return None

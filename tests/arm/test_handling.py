@@ -252,3 +252,25 @@ def test_plans_from_the_planners_are_executed_or_reported(planner, seed):
     assert kin.within_limits(motion.q).all()
     same_base = motion.foothold[1:] == motion.foothold[:-1]
     assert np.all(np.abs(np.diff(motion.q, axis=0))[same_base] / DT <= kin.MAX_JOINT_SPEED + 1e-6)
+
+
+def test_relay_cells_within_reach_get_a_far_move_through_without_the_surface_path(monkeypatch):
+    task, move = line_task()
+    before = rules.State.of(task)
+    surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(move[0],))
+    from reconfig.arm import transfer
+
+    path, reach = handling._relay_actions(task, before, move, transfer.carry_waypoints(surf_without, before, *move[:3]),
+                                          surf_without)
+    assert path and reach  # both kinds exist on a line
+    hops = surface.hop_distances(surf_without, surface.face_id(move[1], move[2]))
+    ranks = [hops[surface.face_id(j, k)] for _, j, k, _ in reach]
+    assert ranks == sorted(ranks)  # nearest the target face on the surface map first
+    cells = lambda actions: {tuple(rules.target_cell(before, j, k)) for _, j, k, _ in actions}  # noqa: E731
+    assert not cells(path) & cells(reach)
+    monkeypatch.setattr(handling, "carry_waypoints", lambda *a: [])  # no relay on the surface path
+    relayed = handling.execute_plan(task, [move], dt=DT)
+    assert relayed.report[0]["executable"] and relayed.report[0]["relays"] >= 1
+    monkeypatch.setattr(handling, "MAX_REACH_RELAYS", 0)
+    stuck = handling.execute_plan(task, [move], dt=DT)
+    assert "no relay works (0 on the surface path, 0 elsewhere in reach tried)" in stuck.report[0]["reason"]

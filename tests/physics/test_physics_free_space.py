@@ -6,6 +6,7 @@ check of the simulated motion is left to catch it."""
 import mujoco
 import numpy as np
 import pytest
+from test_physics_collision_model import SELF_CASES
 from test_physics_validate import BASE, CELLS, ZERO, quintic
 
 from reconfig.arm import handling
@@ -28,6 +29,7 @@ def cases() -> list[physics_batch.Trajectory]:
         physics_batch.Trajectory(rolled, BASE, COLUMN, True),  # module rolled into the column
         physics_batch.Trajectory(quintic(np.array([0.0, -0.6, -0.6, -0.3, 0.0]), np.array([1.0, -0.9, -0.4, -0.5, 0.3])),
                        BASE, CELLS, True),  # carrying in free space
+        *(physics_batch.Trajectory(np.tile(case.values[0], (20, 1)), BASE, CELLS[:1], case.values[1]) for case in SELF_CASES),
     ]
 
 
@@ -48,9 +50,10 @@ def test_pre_pass_changes_no_verdict_and_routes_free_motion_off_the_full_model()
     with_pass, stats = run(batch)
     without, _ = run(batch, free_space=False)
     same(with_pass, without)
-    assert [v.passed for v in with_pass] == [True, False, True, True, False, True]
+    assert [v.passed for v in with_pass] == [True, False, True, True, False, True, False, False, False]
     assert with_pass[1].reason.startswith("collision: link2")
     assert with_pass[4].reason.startswith("collision: carried module")
+    assert all("(self-collision)" in v.reason for v in with_pass[6:])
     assert stats["slots"].get(0, 0) >= 2 and stats["reruns"] == 0
     assert sum(n for size, n in stats["slots"].items() if 0 < size < batch.n_slots) >= 1
 
@@ -75,16 +78,22 @@ def test_pre_pass_keeps_the_verdicts_of_a_real_motion():
     assert sum(stats["slots"].values()) == batch.size
 
 
-def test_gap_bound_never_exceeds_the_true_distance():
+def test_gap_bounds_never_exceed_the_true_distances():
     model = mjmodel.structure_model(len(COLUMN))
     lay = mjmodel.layout(model)
     data = mujoco.MjData(model)
-    envelopes = [model.geom(name).id for name in mjmodel.ENVELOPE_GEOMS]
+    geom = model.geom
+    probes = [(geom(name).id, mjmodel.ENVELOPE if name in mjmodel.MARGIN_PROBES else 0.0)
+              for name in mjmodel.ENVELOPE_GEOMS]
+    allowed = {frozenset(pair) for pair in mjmodel.ALLOWED_SELF_PAIRS}
+    parts = [geom(name).id for name in mjmodel.SELF_GEOMS]
+    pairs = [(a, b) for i, a in enumerate(parts) for b in parts[i + 1:]
+             if frozenset((model.body(model.geom_bodyid[a]).name, model.body(model.geom_bodyid[b]).name)) not in allowed]
     rng = np.random.default_rng(3)
-    q = rng.uniform(-1.5, 1.5, (40, 1, 5))
+    q = rng.uniform(-2.5, 2.5, (60, 1, 5))
     batch = physics_batch.make_batch([physics_batch.Trajectory(qi, BASE, COLUMN, True) for qi in q])
-    bound = validate_cpu.envelope_gaps(batch, batch.q_ref, every=1)  # (40, S)
-    touching = 0
+    bound, self_bound = validate_cpu.envelope_gaps(batch, batch.q_ref, every=1)  # (B, S), (B,)
+    touching = self_touching = 0
     for b in range(len(q)):
         data.qpos[lay.arm_qpos] = q[b, 0]
         data.qpos[lay.payload_qpos : lay.payload_qpos + 7] = batch.payload_qpos[b]
@@ -92,7 +101,10 @@ def test_gap_bound_never_exceeds_the_true_distance():
         data.mocap_quat[lay.slot_mocap] = batch.slot_quat[b]
         mujoco.mj_kinematics(model, data)
         for s, slot in enumerate(lay.slot_geoms):
-            true = min(mujoco.mj_geomDistance(model, data, g, slot, 10.0, None) for g in envelopes)
+            true = min(mujoco.mj_geomDistance(model, data, g, slot, 10.0, None) - margin for g, margin in probes)
             assert bound[b, s] <= true + 1e-9, (b, s, bound[b, s], true)
             touching += true < 0
-    assert touching > 0  # the random poses do reach into the column
+        true = min(mujoco.mj_geomDistance(model, data, g1, g2, 10.0, None) for g1, g2 in pairs)
+        assert self_bound[b] <= true + 1e-9, (b, self_bound[b], true)
+        self_touching += true < 0
+    assert touching > 0 and self_touching > 0  # the random poses do reach into the column and fold
