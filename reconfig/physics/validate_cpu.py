@@ -107,6 +107,20 @@ def _box_gaps(centre, rot, half, centres) -> np.ndarray:
     return np.maximum(lattice.max(-1), own.max(-1))
 
 
+def _disc_gaps(centre, axis, centres) -> np.ndarray:
+    """Separating-axis lower bounds (..., S) of the distance between the tool plate's probe (a
+    disc of ``PLATE_RADIUS``, ``PLATE_HALF`` thick either side of ``centre`` (..., 3) across
+    ``axis`` (..., 3), lattice frame, grown by the ``ENVELOPE`` margin) and unit boxes
+    ``centres`` (..., S, 3), along the lattice axes and the disc's axis."""
+    delta = centres - centre[..., None, :]  # (..., S, 3)
+    reach = (PLATE_RADIUS * np.sqrt(np.maximum(1.0 - axis**2, 0.0)) + PLATE_HALF * np.abs(axis)
+             + mjmodel.ENVELOPE)
+    lattice = np.abs(delta) - 0.5 - reach[..., None, :]
+    own = np.abs(np.sum(delta * axis[..., None, :], -1)) - PLATE_HALF - mjmodel.ENVELOPE \
+        - 0.5 * np.sum(np.abs(axis), -1)[..., None]
+    return np.maximum(lattice.max(-1), own)
+
+
 def _module_pose(payload: np.ndarray | None, q_mid, tool, turned, held, every: int):
     """Frame (position, axes) of the carried module at the block middles, and how far its
     envelope may move within each block."""
@@ -160,7 +174,7 @@ def envelope_gaps(batch: Batch, q: np.ndarray, payload: np.ndarray | None = None
     box_centres = np.swapaxes(centres, 1, 2)[:, None]  # (B, 1, S, 3)
     plate_rot = lattice @ tool[..., :3, :3]
     plate_centre = np.einsum("bkij,bkj->bki", lattice, tool[..., :3, 3]) - PLATE_HALF * plate_rot[..., 2]
-    plate = _box_gaps(plate_centre, plate_rot, _PLATE_ENVELOPE, box_centres) - (turned @ _PLATE_REACH)[..., None]
+    plate = _disc_gaps(plate_centre, plate_rot[..., 2], box_centres) - (turned @ _PLATE_REACH)[..., None]
     gap = np.minimum(gap, plate.min(axis=1))
     # the arm against itself: capsules of radius ARM_RADIUS around the whole links
     a, b = joints[:, :, 0:4], joints[:, :, 1:5]
