@@ -1,0 +1,150 @@
+"""Behaviour cloning on different expert data, same budget each: the paper's reversed random
+walks against optimal A* plans of the same scrambles, and A* plans with independent start/goal
+pairs added; each policy then planned greedily and with a beam on held-out suites.
+
+    python experiments/bench_data.py [--n-modules 8] [--scrambles 400] [--independent 100]
+        [--steps 1500] [--batch-size 256] [--widths 1 16] [--out out/bench/data.json]
+
+The training tasks are fresh scrambles of depths drawn in [2, 12] (seeds 300000+) and
+independent pairs (seeds after them). Every variant trains the network of
+experiments/ship-n8.toml from the same initial parameters for ``--steps`` Adam steps of
+``--batch-size`` pairs (``train.bc.train``) and is saved as a run folder under ``--runs``; the
+rows are those of experiments/bench_beam.py (plans checked with the rules, moves / A* over the
+tasks both solved).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_beam import policy_row  # noqa: E402
+from benchlib import git_commit  # noqa: E402
+
+from reconfig.commands.experts import build_experts  # noqa: E402
+from reconfig.core.generate import CATALOGUE, independent_task, scrambled_task  # noqa: E402
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import load_suite  # noqa: E402
+from reconfig.plan.search import astar  # noqa: E402
+
+CONFIG = Path(__file__).resolve().parent / "ship-n8.toml"
+
+
+def training_entries(n: int, scrambles: int, independent: int, seed: int = 300_000):
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    walks = [scrambled_task(seed + s, n, int(rng.integers(2, 13)), types=CATALOGUE) for s in range(scrambles)]
+    pairs = [independent_task(seed + scrambles + s, n, types=CATALOGUE) for s in range(independent)]
+    return walks, pairs
+
+
+def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int, lr: float, seed: int) -> dict:
+    """BC of the ship-n8 network on the concatenated expert pairs; the run folder it saves."""
+    import jax
+    import numpy as np
+
+    from envs.bank import bank_from_tasks
+    from envs.env import EnvParams, from_bank
+    from train import bc, expert
+    from train import config as train_config
+    from train.checkpoint import Checkpointer, save_config, save_spec
+    from train.networks import EnvSpec, make_actor_critic
+
+    names = tuple(CATALOGUE)
+    tasks, arrays = [], {k: [] for k in ("index", "positions", "rotations", "step", "action")}
+    for data in data_parts:
+        index, positions, rotations, step, action = data.pairs()
+        arrays["index"].append(index + len(tasks))
+        for k, v in zip(("positions", "rotations", "step", "action"), (positions, rotations, step, action)):
+            arrays[k].append(v)
+        tasks += [data.task(t) for t in range(data.n_tasks)]
+    joined = {k: np.concatenate(v) for k, v in arrays.items()}
+    config = train_config.load(CONFIG, [f'train.out="{run}"', 'algo.name="bc"', 'imitation.kind="none"', f"imitation.steps={steps}",
+                                        f"imitation.batch_size={batch_size}", f"imitation.lr={lr}"])
+    env = from_bank(bank_from_tasks(tasks, names), n_modules=tasks[0].n_modules, roll_actions=False, type_names=names,
+                    params=EnvParams(max_steps=config.env.max_steps))
+    pairs = expert.observations(env, tasks, joined["index"], joined["positions"], joined["rotations"], joined["step"],
+                                joined["action"])
+    ac = make_actor_critic(config.network, EnvSpec(env.n_modules, env.n_rolls, env.n_types))
+    first = jax.tree.map(lambda x: x[0], pairs["obs"])
+    params = ac.init(jax.random.PRNGKey(seed), first)
+    t0 = time.perf_counter()
+    params, info = bc.train(params, ac.logits, pairs, jax.random.PRNGKey(seed + 1), steps=steps,
+                            batch_size=batch_size, lr=lr)
+    jax.block_until_ready(params)
+    seconds = time.perf_counter() - t0
+    save_config(run, config)
+    save_spec(run, env.n_modules, env.n_rolls, names)
+    ckpt = Checkpointer(run)
+    ckpt.save(1, {"params": params}, {"params": params})
+    ckpt.close()
+    return {"variant": name, "run": str(run), "pairs": int(joined["action"].size), "tasks": len(tasks),
+            "train_s": seconds, "final_bc_loss": float(np.mean(np.asarray(info["bc_loss"])[-100:])),
+            "final_bc_accuracy": float(np.mean(np.asarray(info["bc_accuracy"])[-100:]))}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--n-modules", type=int, default=8)
+    parser.add_argument("--scrambles", type=int, default=400)
+    parser.add_argument("--independent", type=int, default=100)
+    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--widths", type=int, nargs="+", default=[1, 16])
+    parser.add_argument("--suites", nargs="+", default=["experiments/suites/heldout-n8.json",
+                                                        "experiments/suites/heldout-n8-independent.json"])
+    parser.add_argument("--runs", default="runs/bench-data")
+    parser.add_argument("--out", default="out/bench/data.json")
+    args = parser.parse_args(argv)
+    import jax
+
+    walks, pairs = training_entries(args.n_modules, args.scrambles, args.independent)
+    t0 = time.perf_counter()
+    data = {"walks": build_experts("walks", walks, "reversed_walk"), "astar": build_experts("astar", walks, "astar"),
+            "independent": build_experts("independent", pairs, "astar")}
+    print(f"expert data in {time.perf_counter() - t0:.1f} s: " + ", ".join(f"{k} {v.n_steps} pairs"
+                                                                        for k, v in data.items()))
+    variants = {"reversed walks": [data["walks"]], "A* plans": [data["astar"]],
+                "A* plans + independent pairs": [data["astar"], data["independent"]]}
+    heldout = []
+    for path in args.suites:
+        name, entries = load_suite(path)
+        tasks = [e.task for e in entries]
+        optimal = [len(r.actions) if r.solved else None for r in (astar(t, node_budget=20000) for t in tasks)]
+        heldout.append((name, tasks, optimal))
+    results = []
+    for v, (label, parts) in enumerate(variants.items()):
+        run = Path(args.runs) / f"variant{v}"
+        result = train_variant(label, parts, run, args.steps, args.batch_size, args.lr, args.seed)
+        result["suites"] = {name: [policy_row(tasks, str(run), optimal, width=w) for w in args.widths]
+                            for name, tasks, optimal in heldout}
+        results.append(result)
+        print(f"\n{label}: {result['pairs']} pairs of {result['tasks']} tasks, BC {result['train_s']:.0f} s, "
+              f"final loss {result['final_bc_loss']:.3f}, accuracy {result['final_bc_accuracy']:.3f}")
+        for name, rows in result["suites"].items():
+            for r in rows:
+                ratio = "-" if r["moves_vs_astar"] is None else f"{r['moves_vs_astar']:.3f}"
+                moves = "-" if r["mean_moves"] is None else f"{r['mean_moves']:.2f}"
+                print(f"  {name:<24} {r['planner']:<14} {100 * r['success_rate']:>6.1f}% {moves:>6} {ratio:>6} "
+                      f"{r['time_per_task_s']:>7.3f} s")
+    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
+              "commit": git_commit(), "command": " ".join(sys.argv), "variants": results,
+              "astar_mean_moves": {name: statistics.fmean(o for o in optimal if o) for name, _t, optimal in heldout}}
+    write_json_atomic(args.out, record)
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
