@@ -162,12 +162,13 @@ def test_eval_command_runs_the_beam_on_a_suite(checkpoint, tmp_path, capsys):
                  "--samples", "2"]) == 2
 
 
-def test_the_cost_ranking_plans_legal_moves(checkpoint, tmp_path_factory):
-    from train_helpers import tiny_cost_model
+def test_the_cost_ranking_plans_legal_moves(checkpoint):
+    from pathlib import Path
 
     from reconfig.core.io import FormatError
 
-    cost = tiny_cost_model(tmp_path_factory.getbasetemp() / "beam-cost")
+    # the committed 8-module cost-to-go: the catalogue vocabulary, and its encoder takes any N
+    cost = Path(__file__).resolve().parents[2] / "experiments" / "cost_to_go" / "n8"
     for task in _tasks(4, count=2, depth=4, seed=90):
         result = planners.plan(task, "policy", checkpoint=checkpoint, beam=8, rank="cost", cost_checkpoint=str(cost))
         check = rules.check_plan(task, result.actions)
