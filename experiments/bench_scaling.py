@@ -29,8 +29,8 @@ import envs  # noqa: E402
 from reconfig.core import generate  # noqa: E402
 from reconfig.core.io import write_json_atomic  # noqa: E402
 from train import sharding  # noqa: E402
+from train.algorithms import make_train  # noqa: E402
 from train.config import load, replace  # noqa: E402
-from train.loop import make_train  # noqa: E402
 
 try:
     from jax import shard_map

@@ -106,7 +106,7 @@ def bench_row(algo: str, network: str, envs: int, seeds: int, updates: int, max_
     import jax
 
     from train import config as train_config
-    from train.loop import make_train
+    from train.algorithms import make_train
 
     probe = train_config.load(ALGOS[algo][0], list(extra))
     path, sets = row_overrides(algo, network, envs, seeds, updates, probe.algo.num_steps, max_minibatch)

@@ -21,7 +21,7 @@ import numpy as np
 
 from reconfig.core.io import write_json_atomic
 from train import config as train_config
-from train.loop import make_train
+from train.algorithms import make_train
 
 CURVES = ("il_a3c", "il_ppo", "il_sac", "a3c", "ppo", "sac")
 LABELS = {"il_a3c": "IL+A3C", "il_ppo": "IL+PPO", "il_sac": "IL+SAC", "a3c": "A3C", "ppo": "PPO", "sac": "SAC"}

@@ -30,9 +30,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchlib import git_commit  # noqa: E402
 
 from reconfig.core.io import write_json_atomic  # noqa: E402
-from train import a2c, hyper, loop, ppo  # noqa: E402
+from train import a2c, hyper, ppo  # noqa: E402
 from train import config as train_config  # noqa: E402
+from train import gae as gae_module  # noqa: E402
+from train.algorithms import make_train  # noqa: E402
+from train.networks import env_spec, make_actor_critic  # noqa: E402
+from train.on_policy import actor_critic_optimizer  # noqa: E402
 from train.rollout import collect  # noqa: E402
+from train.trainer import flat  # noqa: E402
 
 PARTS = ("env steps", "policy forward", "rollout", "returns (GAE)", "gradient + optimiser", "whole update")
 
@@ -56,9 +61,9 @@ def _repeat(body, inner: int):
 
 
 def profile(config, inner: int, reps: int) -> dict:
-    trainer = loop.make_train(config)
+    trainer = make_train(config)
     a, env = config.algo, trainer.env
-    ac = loop.make_actor_critic(config.network, loop.env_spec(env))
+    ac = make_actor_critic(config.network, env_spec(env))
     h = hyper.constants(config)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0), env, trainer.expert, h)
     uniform = lambda p, obs: (jnp.zeros(obs.action_mask.shape), jnp.zeros(obs.action_mask.shape[0]))  # noqa: E731
@@ -74,11 +79,11 @@ def profile(config, inner: int, reps: int) -> dict:
     _, traj = jax.jit(lambda s: collect(env, ac.apply, value_fn, runner.params, *s, a.num_steps))(start)
     done = traj["terminated"] | traj["truncated"]
     lam = 1.0 if a.name == "a2c" else a.gae_lambda
-    targets, adv = a2c.returns_and_advantages(traj["reward"], traj["value"], traj["next_value"], traj["terminated"],
-                                              done, a.gamma, lam)
-    batch = loop._flat({"obs": traj["obs"], "action": traj["action"], "logp": traj["logp"], "value": traj["value"],
-                        "advantage": adv, "target": targets})
-    tx = loop.actor_critic_optimizer(h, runner.params)
+    targets, adv = gae_module.returns_and_advantages(traj["reward"], traj["value"], traj["next_value"], traj["terminated"],
+                                                     done, a.gamma, lam)
+    batch = flat({"obs": traj["obs"], "action": traj["action"], "logp": traj["logp"], "value": traj["value"],
+                  "advantage": adv, "target": targets})
+    tx = actor_critic_optimizer(h, runner.params)
 
     def grad_step(c):
         params, opt_state = c
@@ -92,8 +97,8 @@ def profile(config, inner: int, reps: int) -> dict:
         return out[0], out[1]
 
     def gae(c):
-        t, _ = a2c.returns_and_advantages(traj["reward"] + c[0, 0] * 0, traj["value"], traj["next_value"],
-                                          traj["terminated"], done, a.gamma, lam)
+        t, _ = gae_module.returns_and_advantages(traj["reward"] + c[0, 0] * 0, traj["value"], traj["next_value"],
+                                                 traj["terminated"], done, a.gamma, lam)
         return c + t[:1, :1] * 0
 
     obs0 = runner.obs
@@ -102,7 +107,7 @@ def profile(config, inner: int, reps: int) -> dict:
         logits, value = ac.apply(jax.tree.map(lambda p: p + c * 0, runner.params), obs0)
         return c + jnp.sum(logits[:, :1]) * 0 + jnp.sum(value) * 0
 
-    one_update = loop.make_train(train_config.replace(config, train={
+    one_update = make_train(train_config.replace(config, train={
         "total_steps": a.num_envs * a.num_steps * inner, "chunks": 1}))
 
     rows = {

@@ -4,6 +4,7 @@ A3C runs 32 asynchronous workers that push gradients to shared parameters; here 
 are ``num_envs`` environments stepped in lock-step under ``vmap`` and their n-step gradients are
 averaged into one synchronous update. Same estimator (n-step returns bootstrapped from the
 critic, entropy bonus), no asynchrony, no stale gradients; deterministic given the seed.
+``make_train`` is the program (``train.on_policy`` with ``RULE``: GAE with lambda 1, one step).
 """
 
 from __future__ import annotations
@@ -12,33 +13,9 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from train import on_policy
 from train.distributions import MaskedCategorical
 from train.grads import mean_grad
-
-
-def returns_and_advantages(rewards, values, next_values, terminated, episode_end, gamma: float, lam: float,
-                           unroll: int = 1):
-    """GAE over a (T, ...) rollout; ``lam = 1`` gives the n-step returns of A3C.
-
-    ``next_values[t]`` is the critic at the observation after step ``t`` before any auto-reset, so
-    a truncated episode bootstraps from its last state and a terminated one does not.
-    ``episode_end`` (terminated or truncated) stops the advantage from leaking across episodes.
-    """
-
-    def backward(carry, x):
-        r, v, nv, term, end = x
-        delta = r + gamma * (1.0 - term) * nv - v
-        adv = delta + gamma * lam * (1.0 - end) * carry
-        return adv, adv
-
-    _, adv = jax.lax.scan(
-        backward,
-        jnp.zeros_like(values[0]),
-        (rewards, values, next_values, terminated.astype(values.dtype), episode_end.astype(values.dtype)),
-        reverse=True,
-        unroll=unroll,
-    )
-    return adv + values, adv
 
 
 def policy_terms(logits, mask, actions):
@@ -66,3 +43,17 @@ def update(params, opt_state, optimizer, apply_fn, batch, *, ent_coef: float, vf
                             microbatch_size)
     updates, opt_state = optimizer.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state, info
+
+
+def _rule_update(a, h, params, opt_state, tx, apply_fn, batch, key):
+    return update(params, opt_state, tx, apply_fn, batch, ent_coef=h["ent_coef"], vf_coef=h["vf_coef"],
+                  microbatch_size=a.microbatch_size)
+
+
+#: A2C's on-policy rule: the n-step returns (GAE with lambda 1) and one step on the whole rollout.
+RULE = on_policy.Rule(lam=lambda h: 1.0, update=_rule_update)
+
+
+def make_train(config, env, expert, pretrain=None):
+    """The A2C ``Trainer`` (``train.on_policy``); ``pretrain`` as ``train.imitation.pretrainer``."""
+    return on_policy.make_train(config, env, expert, RULE, pretrain)

@@ -30,6 +30,7 @@ import orbax.checkpoint as ocp
 
 from reconfig.core.io import FormatError, write_json_atomic
 from train.config import Config, from_dict
+from train.runner import Runner, from_legacy, legacy_tree
 
 
 def _manager(run_dir: str | Path, max_to_keep: int = 2) -> ocp.CheckpointManager:
@@ -167,14 +168,24 @@ class Checkpointer:
             self.manager.wait_until_finished()
 
     def restore(self, chunk: int, template: Any) -> Any:
-        """The runner state saved at ``chunk``, with the structure and dtypes of ``template``."""
+        """The runner state saved at ``chunk``, with the structure and dtypes of ``template``; a
+        checkpoint of the untyped runner (its extra state in a dict ``extra``) is read in that
+        layout (``train.runner.legacy_tree``)."""
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
         with _restoring(self.run_dir / "checkpoints" / str(chunk)):
-            out = self.manager.restore(chunk, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))
-        mismatch = _first_mismatch(abstract, out.state)
+            legacy = isinstance(abstract, Runner) and "extra" in self._saved_tree(chunk)
+            target = legacy_tree(abstract) if legacy else abstract
+            out = self.manager.restore(chunk, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))
+        state = from_legacy(abstract, out.state) if legacy else out.state
+        mismatch = _first_mismatch(abstract, state)
         if mismatch:
             raise FormatError(f"{self.run_dir / 'checkpoints' / str(chunk)}: not a checkpoint of this config ({mismatch})")
-        return out.state
+        return state
+
+    def _saved_tree(self, chunk: int) -> dict:
+        """The top level of the saved ``state`` item's tree (names of its fields)."""
+        tree = getattr(self.manager.item_metadata(chunk).state, "tree", None)
+        return tree if isinstance(tree, dict) else {}
 
     def close(self) -> None:
         self.manager.close()

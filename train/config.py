@@ -49,10 +49,11 @@ class EnvConfig:
     max_depth: int = 8
     bank_size: int = 1024  # generated tasks per chunk (the bank is refreshed every chunk)
     heldout: str = ""  # suite evaluated at the end of training ("" = none)
-    distance_weight: float = 1.0  # reward terms of envs.EnvParams
+    distance_weight: float = 1.0  # reward terms of envs.EnvParams (train.data.env_params: by field name)
     progress_weight: float = 0.0
     success_bonus: float = 1.0
     step_cost: float = 0.01
+    illegal_penalty: float = 1.0  # charged for an illegal action (a no-op)
     arm_mask: bool = False  # AND the arm-feasibility mask (reconfig.arm.feasibility) into the action mask
 
 

@@ -3,17 +3,24 @@
 The discriminator loss is the paper's eq. (1), ``L = -E_expert[log D] - E_policy[log(1 - D)]``
 (expert pairs labelled 1). The policy reward is ``-log(1 - D(s, a))`` from the current
 discriminator, normalised by running statistics; the discriminator and policy updates are
-interleaved in the same jitted loop (``train.loop``), one rollout at a time.
+interleaved in the same jitted program (``make_train``: ``train.on_policy`` with PPO's or A2C's
+rule and the discriminator as its ``RewardModel``), one rollout at a time.
 """
 
 from __future__ import annotations
+
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
 
+from train import a2c, bc, on_policy, ppo
 from train.grads import mean_grad
+from train.networks import env_spec, make_discriminator
+from train.runner import Runner
+from train.trainer import example_obs, flat
 
 
 @struct.dataclass
@@ -63,3 +70,47 @@ def update_discriminator(params, opt_state, tx, disc_apply, expert: dict, policy
                             {"expert": expert, "policy": policy}, microbatch_size)
     updates, opt_state = tx.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state, info
+
+
+@struct.dataclass
+class GailRunner(Runner):
+    """A GAIL lane: the policy's runner, the discriminator, its optimiser and reward statistics."""
+
+    disc: Any
+    disc_opt: Any
+    reward_stats: RunningStats
+
+    LEGACY_EXTRA: ClassVar[tuple[str, ...]] = ("disc", "disc_opt", "reward_stats")
+
+
+def discriminator_reward(config, env) -> on_policy.RewardModel:
+    """The discriminator as the on-policy program's reward: each rollout is rewarded by the
+    current discriminator, which then takes ``algo.disc_steps`` steps against expert pairs."""
+    a = config.algo
+    disc_init, disc_apply = make_discriminator(config.network, env_spec(env))
+    example = example_obs(env)
+    per_update = a.num_envs * a.num_steps
+
+    def init(key, h):
+        d = disc_init(key, example, jnp.int32(0))
+        return {"disc": d, "disc_opt": optax.adam(h["disc_lr"]).init(d), "reward_stats": RunningStats.create()}
+
+    def relabel(runner: GailRunner, traj, expert, key):
+        disc_tx = optax.adam(runner.hyper["disc_lr"])
+        pairs = flat({"obs": traj["obs"], "action": traj["action"]})
+        raw = reward(runner.disc, disc_apply, pairs["obs"], pairs["action"]).reshape(traj["reward"].shape)
+        reward_stats = runner.reward_stats.update(raw)
+        d, d_opt = runner.disc, runner.disc_opt
+        for k in jax.random.split(key, a.disc_steps):
+            d, d_opt, d_info = update_discriminator(d, d_opt, disc_tx, disc_apply, bc.sample(expert, k, per_update),
+                                                    pairs, a.microbatch_size)
+        fields = {"disc": d, "disc_opt": d_opt, "reward_stats": reward_stats}
+        return reward_stats.normalise(raw), fields, {**d_info, "gail_reward": jnp.mean(raw)}
+
+    return on_policy.RewardModel(GailRunner, init, relabel)
+
+
+def make_train(config, env, expert, pretrain=None):
+    """The GAIL ``Trainer``: ``algo.policy``'s rule (PPO or A2C) on the discriminator's reward."""
+    rule = {"ppo": ppo.RULE, "a2c": a2c.RULE}[config.algo.policy]
+    return on_policy.make_train(config, env, expert, rule, pretrain, discriminator_reward(config, env))

@@ -1,395 +1,32 @@
-"""The training loop, PureJaxRL style, driven by a Brax-style host loop.
+"""The host loop of a training run (Brax style): data preparation, one program, chunks.
 
-``make_train(config)`` returns a ``Trainer``: ``trainer(key, hyper)`` is ONE jittable function
-that runs the whole budget (imitation initialisation, then every update in ``lax.scan``) and can
-be ``vmap``-ped over seeds and over the float hyper-parameters ``hyper`` (``train.hyper``: a
-sweep is one program). The host loop ``run`` uses its two halves, ``init(key, env, expert,
-hyper)`` and ``chunk(runner, env, expert)`` (``budget / chunks`` updates), jitted and vmapped
-over the run's lanes (``train.sweep`` members x ``train.num_seeds`` seeds); after each chunk it
-prints progress, writes logs and saves an orbax checkpoint, and a restarted run resumes from the
-latest one with the same result. The runner carries its lane's hyper-parameters, so a chunk
-needs nothing else; all of a chunk's updates run inside one ``lax.scan`` with no host round trip.
+``run(config)`` prepares the env and the expert data once (``train.data``), builds the
+algorithm's program (``train.algorithms.make_train``: a ``train.trainer.Trainer``), and runs its
+two halves, ``init`` and ``chunk`` (``budget / chunks`` updates in one ``lax.scan``, no host
+round trip), jitted and vmapped over the run's lanes (``train.sweep`` members x
+``train.num_seeds`` seeds) and laid out over the devices (``train.sharding``). After each chunk
+it prints progress, writes logs and saves an orbax checkpoint (``train.checkpoint``); a
+restarted run resumes from the latest one with the same result (``train.rundir``).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
-from flax import struct
 
-from envs.env import Env, EnvParams, from_suite
-from envs.generator import WalkGenerator, from_generator, make_bank
-from reconfig.arm.feasibility import with_arm_mask
-from reconfig.core import generate
 from reconfig.core.io import write_json_atomic
-from reconfig.core.task import load_suite
-from train import a2c, bc, gail, hyper, ppo, rundir, sac, sharding
-from train import expert as expert_data
+from train import data, hyper, rundir, sharding
+from train.algorithms import make_train
 from train.checkpoint import Checkpointer, interrupts_recorded
-from train.config import Config, ConfigError, replace
+from train.config import Config, ConfigError
 from train.distributed import is_main_process
 from train.logging import RunLogger
-from train.networks import EnvSpec, make_actor_critic, make_discriminator, make_q_network
-from train.rollout import RunningEpisodes, collect, reset_batch
-
-
-@struct.dataclass
-class Runner:
-    """Everything a run carries from update to update (one seed)."""
-
-    params: Any  # actor-critic params, or sac.SACState
-    opt_state: Any
-    env_state: Any
-    obs: Any
-    stats: RunningEpisodes
-    key: jax.Array
-    updates: jax.Array
-    extra: dict  # GAIL: discriminator, its optimiser, reward statistics; SAC: replay buffer
-    hyper: dict  # this lane's float hyper-parameters (train.hyper), () -> float32
-
-
-def make_env(config: Config) -> Env:
-    """The training env of ``[env]``: tasks drawn uniformly from the suite at every reset or, with
-    ``env.goals > 0``, from reversed random walks (``envs.generator``) of random goal structures
-    with the suite's module count and type catalogue; ``train_env`` turns those into a bank."""
-    e = config.env
-    params = EnvParams(
-        max_steps=e.max_steps, distance_weight=e.distance_weight, progress_weight=e.progress_weight,
-        success_bonus=e.success_bonus, step_cost=e.step_cost,
-    )
-    try:
-        if not e.goals:
-            return from_suite(e.suite, params=params)
-        _name, entries = load_suite(e.suite)
-        first = entries[0].task
-        goals = [generate.random_goal_task(e.goal_seed + g, first.n_modules, bounds=first.bounds,
-                                           roll_actions=first.roll_actions, types=first.types) for g in range(e.goals)]
-        return from_generator(goals, e.min_depth, e.max_depth, params=params)
-    except ValueError as err:
-        raise ConfigError(f"env.suite: {e.suite}: {err}") from None
-
-
-def train_env(env: Env, key: jax.Array, bank_size: int) -> Env:
-    """The env a chunk steps: itself over a suite; a fresh bank of generated walks otherwise."""
-    if isinstance(env.source, WalkGenerator):
-        return env.replace(source=make_bank(env.source, key, bank_size)[0])
-    return env
-
-
-def env_spec(env: Env) -> EnvSpec:
-    return EnvSpec(env.n_modules, env.n_rolls, env.n_types)
-
-
-def make_expert(config: Config, env: Env) -> dict | None:
-    """Expert pairs when BC or GAIL needs them: ``imitation.expert`` (a ``reconfig-experts/1``
-    file), else generated walks or the suite's reversed random walks."""
-    if config.algo.name not in ("bc", "gail") and config.imitation.kind == "none":
-        return None
-    if config.imitation.expert:
-        try:
-            return expert_data.from_file(env, config.imitation.expert)
-        except ValueError as err:
-            raise ConfigError(f"imitation.expert: {err}") from None
-    if isinstance(env.source, WalkGenerator):
-        return expert_data.from_walks(env, jax.random.PRNGKey(config.env.goal_seed), config.env.bank_size * 4)
-    _name, entries = load_suite(config.env.suite)
-    try:
-        return expert_data.dataset(env, entries)
-    except ValueError as err:
-        raise ConfigError(f"env.suite: {config.env.suite}: {err}") from None
-
-
-def actor_critic_optimizer(h: dict, params: dict) -> optax.GradientTransformation:
-    """Adam with the actor's and the critic's learning rates (Table I), after global-norm clipping;
-    ``h`` holds the lane's hyper-parameters (``train.hyper``)."""
-    labels = {k: ("critic" if k == "critic" else "actor") for k in params}
-    return optax.chain(
-        optax.clip_by_global_norm(h["max_grad_norm"]),
-        optax.multi_transform({"actor": optax.adam(h["lr_actor"]), "critic": optax.adam(h["lr_critic"])}, labels),
-    )
-
-
-def _flat(tree):
-    return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), tree)
-
-
-@dataclasses.dataclass(frozen=True)
-class Trainer:
-    """A compiled-once training program; see the module docstring."""
-
-    config: Config
-    env: Env
-    expert: dict | None
-    init: Callable  # (key, env, expert, hyper=None) -> Runner (hyper None: the config's values)
-    chunk: Callable  # (runner, env, expert) -> (runner, metrics)
-    policy_params: Callable  # runner -> params of the acting network (for planning, eval)
-    logits: Callable  # (policy params, obs batch) -> logits
-    updates_per_chunk: int
-    steps_per_update: int
-
-    @property
-    def steps_per_chunk(self) -> int:
-        return self.updates_per_chunk * self.steps_per_update
-
-    @property
-    def total_steps(self) -> int:
-        return self.steps_per_chunk * self.config.train.chunks
-
-    def __call__(self, key: jax.Array, h: dict | None = None):
-        """The whole run for one seed: (final runner, per-chunk metrics); ``h`` the float
-        hyper-parameters (default: the config's, ``train.hyper.constants``)."""
-        runner = self.init(key, self.env, self.expert, hyper.constants(self.config) if h is None else h)
-        return jax.lax.scan(lambda r, _: self.chunk(r, self.env, self.expert), runner, None,
-                            length=self.config.train.chunks)
-
-
-def make_train(config: Config, env: Env | None = None, expert: dict | None = None) -> Trainer:
-    """Build the training program of ``config`` (the env and expert data are made if not given)."""
-    env = with_arm_mask(make_env(config), config.env.arm_mask) if env is None else env
-    expert = make_expert(config, env) if expert is None else expert
-    if config.algo.name == "sac":
-        return _make_sac(config, env, expert)
-    if config.algo.name == "bc":
-        return _make_bc(config, env, expert)
-    return _make_on_policy(config, env, expert)
-
-
-def _chunk_layout(config: Config) -> tuple[int, int]:
-    per_update = config.algo.num_envs * config.algo.num_steps
-    updates = max(1, math.ceil(config.train.total_steps / (per_update * config.train.chunks)))
-    return updates, per_update
-
-
-def _example_obs(env):
-    _, ts = env.reset(jax.random.PRNGKey(0))
-    return ts.observation
-
-
-def _imitation_init(config: Config, env, expert, ac, params, key, h: dict):
-    """Actor (and shared-torso) parameters from a BC or GAIL run, critic as initialised."""
-    kind = config.imitation.kind
-    if kind == "none":
-        return params
-    if kind == "bc":
-        i = config.imitation
-        trained, _ = bc.train(params, ac.logits, expert, key, steps=i.steps, batch_size=i.batch_size, lr=h["lr"])
-    else:
-        sub = replace(config, algo={"name": "gail"}, imitation={"kind": "none"},
-                      train={"total_steps": config.imitation.steps, "chunks": 1, "sweep": {}})
-        gail_trainer = _make_on_policy(sub, env, expert)
-        runner, _ = gail_trainer(key, h)
-        trained = runner.params
-    return {k: (params[k] if k == "critic" else trained[k]) for k in params}
-
-
-def _make_on_policy(config: Config, env, expert) -> Trainer:
-    """A2C, PPO and GAIL (whose policy step is PPO or A2C on the discriminator's reward)."""
-    a = config.algo
-    spec = env_spec(env)
-    ac = make_actor_critic(config.network, spec)
-    is_gail = a.name == "gail"
-    rule = a.policy if is_gail else a.name
-    updates_per_chunk, per_update = _chunk_layout(config)
-    example = _example_obs(env)
-    disc_init, disc_apply = make_discriminator(config.network, spec)
-
-    def value_fn(params, obs):
-        return ac.apply(params, obs)[1]
-
-    def init(key, env, expert, h=None):
-        h = hyper.constants(config) if h is None else h
-        k_net, k_il, k_env, k_disc, key = jax.random.split(key, 5)
-        params = ac.init(k_net, example)
-        params = _imitation_init(config, env, expert, ac, params, k_il, h)
-        tx = actor_critic_optimizer(h, params)
-        env_state, obs = reset_batch(env, k_env, a.num_envs)
-        extra = {}
-        if is_gail:
-            d = disc_init(k_disc, example, jnp.int32(0))
-            extra = {"disc": d, "disc_opt": optax.adam(h["disc_lr"]).init(d), "reward_stats": gail.RunningStats.create()}
-        return Runner(params, tx.init(params), env_state, obs, RunningEpisodes.create(a.num_envs), key,
-                      jnp.int32(0), extra, h)
-
-    def iteration(runner: Runner, env, expert):
-        h = runner.hyper
-        tx = actor_critic_optimizer(h, runner.params)
-        disc_tx = optax.adam(h["disc_lr"])
-        key, k_roll, k_upd, k_exp = jax.random.split(runner.key, 4)
-        (env_state, obs, stats, _), traj = collect(
-            env, ac.apply, value_fn, runner.params, runner.env_state, runner.obs, runner.stats, k_roll, a.num_steps,
-            unroll=config.train.unroll,
-        )
-        reward, extra, info = traj["reward"], runner.extra, {}
-        if is_gail:
-            flat = _flat({"obs": traj["obs"], "action": traj["action"]})
-            raw = gail.reward(extra["disc"], disc_apply, flat["obs"], flat["action"]).reshape(reward.shape)
-            reward_stats = extra["reward_stats"].update(raw)
-            reward = reward_stats.normalise(raw)
-            d, d_opt = extra["disc"], extra["disc_opt"]
-            for k in jax.random.split(k_exp, a.disc_steps):
-                d, d_opt, d_info = gail.update_discriminator(
-                    d, d_opt, disc_tx, disc_apply, bc.sample(expert, k, per_update), flat, a.microbatch_size
-                )
-            extra = {"disc": d, "disc_opt": d_opt, "reward_stats": reward_stats}
-            info = {**d_info, "gail_reward": jnp.mean(raw)}
-        done = traj["terminated"] | traj["truncated"]
-        targets, adv = a2c.returns_and_advantages(
-            reward, traj["value"], traj["next_value"], traj["terminated"], done, h["gamma"],
-            1.0 if rule == "a2c" else h["gae_lambda"], unroll=config.train.unroll,
-        )
-        batch = _flat({"obs": traj["obs"], "action": traj["action"], "logp": traj["logp"],
-                       "value": traj["value"], "advantage": adv, "target": targets})
-        if rule == "ppo":
-            params, opt_state, upd = ppo.update(
-                runner.params, runner.opt_state, tx, ac.apply, batch, k_upd, epochs=a.update_epochs,
-                minibatches=a.num_minibatches, clip_eps=h["clip_eps"], ent_coef=h["ent_coef"], vf_coef=h["vf_coef"],
-                microbatch_size=a.microbatch_size,
-            )
-        else:
-            params, opt_state, upd = a2c.update(
-                runner.params, runner.opt_state, tx, ac.apply, batch, ent_coef=h["ent_coef"], vf_coef=h["vf_coef"],
-                microbatch_size=a.microbatch_size,
-            )
-        runner = Runner(params, opt_state, env_state, obs, stats, key, runner.updates + 1, extra, h)
-        return runner, {**upd, **info}
-
-    return Trainer(
-        config, env, expert, init, _chunked(iteration, updates_per_chunk, config.env.bank_size), lambda r: r.params, ac.logits,
-        updates_per_chunk, per_update,
-    )
-
-
-def _make_sac(config: Config, env, expert) -> Trainer:
-    a = config.algo
-    spec = env_spec(env)
-    ac = make_actor_critic(config.network, spec)  # the actor (and an imitation critic, unused)
-    q_init, q_apply = make_q_network(config.network, spec)
-    updates_per_chunk, per_update = _chunk_layout(config)
-    example = _example_obs(env)
-
-    def optimizers(h):
-        """(policy, twin critics, temperature) optimisers of a lane."""
-        clip = optax.clip_by_global_norm(h["max_grad_norm"])
-        return (optax.chain(clip, optax.adam(h["lr_actor"])), optax.chain(clip, optax.adam(h["lr_critic"])),
-                optax.adam(h["lr_actor"]))
-
-    def pi_apply(pi, obs):
-        return ac.logits({"actor": pi}, obs)
-
-    def policy(pi, obs):
-        logits = pi_apply(pi, obs)
-        return logits, jnp.zeros(logits.shape[:-1])
-
-    def init(key, env, expert, h=None):
-        h = hyper.constants(config) if h is None else h
-        k_net, k_q1, k_q2, k_il, k_env, key = jax.random.split(key, 6)
-        params = _imitation_init(config, env, expert, ac, ac.init(k_net, example), k_il, h)
-        state = sac.init_state(params["actor"], (q_init(k_q1, example), q_init(k_q2, example)), h["init_alpha"],
-                               *optimizers(h))
-        env_state, obs = reset_batch(env, k_env, a.num_envs)
-        zero = {"obs": example, "action": jnp.int32(0), "reward": jnp.float32(0), "next_obs": example,
-                "terminated": jnp.float32(0)}
-        extra = {"buffer": sac.buffer_init(zero, a.buffer_size)}
-        return Runner(state, (), env_state, obs, RunningEpisodes.create(a.num_envs), key, jnp.int32(0), extra, h)
-
-    def sgd(s, key, buffer, h):
-        batch = sac.buffer_sample(buffer, key, a.batch_size)
-        return sac.update(s, batch, pi_apply, q_apply, *optimizers(h), gamma=h["gamma"], tau=h["tau"],
-                          target_entropy_scale=h["target_entropy_scale"])
-
-    def iteration(runner: Runner, env, expert):
-        key, k_roll, k_upd = jax.random.split(runner.key, 3)
-        s = runner.params
-        (env_state, obs, stats, _), traj = collect(
-            env, policy, None, s.pi, runner.env_state, runner.obs, runner.stats, k_roll, a.num_steps,
-            with_next_obs=True, unroll=config.train.unroll,
-        )
-        buffer = sac.buffer_add(runner.extra["buffer"], _flat({
-            "obs": traj["obs"], "action": traj["action"], "reward": traj["reward"], "next_obs": traj["next_obs"],
-            "terminated": traj["terminated"].astype(jnp.float32),
-        }))
-
-        def learn(s):
-            s, info = jax.lax.scan(lambda s, k: sgd(s, k, buffer, runner.hyper), s,
-                                   jax.random.split(k_upd, a.updates_per_rollout))
-            return s, jax.tree.map(jnp.mean, info)
-
-        info_shape = jax.eval_shape(learn, s)[1]
-        s, info = jax.lax.cond(
-            buffer.size >= a.learning_starts, learn,
-            lambda s: (s, jax.tree.map(lambda x: jnp.full(x.shape, jnp.nan, x.dtype), info_shape)), s,
-        )
-        return Runner(s, (), env_state, obs, stats, key, runner.updates + 1, {"buffer": buffer}, runner.hyper), info
-
-    return Trainer(
-        config, env, expert, init, _chunked(iteration, updates_per_chunk, config.env.bank_size), lambda r: {"actor": r.params.pi},
-        ac.logits, updates_per_chunk, per_update,
-    )
-
-
-def _make_bc(config: Config, env, expert) -> Trainer:
-    """Behaviour cloning alone: each chunk is ``steps / chunks`` gradient steps; the progress line
-    reports greedy episodes of the current policy (``num_envs`` envs, ``num_steps`` steps)."""
-    a, i = config.algo, config.imitation
-    ac = make_actor_critic(config.network, env_spec(env))
-    example = _example_obs(env)
-    steps_per_chunk = max(1, math.ceil(i.steps / config.train.chunks))
-
-    def init(key, env, expert, h=None):
-        h = hyper.constants(config) if h is None else h
-        k_net, k_env, key = jax.random.split(key, 3)
-        params = ac.init(k_net, example)
-        env_state, obs = reset_batch(env, k_env, a.num_envs)
-        return Runner(params, optax.adam(h["lr"]).init(params), env_state, obs, RunningEpisodes.create(a.num_envs),
-                      key, jnp.int32(0), {}, h)
-
-    def chunk(runner: Runner, env, expert):
-        tx = optax.adam(runner.hyper["lr"])
-        env = train_env(env, jax.random.fold_in(runner.key, 1), config.env.bank_size)
-        key, k_fit, k_roll = jax.random.split(runner.key, 3)
-
-        def step(carry, k):
-            params, opt_state = carry
-            grads, info = jax.grad(bc.loss, has_aux=True)(params, ac.logits, bc.sample(expert, k, i.batch_size))
-            updates, opt_state = tx.update(grads, opt_state, params)
-            return (optax.apply_updates(params, updates), opt_state), info
-
-        (params, opt_state), info = jax.lax.scan(step, (runner.params, runner.opt_state),
-                                                 jax.random.split(k_fit, steps_per_chunk))
-        (env_state, obs, stats, _), _ = collect(
-            env, ac.apply, None, params, runner.env_state, runner.obs, runner.stats.cleared(), k_roll, a.num_steps,
-            greedy=True,
-        )
-        runner = Runner(params, opt_state, env_state, obs, stats, key, runner.updates + steps_per_chunk, {},
-                        runner.hyper)
-        return runner, {**jax.tree.map(jnp.mean, info), **stats.summary()}
-
-    return Trainer(config, env, expert, init, chunk, lambda r: r.params, ac.logits, 1, a.num_envs * a.num_steps)
-
-
-def _chunked(iteration: Callable, updates: int, bank_size: int) -> Callable:
-    """``updates`` iterations in one ``lax.scan``; metrics averaged, episode sums over the chunk."""
-
-    def chunk(runner: Runner, env, expert):
-        env = train_env(env, jax.random.fold_in(runner.key, 1), bank_size)
-        runner = runner.replace(stats=runner.stats.cleared())
-        runner, info = jax.lax.scan(lambda r, _: iteration(r, env, expert), runner, None, length=updates)
-        return runner, {**jax.tree.map(jnp.nanmean, info), **runner.stats.summary()}
-
-    return chunk
-
-
-# ---------------------------------------------------------------------------------------------
-# Host loop
+from train.trainer import Trainer
 
 
 def _lane(tree, lane: int):
@@ -460,10 +97,11 @@ def run(config: Config, *, out: str | Path | None = None, print_fn=print, resume
             rundir.check_resume(out, config, allow_changes=allow_changes)
         e = config.env
         phase(f"loading tasks: {e.suite}" + (f" ({e.goals:,} random goal structures)" if e.goals else ""))
-        env = make_env(config)
-        if config.algo.name in ("bc", "gail") or config.imitation.kind != "none":
+        entries = data.load_entries(config)
+        env = data.make_env(config, entries)
+        if data.needs_expert(config):
             phase(f"building expert data: {config.imitation.expert or 'reversed random walks'}")
-        expert = make_expert(config, env)
+        expert = data.make_expert(config, env, entries)
         trainer = make_train(config, env, expert)
         return _train(config, trainer, out, main, print_fn, phase, resume, stop_after)
     finally:

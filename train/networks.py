@@ -45,6 +45,11 @@ class EnvSpec:
         return self.n_modules * self.n_modules * 6 * self.n_rolls
 
 
+def env_spec(env) -> EnvSpec:
+    """The ``EnvSpec`` of an ``envs.Env``."""
+    return EnvSpec(env.n_modules, env.n_rolls, env.n_types)
+
+
 def _body_face(rotations, facing):
     """Body face of each module that points along ``facing`` (its functional face), -1 if none."""
     face = jnp.take_along_axis(_BODY_FACE[rotations], jnp.maximum(facing, 0)[..., None], axis=-1)[..., 0]

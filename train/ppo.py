@@ -1,4 +1,5 @@
-"""PPO with the clipped surrogate, GAE, and minibatch epochs in ``lax.scan``."""
+"""PPO with the clipped surrogate, GAE, and minibatch epochs in ``lax.scan``; ``make_train`` is the
+program (``train.on_policy`` with ``RULE``)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from train import on_policy
 from train.a2c import policy_terms
 from train.grads import mean_grad
 
@@ -54,3 +56,17 @@ def update(params, opt_state, optimizer, apply_fn, batch, key, *, epochs: int, m
 
     (params, opt_state), info = jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, epochs))
     return params, opt_state, jax.tree.map(jnp.mean, info)
+
+
+def _rule_update(a, h, params, opt_state, tx, apply_fn, batch, key):
+    return update(params, opt_state, tx, apply_fn, batch, key, epochs=a.update_epochs, minibatches=a.num_minibatches,
+                  clip_eps=h["clip_eps"], ent_coef=h["ent_coef"], vf_coef=h["vf_coef"], microbatch_size=a.microbatch_size)
+
+
+#: PPO's on-policy rule: GAE with the lane's lambda, then clipped minibatch epochs.
+RULE = on_policy.Rule(lam=lambda h: h["gae_lambda"], update=_rule_update)
+
+
+def make_train(config, env, expert, pretrain=None):
+    """The PPO ``Trainer`` (``train.on_policy``); ``pretrain`` as ``train.imitation.pretrainer``."""
+    return on_policy.make_train(config, env, expert, RULE, pretrain)

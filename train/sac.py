@@ -1,4 +1,5 @@
-"""Discrete SAC for masked action arrays, with a uniform replay buffer in device memory.
+"""Discrete SAC for masked action arrays, with a uniform replay buffer in device memory
+(``train.replay``); ``make_train`` is the program.
 
 Twin critics output Q(s, .) over the whole flat action array; the policy is a masked softmax.
 Expectations over actions use the masked probabilities, so illegal actions carry no weight. The
@@ -8,44 +9,19 @@ state with one legal action asks for zero entropy and one with hundreds asks for
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
 
+from train import hyper, replay
 from train.distributions import MaskedCategorical, legal_count
-
-
-@struct.dataclass
-class Buffer:
-    """Circular buffer of transitions (a pytree with a leading ``capacity`` axis)."""
-
-    data: dict
-    ptr: jax.Array
-    size: jax.Array
-
-    @property
-    def capacity(self) -> int:
-        return jax.tree.leaves(self.data)[0].shape[0]
-
-
-def buffer_init(example: dict, capacity: int) -> Buffer:
-    """An empty buffer shaped like one ``example`` transition."""
-    data = jax.tree.map(lambda x: jnp.zeros((capacity,) + jnp.shape(x), jnp.asarray(x).dtype), example)
-    return Buffer(data, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
-
-
-def buffer_add(buffer: Buffer, batch: dict) -> Buffer:
-    """Append a flat batch of transitions, overwriting the oldest when full."""
-    n = jax.tree.leaves(batch)[0].shape[0]
-    idx = (buffer.ptr + jnp.arange(n)) % buffer.capacity
-    data = jax.tree.map(lambda d, x: d.at[idx].set(x), buffer.data, batch)
-    return Buffer(data, (buffer.ptr + n) % buffer.capacity, jnp.minimum(buffer.size + n, buffer.capacity))
-
-
-def buffer_sample(buffer: Buffer, key: jax.Array, batch_size: int) -> dict:
-    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
-    return jax.tree.map(lambda d: d[idx], buffer.data)
+from train.networks import env_spec, make_actor_critic, make_q_network
+from train.rollout import RunningEpisodes, collect, reset_batch
+from train.runner import Runner
+from train.trainer import Trainer, chunk_layout, chunked, example_obs, flat, no_pretraining
 
 
 def _policy(pi_apply, params, obs):
@@ -119,3 +95,86 @@ def update(s: SACState, batch: dict, pi_apply, q_apply, pi_tx, q_tx, alpha_tx, *
     info = {**q_info, "policy_loss": pi_loss, "entropy": jnp.mean(entropy), "alpha": jnp.exp(log_alpha),
             "alpha_loss": a_loss}
     return SACState(pi, q, target_q, log_alpha, pi_opt, q_opt, alpha_opt), info
+
+
+@struct.dataclass
+class SacRunner(Runner):
+    """A SAC lane: ``params`` is the ``SACState`` (networks and their optimisers), ``opt_state``
+    is empty, and the replay buffer rides along."""
+
+    buffer: replay.Buffer
+
+    LEGACY_EXTRA: ClassVar[tuple[str, ...]] = ("buffer",)
+
+
+def make_train(config, env, expert, pretrain=None) -> Trainer:
+    """The SAC ``Trainer``: each update collects a rollout into the buffer, then (once it holds
+    ``learning_starts`` transitions) takes ``updates_per_rollout`` gradient steps; ``pretrain``
+    (``train.imitation``) initialises the actor."""
+    a = config.algo
+    spec = env_spec(env)
+    ac = make_actor_critic(config.network, spec)  # the actor (and an imitation critic, unused)
+    q_init, q_apply = make_q_network(config.network, spec)
+    pretrain = pretrain or no_pretraining
+    updates_per_chunk, per_update = chunk_layout(config)
+    example = example_obs(env)
+
+    def optimizers(h):
+        """(policy, twin critics, temperature) optimisers of a lane."""
+        clip = optax.clip_by_global_norm(h["max_grad_norm"])
+        return (optax.chain(clip, optax.adam(h["lr_actor"])), optax.chain(clip, optax.adam(h["lr_critic"])),
+                optax.adam(h["lr_actor"]))
+
+    def pi_apply(pi, obs):
+        return ac.logits({"actor": pi}, obs)
+
+    def policy(pi, obs):
+        logits = pi_apply(pi, obs)
+        return logits, jnp.zeros(logits.shape[:-1])
+
+    def init(key, env, expert, h=None):
+        h = hyper.constants(config) if h is None else h
+        k_net, k_q1, k_q2, k_il, k_env, key = jax.random.split(key, 6)
+        params = pretrain(env, expert, ac, ac.init(k_net, example), k_il, h)
+        state = init_state(params["actor"], (q_init(k_q1, example), q_init(k_q2, example)), h["init_alpha"],
+                           *optimizers(h))
+        env_state, obs = reset_batch(env, k_env, a.num_envs)
+        zero = {"obs": example, "action": jnp.int32(0), "reward": jnp.float32(0), "next_obs": example,
+                "terminated": jnp.float32(0)}
+        return SacRunner(state, (), env_state, obs, RunningEpisodes.create(a.num_envs), key, jnp.int32(0), h,
+                         replay.init(zero, a.buffer_size))
+
+    def sgd(s, key, buffer, h):
+        batch = replay.sample(buffer, key, a.batch_size)
+        return update(s, batch, pi_apply, q_apply, *optimizers(h), gamma=h["gamma"], tau=h["tau"],
+                      target_entropy_scale=h["target_entropy_scale"])
+
+    def iteration(runner: SacRunner, env, expert):
+        key, k_roll, k_upd = jax.random.split(runner.key, 3)
+        s = runner.params
+        (env_state, obs, stats, _), traj = collect(
+            env, policy, None, s.pi, runner.env_state, runner.obs, runner.stats, k_roll, a.num_steps,
+            with_next_obs=True, unroll=config.train.unroll,
+        )
+        buffer = replay.add(runner.buffer, flat({
+            "obs": traj["obs"], "action": traj["action"], "reward": traj["reward"], "next_obs": traj["next_obs"],
+            "terminated": traj["terminated"].astype(jnp.float32),
+        }))
+
+        def learn(s):
+            s, info = jax.lax.scan(lambda s, k: sgd(s, k, buffer, runner.hyper), s,
+                                   jax.random.split(k_upd, a.updates_per_rollout))
+            return s, jax.tree.map(jnp.mean, info)
+
+        info_shape = jax.eval_shape(learn, s)[1]
+        s, info = jax.lax.cond(
+            buffer.size >= a.learning_starts, learn,
+            lambda s: (s, jax.tree.map(lambda x: jnp.full(x.shape, jnp.nan, x.dtype), info_shape)), s,
+        )
+        return runner.replace(params=s, env_state=env_state, obs=obs, stats=stats, key=key, updates=runner.updates + 1,
+                              buffer=buffer), info
+
+    return Trainer(
+        config, env, expert, init, chunked(iteration, updates_per_chunk, config.env.bank_size),
+        lambda r: {"actor": r.params.pi}, ac.logits, updates_per_chunk, per_update,
+    )

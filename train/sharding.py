@@ -82,7 +82,7 @@ def shard_program(init: Callable, chunk: Callable, keys: jax.Array, args: tuple,
     """Jit a vmapped ``init``/``chunk`` pair so the runner lives sharded over ``mesh``.
 
     ``init(keys, *args) -> runner`` and ``chunk(runner, *args) -> (runner, metrics)`` are the
-    seed-vmapped functions of a ``train.loop.Trainer``; ``args`` (env, expert data) stay replicated.
+    seed-vmapped functions of a ``train.trainer.Trainer``; ``args`` (env, expert data) stay replicated.
     ``donate``: the chunk consumes its input runner (updated in place; the caller must not reuse it).
     """
     shapes = jax.eval_shape(init, keys, *args)

@@ -163,9 +163,10 @@ def test_replanning_replaces_an_unexecutable_move_and_reaches_the_goal(tmp_path,
 
 def test_env_arm_mask_option_from_the_config():
     from train import config as train_config
-    from train.loop import make_env
+    from train.data import make_env
 
     config = train_config.load(None, ["env.arm_mask=true", "env.suite=experiments/suites/heldout-n8.json"])
+    assert make_env(config).arm_mask_fn is not None  # the training env of ``reconfig train`` has it
     env = feasibility.with_arm_mask(make_env(config), config.env.arm_mask)
     assert env.arm_mask_fn is not None
     assert feasibility.with_arm_mask(env.replace(arm_mask_fn=None), False).arm_mask_fn is None

@@ -15,8 +15,8 @@ import numpy as np
 from reconfig.core import generate
 from reconfig.core.task import save_suite
 from train import sharding
+from train.algorithms import make_train
 from train.config import from_dict
-from train.loop import make_train
 
 
 def tiny_config(suite: Path, num_seeds: int, algo: str) -> dict:

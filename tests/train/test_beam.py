@@ -20,20 +20,21 @@ def checkpoint(tmp_path_factory):
     tiny suite's reversed walks, saved as ``reconfig train`` saves it."""
     from train_helpers import tiny_config, tiny_suite
 
-    from train import bc, loop
+    from train import bc
     from train.checkpoint import Checkpointer, save_config, save_spec
-    from train.networks import make_actor_critic
+    from train.data import make_env, make_expert
+    from train.networks import env_spec, make_actor_critic
 
     folder = tmp_path_factory.mktemp("beam")
     suite = tiny_suite(folder)
     run = folder / "run"
     config = tiny_config(suite, run, network={"kind": "attention"}, imitation={"kind": "bc"},
                          env={"suite": str(suite), "max_steps": 12})
-    env = loop.make_env(config)
-    ac = make_actor_critic(config.network, loop.env_spec(env))
+    env = make_env(config)
+    ac = make_actor_critic(config.network, env_spec(env))
     _, ts = env.reset(jax.random.PRNGKey(0))
     params = ac.init(jax.random.PRNGKey(1), ts.observation)
-    params, _ = bc.train(params, ac.logits, loop.make_expert(config, env), jax.random.PRNGKey(2), steps=16,
+    params, _ = bc.train(params, ac.logits, make_expert(config, env), jax.random.PRNGKey(2), steps=16,
                          batch_size=16, lr=3e-3)
     save_config(run, config)
     save_spec(run, env.n_modules, env.n_rolls, env.type_names)

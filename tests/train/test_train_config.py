@@ -140,3 +140,17 @@ def test_changed_keys_name_what_differs_and_which_are_safe():
                                    "train.out=\"elsewhere\""]).to_dict()
     assert train_config.changed_keys(old, new) == ["algo.lr_actor", "train.shard"]
     assert train_config.unsafe_changes(["algo.lr_actor", "train.shard", "env.heldout"]) == ["algo.lr_actor"]
+
+
+def test_env_params_are_built_from_the_env_table_by_field_name():
+    import dataclasses
+
+    from envs.env import EnvParams
+    from train.data import env_params
+
+    assert {f.name for f in dataclasses.fields(EnvParams)} <= {f.name for f in dataclasses.fields(train_config.EnvConfig)}
+    config = train_config.load(None, ["env.illegal_penalty=0.25", "env.step_cost=0.5"], check_files=False)
+    params = env_params(config.env)
+    assert (params.illegal_penalty, params.step_cost, params.max_steps) == (0.25, 0.5, config.env.max_steps)
+    with pytest.raises(ConfigError, match="env.illegal_penalty: must be >= 0"):
+        train_config.load(None, ["env.illegal_penalty=-1"], check_files=False)

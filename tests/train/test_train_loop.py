@@ -9,7 +9,7 @@ from train_helpers import tiny_config, tiny_suite
 
 from reconfig.core import rules
 from reconfig.core.task import load_suite
-from train import loop
+from train import algorithms, loop
 from train.checkpoint import Checkpointer, load_policy
 from train.evaluate import evaluate, summary
 from train.policy_planner import plan_with_policy
@@ -30,7 +30,7 @@ def test_one_chunk_runs_under_jit_vmapped_over_two_seeds(suite, tmp_path, algo, 
     chex.clear_trace_counter()
     config = tiny_config(suite, tmp_path, algo={"name": algo}, imitation={"kind": imitation},
                          env={"goals": goals, "max_depth": 3, "bank_size": 8})
-    trainer = loop.make_train(config)
+    trainer = algorithms.make_train(config)
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
 
     @jax.jit
@@ -49,6 +49,24 @@ def test_one_chunk_runs_under_jit_vmapped_over_two_seeds(suite, tmp_path, algo, 
         assert metrics[name].shape == (2,)
     finite = [k for k, v in metrics.items() if np.all(np.isfinite(np.asarray(v)))]
     assert "episodes" in finite
+
+
+def test_a_checkpoint_of_the_untyped_runner_still_restores(tmp_path):
+    """Checkpoints saved before the runner was typed keep GAIL's discriminator in a dict ``extra``."""
+    from train.gail import GailRunner, RunningStats
+    from train.runner import legacy_tree
+
+    runner = GailRunner({"actor": jnp.arange(3.0)}, {"mu": jnp.ones(3)}, {"positions": jnp.zeros((2, 4, 3), jnp.int32)},
+                        jnp.ones((2, 5)), RunningEpisodes.create(2), jax.random.PRNGKey(0), jnp.int32(7),
+                        {"lr_actor": jnp.float32(1e-3)}, {"w": jnp.full(4, 2.0)}, {"m": jnp.zeros(4)},
+                        RunningStats.create())
+    assert set(legacy_tree(runner)["extra"]) == {"disc", "disc_opt", "reward_stats"}
+    ckpt = Checkpointer(tmp_path / "run")
+    ckpt.save(1, legacy_tree(runner), {"params": runner.params})
+    restored = ckpt.restore(1, runner)
+    ckpt.close()
+    assert type(restored) is GailRunner
+    chex.assert_trees_all_equal(restored, runner)
 
 
 def _params(run_dir):
@@ -79,7 +97,7 @@ def test_trained_policy_beats_random_play(suite, tmp_path):
     )
     loop.run(config, out=tmp_path, print_fn=lambda *_: None)
     _, entries = load_suite(suite)
-    trainer = loop.make_train(config)
+    trainer = algorithms.make_train(config)
     params = _params(tmp_path)
     result = evaluate(trainer.env, trainer.logits, params, entries)
     trained = summary(result)["success_rate"]

@@ -8,8 +8,9 @@ import pytest
 from train_helpers import tiny_config, tiny_suite
 
 from train import a2c, bc, gail, ppo, sac
+from train.data import make_env
 from train.distributions import MaskedCategorical
-from train.loop import make_env
+from train.gae import returns_and_advantages
 from train.networks import EnvSpec, make_actor_critic, make_discriminator, make_q_network
 
 
@@ -141,5 +142,5 @@ def test_nstep_returns_respect_termination_and_truncation():
     next_values = jnp.array([[2.0], [7.0], [10.0]])
     terminated = jnp.array([[False], [True], [False]])
     truncated = jnp.array([[False], [False], [True]])
-    targets, _ = a2c.returns_and_advantages(rewards, values, next_values, terminated, terminated | truncated, 0.5, 1.0)
+    targets, _ = returns_and_advantages(rewards, values, next_values, terminated, terminated | truncated, 0.5, 1.0)
     np.testing.assert_allclose(targets[:, 0], [1.0 + 0.5 * 1.0, 1.0, 1.0 + 0.5 * 10.0])

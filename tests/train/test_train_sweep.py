@@ -10,11 +10,12 @@ import optax
 import pytest
 from train_helpers import tiny_config, tiny_suite
 
-from train import a2c, hyper, loop
+from train import a2c, algorithms, hyper, loop, networks
 from train.checkpoint import load_policy
 from train.config import ConfigError, replace
 from train.grads import mean_grad
 from train.rollout import collect
+from train.trainer import flat
 
 
 @pytest.fixture(scope="module")
@@ -27,12 +28,12 @@ def test_sweep_members_equal_plain_runs_of_their_values(suite, tmp_path):
     lrs = [1e-3, 3e-2]
     config = tiny_config(suite, tmp_path, algo={"name": "a2c"}, train={"sweep": {"algo.lr_actor": lrs}})
     assert [m["lr_actor"] for m in hyper.members(config)] == lrs
-    trainer = loop.make_train(config)
+    trainer = algorithms.make_train(config)
     keys = jax.random.split(jax.random.PRNGKey(0), 1)
     swept, _ = jax.jit(jax.vmap(trainer))(np.repeat(keys, 2, axis=0), hyper.lanes(config))
     for m, lr in enumerate(lrs):
         plain_config = replace(config, algo={"lr_actor": lr}, train={"sweep": {}})
-        plain, _ = jax.jit(jax.vmap(loop.make_train(plain_config)))(keys)
+        plain, _ = jax.jit(jax.vmap(algorithms.make_train(plain_config)))(keys)
         chex.assert_trees_all_close(jax.tree.map(lambda x, m=m: x[m], swept.params),
                                     jax.tree.map(lambda x: x[0], plain.params), rtol=1e-5, atol=1e-7)
     leaves = jax.tree.leaves(swept.params)
@@ -84,13 +85,13 @@ def test_bad_sweeps_are_config_errors(suite, tmp_path, sweep, message):
 
 def test_microbatched_gradient_equals_the_whole_batch(suite, tmp_path):
     config = tiny_config(suite, tmp_path, algo={"name": "a2c", "num_envs": 8, "num_steps": 4})
-    trainer = loop.make_train(config)
+    trainer = algorithms.make_train(config)
     runner = trainer.init(jax.random.PRNGKey(0), trainer.env, trainer.expert)
 
-    ac_apply = loop.make_actor_critic(config.network, loop.env_spec(trainer.env)).apply
+    ac_apply = networks.make_actor_critic(config.network, networks.env_spec(trainer.env)).apply
     _, traj = collect(trainer.env, ac_apply, None, runner.params, runner.env_state, runner.obs, runner.stats,
                       jax.random.PRNGKey(1), 4)
-    batch = loop._flat({"obs": traj["obs"], "action": traj["action"], "advantage": traj["reward"],
+    batch = flat({"obs": traj["obs"], "action": traj["action"], "advantage": traj["reward"],
                         "target": traj["reward"]})
     whole = jax.grad(a2c.loss, has_aux=True)(runner.params, ac_apply, batch, ent_coef=0.01, vf_coef=0.5)
     micro = mean_grad(lambda p, b: a2c.loss(p, ac_apply, b, ent_coef=0.01, vf_coef=0.5), runner.params, batch, 8)
@@ -110,8 +111,8 @@ def test_microbatched_discriminator_step_equals_the_whole_batch(suite, tmp_path)
     from train.networks import make_discriminator
 
     config = tiny_config(suite, tmp_path, algo={"name": "gail", "num_envs": 8, "num_steps": 2, "microbatch_size": 4})
-    trainer = loop.make_train(config)
-    disc_init, disc_apply = make_discriminator(config.network, loop.env_spec(trainer.env))
+    trainer = algorithms.make_train(config)
+    disc_init, disc_apply = make_discriminator(config.network, networks.env_spec(trainer.env))
     expert = bc.sample(trainer.expert, jax.random.PRNGKey(1), 16)
     policy = bc.sample(trainer.expert, jax.random.PRNGKey(2), 16)
     params = disc_init(jax.random.PRNGKey(0), jax.tree.map(lambda x: x[0], expert["obs"]), expert["action"][0])
