@@ -61,16 +61,17 @@ def policy_row(tasks, checkpoint: str, optimal, cost_checkpoint: str | None = No
     every task, one task per call, timed after a compiling first call; every plan checked with
     the rules."""
     from train.beam import describe
-    from train.policy_planner import search_options, search_suite
+    from train.policy import loaded
 
-    opt = search_options(checkpoint, **options)
+    policy = loaded(checkpoint)
+    opt = policy.search_options(**options)
     t0 = time.perf_counter()
-    search_suite(tasks[:1], checkpoint, opt, cost_checkpoint=cost_checkpoint)
+    policy.search(tasks[:1], opt, cost_checkpoint=cost_checkpoint)
     compile_s = time.perf_counter() - t0
     lengths, seconds, nodes = [], [], []
     for task in tasks:
         t0 = time.perf_counter()
-        out = search_suite([task], checkpoint, opt, cost_checkpoint=cost_checkpoint)
+        out = policy.search([task], opt, cost_checkpoint=cost_checkpoint)
         seconds.append(time.perf_counter() - t0)
         actions = [rules.unflatten(task, int(a)) for a in out["actions"][0][: out["moves"][0]]]
         ok = bool(out["solved"][0]) and rules.check_plan(task, actions).ok

@@ -13,9 +13,7 @@ import numpy as np
 
 from reconfig.core.io import write_json_atomic
 from reconfig.core.task import load_suite
-from train.checkpoint import load_config
-from train.evaluate import evaluate
-from train.policy_planner import policy_env
+from train.policy import Policy
 
 
 def main(argv=None) -> int:
@@ -25,17 +23,16 @@ def main(argv=None) -> int:
     parser.add_argument("--unseen", default=None, help="suite of unseen tasks (default: the run's env.heldout)")
     parser.add_argument("--out", default=None, help="PNG path (default out/fig9.png); JSON next to it")
     args = parser.parse_args(argv)
-    config = load_config(args.checkpoint)
+    policy = Policy.load(args.checkpoint)
+    config = policy.config
     _, trained = load_suite(args.trained or config.env.suite)
     _, unseen = load_suite(args.unseen or config.env.heldout)
     # the first trained task, and the first two unseen tasks the policy solves (or the first two)
-    env, logits, params = policy_env([e.task for e in unseen], args.checkpoint)
-    solved = np.flatnonzero(evaluate(env, logits, params, unseen)["solved"])
+    solved = np.flatnonzero(policy.evaluate(unseen)["solved"])
     picks = [unseen[i] for i in (list(solved[:2]) if len(solved) >= 2 else [0, 1])]
     entries = [trained[0], *picks]
     labels = ["Trained", "Test1", "Test2"]
-    env, logits, params = policy_env([e.task for e in entries], args.checkpoint)
-    result = evaluate(env, logits, params, entries)
+    result = policy.evaluate(entries)
     curves = []
     print(f"{'task':<8} {'name':<28} {'solved':>6} {'moves':>5}  per-step reward")
     for m, (label, entry) in enumerate(zip(labels, entries)):

@@ -102,8 +102,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from train import config as train_config
-    from train.checkpoint import load_spec
     from train.loop import run as train_run
+    from train.policy import Policy
 
     config = train_config.load(args.config, args.overrides)
     run = Path(args.run or config.train.out)
@@ -112,7 +112,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         train_run(config, out=run, resume=not args.fresh)
         seconds = time.perf_counter() - t0
-    n = load_spec(run)["n_modules"]
+    n = Policy.load(run).n_modules
     suites = args.suites if args.suites is not None else sorted(
         str(p.relative_to(ROOT)) for p in (ROOT / "experiments" / "suites").glob(f"heldout-n{n}*.json"))
     results = []

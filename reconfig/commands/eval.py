@@ -42,23 +42,24 @@ def run(args) -> int:
     from reconfig.core.io import write_json_atomic
     from reconfig.core.task import load_suite
     from train.beam import describe
-    from train.evaluate import evaluate, reward_curve, summary
-    from train.policy_planner import policy_env, shipped_checkpoint
+    from train.evaluate import reward_curve, summary
+    from train.policy import loaded
+    from train.policy_planner import shipped_checkpoint
 
     if args.max_steps is not None and args.max_steps < 1:
         raise InputError(f"--max-steps: must be >= 1, got {args.max_steps}")
     name, entries = load_suite(args.suite)
     tasks = [e.task for e in entries]
     checkpoint = args.checkpoint or str(shipped_checkpoint(tasks[0].n_modules))
+    policy = loaded(checkpoint)
     options = search_options(args)
     searching = options.get("beam", 1) > 1 or "samples" in options
     start = time.perf_counter()
     if searching:
-        result, opt = _search(tasks, checkpoint, args.max_steps, options)
+        result, opt = _search(tasks, policy, args.max_steps, options)
         planner = describe(opt)
     else:
-        env, logits, params = policy_env(tasks, checkpoint, args.max_steps)
-        result = evaluate(env, logits, params, entries, no_revisit=not args.allow_revisits)
+        result = policy.evaluate(entries, args.max_steps, no_revisit=not args.allow_revisits)
         planner = "greedy"
     seconds = time.perf_counter() - start
     report = {"suite": name, "checkpoint": checkpoint, "search": planner, "no_revisit": not args.allow_revisits,
@@ -103,16 +104,16 @@ def run(args) -> int:
     return 0
 
 
-def _search(tasks, checkpoint: str, max_steps, options: dict):
-    """Beam search or sampling of the policy on every task (one vmapped program); each plan is
-    checked with the rules and counts as solved only when the check says so."""
+def _search(tasks, policy, max_steps, options: dict):
+    """Beam search or sampling of the policy (a ``train.policy.Policy``) on every task (one
+    vmapped program); each plan is checked with the rules and counts as solved only when the
+    check says so."""
     from reconfig.core import rules
-    from train.policy_planner import search_options, search_suite
 
     cost = options.get("cost_checkpoint")
     options = {("width" if k == "beam" else k): v for k, v in options.items() if k not in ("max_steps", "cost_checkpoint")}
-    opt = search_options(checkpoint, max_steps, **options)
-    result = search_suite(tasks, checkpoint, opt, cost_checkpoint=cost)
+    opt = policy.search_options(max_steps, **options)
+    result = policy.search(tasks, opt, cost_checkpoint=cost)
     for m, task in enumerate(tasks):
         if result["solved"][m]:
             actions = [rules.unflatten(task, int(a)) for a in result["actions"][m][: result["moves"][m]]]

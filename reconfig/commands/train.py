@@ -24,10 +24,10 @@ def run(args) -> int:
     from reconfig.core.task import load_suite
     from train import config as train_config
     from train.distributed import initialize_from_environment, is_main_process
-    from train.evaluate import evaluate, summary
+    from train.evaluate import summary
     from train.heldout import save_heldout
     from train.loop import run as train_run
-    from train.policy_planner import policy_env
+    from train.policy import Policy
 
     config = train_config.load(args.config, args.overrides)
     initialize_from_environment()  # several hosts: docs/scaling.md
@@ -35,8 +35,7 @@ def run(args) -> int:
     train_run(config, out=out, resume=not args.fresh, allow_changes=args.allow_changes)
     if config.env.heldout and is_main_process():
         _name, entries = load_suite(config.env.heldout)
-        env, logits, params = policy_env([e.task for e in entries], out)
-        result = summary(evaluate(env, logits, params, entries),
+        result = summary(Policy.load(out).evaluate(entries),
                          [len(e.reference_plan) if e.reference_plan else None for e in entries])
         save_heldout(out, config.env.heldout, result)
         print(f"held-out {config.env.heldout}: success {100 * result['success_rate']:.1f}% of {result['tasks']}, "

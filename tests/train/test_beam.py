@@ -68,13 +68,12 @@ def test_hash_merges_interchangeable_modules_and_nothing_else():
 
 
 def test_beam_1_is_the_greedy_rollout(checkpoint):
-    from train.evaluate import evaluate
-    from train.policy_planner import policy_env, search_options, search_suite
+    from train.policy import Policy
 
     tasks = _tasks(4, count=6, depth=4) + _tasks(5, count=0)
-    env, logits, params = policy_env(tasks, checkpoint)
-    greedy = evaluate(env, logits, params, tasks)
-    out = search_suite(tasks, checkpoint, search_options(checkpoint, width=1))
+    policy = Policy.load(checkpoint)
+    greedy = policy.evaluate(tasks)
+    out = policy.search(tasks, policy.search_options(width=1))
     np.testing.assert_array_equal(out["solved"], greedy["solved"])
     np.testing.assert_array_equal(out["moves"], greedy["moves"])
     for m in range(len(tasks)):
@@ -105,11 +104,12 @@ def test_a_wide_beam_finds_the_optimal_length(checkpoint, n):
 
 
 def test_more_samples_never_do_worse_than_the_deterministic_slot(checkpoint):
-    from train.policy_planner import search_options, search_suite
+    from train.policy import Policy
 
     tasks = _tasks(4, count=6, depth=4, seed=60)
-    one = search_suite(tasks, checkpoint, search_options(checkpoint, samples=1))  # slot 0 only: no noise
-    many = search_suite(tasks, checkpoint, search_options(checkpoint, samples=16))
+    policy = Policy.load(checkpoint)
+    one = policy.search(tasks, policy.search_options(samples=1))  # slot 0 only: no noise
+    many = policy.search(tasks, policy.search_options(samples=16))
     assert np.all(many["solved"] >= one["solved"])
     assert np.all(many["moves"][one["solved"]] <= one["moves"][one["solved"]])
     assert np.all(many["nodes"] >= one["nodes"])
@@ -176,3 +176,27 @@ def test_the_cost_ranking_plans_legal_moves(checkpoint):
         assert check.steps == len(result.actions) and result.solved == check.solved
     with pytest.raises(FormatError, match="needs a cost-to-go run folder"):
         planners.plan(task, "policy", checkpoint=checkpoint, beam=8, rank="logp+cost")
+
+
+def test_policy_load_names_the_directory_that_is_not_a_run(checkpoint, tmp_path):
+    import shutil
+
+    from reconfig.core.io import FormatError
+    from train.policy import Policy
+
+    with pytest.raises(FormatError, match=f"{tmp_path / 'gone'}: no such training run directory"):
+        Policy.load(tmp_path / "gone")
+    run = tmp_path / "run"
+    run.mkdir()
+    with pytest.raises(FormatError, match=rf"{run}: not a training run directory \(no config.json\)"):
+        Policy.load(run)
+    shutil.copy(checkpoint / "config.json", run)
+    with pytest.raises(FormatError, match=rf"{run}: not a training run directory \(no spec.json\)"):
+        Policy.load(run)
+    shutil.copy(checkpoint / "spec.json", run)
+    with pytest.raises(FormatError, match=f"{run}: no checkpoint saved yet"):
+        Policy.load(run)
+    policy = Policy.load(checkpoint)
+    assert (policy.n_modules, policy.n_rolls) == (4, 1) and policy.network(5) is policy.network(5)
+    with pytest.raises(FormatError, match=rf"types \[.*'lidar'.*\] were not seen in training the policy of {checkpoint}"):
+        policy.plan(generate.paper_task(0, 4).task)
