@@ -11,6 +11,7 @@ import pytest
 
 import envs
 from envs import wrappers
+from envs.testing import check_env_does_not_smoke, configuration_problem
 from reconfig.core import generate, rules
 from reconfig.core.task import save_suite, save_task
 
@@ -22,15 +23,17 @@ def entries():
     return generate.make_suite("scramble", N, 6, seed=3, depth=4, bounds=3)
 
 
-def _valid_configuration(positions, bounds: int) -> bool:
-    """Distinct, in-bounds, face-connected cells (networkx as an independent oracle)."""
-    cells = [tuple(int(x) for x in p) for p in np.asarray(positions)]
-    graph = nx.Graph()
-    graph.add_nodes_from(cells)
-    graph.add_edges_from((a, b) for a in cells for b in cells if sum(abs(x - y) for x, y in zip(a, b)) == 1)
-    return len(set(cells)) == len(cells) and max(max(abs(c) for c in cell) for cell in cells) <= bounds and (
-        nx.is_connected(graph)
-    )
+def test_configuration_problem_agrees_with_networkx():
+    """The env checks' connectivity and overlap test against networkx as an independent oracle."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        cells = rng.integers(-2, 3, size=(int(rng.integers(2, 7)), 3))
+        graph = nx.Graph()
+        graph.add_nodes_from(map(tuple, cells))
+        graph.add_edges_from((tuple(a), tuple(b)) for a in cells for b in cells if np.abs(a - b).sum() == 1)
+        valid = len(graph) == len(cells) and nx.is_connected(graph)
+        assert (configuration_problem(cells, 2) == "") == valid, cells
+    assert configuration_problem([[0, 0, 0], [3, 0, 0]], 2) == "a module is outside the bounds 2"
 
 
 def test_jitted_step_traces_once(entries):
@@ -54,31 +57,21 @@ def _stats_rollout(env, key, batch, steps):
         u = jax.random.uniform(step_key, (batch,))
         actions = jax.vmap(wrappers.pick_legal)(u, ts.observation.action_mask)
         states, ts = wrappers.step_many(runner, states, actions)
-        out = (ts.reward, ts.extras["illegal"], ts.extras["episode"], states.inner.positions,
-               ts.observation.module_features, ts.observation.matrix, ts.discount, ts.truncated,
-               states.inner.stuck == ~jnp.any(ts.observation.action_mask, axis=-1))
-        return (states, ts), out
+        return (states, ts), (ts.extras["episode"], ts.discount, ts.truncated)
 
     _, outs = jax.lax.scan(body, (states, ts), jax.random.split(key, steps))
     return outs
 
 
-def test_random_legal_rollouts_run_to_the_end(entries):
+def test_episode_stats_count_the_finished_episodes(entries):
     env = envs.from_suite(entries, params=envs.EnvParams(max_steps=15))
     rollout = jax.jit(_stats_rollout, static_argnums=(2, 3))
-    reward, illegal, episode, positions, features, matrix, discount, truncated, stuck_ok = rollout(
-        env, jax.random.key(1), 4, 40)
-    assert np.all(np.asarray(stuck_ok))  # the cheap dead-end flag agrees with the mask
-    for x in (reward, features, matrix):
-        assert np.all(np.isfinite(np.asarray(x)))
-    assert not np.any(np.asarray(illegal))
+    episode, discount, truncated = rollout(env, jax.random.key(1), 4, 40)
     done = np.asarray(episode["done"])
     assert done.sum() >= 8  # every env finished at least two episodes
     lengths = np.asarray(episode["length"])[done]
     assert lengths.min() >= 1 and lengths.max() <= 15
     assert np.all(np.asarray(discount)[np.asarray(truncated)] == 1.0)
-    for p in np.asarray(positions).reshape(-1, N, 3)[::7]:
-        assert _valid_configuration(p, 3)
 
 
 def test_vmap_over_64_envs_equals_single_runs(entries):
@@ -103,28 +96,15 @@ def test_vmap_over_64_envs_equals_single_runs(entries):
             np.testing.assert_array_equal(np.asarray(x[b]), np.asarray(y))
 
 
-def test_auto_reset_draws_new_tasks_and_never_an_illegal_state(entries):
-    env = envs.from_suite(entries, params=envs.EnvParams(max_steps=2))
-    auto = wrappers.AutoReset(env)
-
-    @jax.jit
-    def run(key):
-        state, ts = auto.reset(key)
-
-        def body(state, a_key):
-            action = envs.random_legal_action(a_key, auto.observe(state).action_mask)
-            state, ts = auto.step(state, action)
-            return state, (state.task.goal_positions, state.positions, ts.last(), state.steps)
-
-        return jax.lax.scan(body, state, jax.random.split(key, 30))[1]
-
-    goals, positions, last, steps = (np.asarray(x) for x in run(jax.random.key(4)))
-    assert np.all(steps[last] == 0)  # the state after an end is a fresh episode
-    drawn = {goals[t].tobytes() for t in range(len(goals)) if last[t]}
-    assert len(drawn) >= 3
+def test_random_legal_rollouts_pass_the_env_checks_and_auto_reset_draws_new_tasks(entries):
+    out = check_env_does_not_smoke(envs.from_suite(entries, params=envs.EnvParams(max_steps=3)), jax.random.key(4),
+                                   num_envs=2, num_steps=30)
+    last = out["last"]
+    assert len(out["lengths"]) >= 16 and out["lengths"].max() <= 3
+    drawn = {g.tobytes() for g in out["goal_positions"][last]}
+    assert len(drawn) >= 3  # the state after an end is a fresh episode of a task drawn afresh
     starts = {e.task.positions.astype(np.int32).tobytes() for e in entries}
-    assert all(positions[t].tobytes() in starts for t in range(len(last)) if last[t])
-    assert all(_valid_configuration(p, 3) for p in positions)
+    assert all(p.tobytes() in starts for p in out["positions"][last])
 
 
 def test_termination_truncation_and_illegal_no_op():
