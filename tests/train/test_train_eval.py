@@ -42,7 +42,8 @@ def test_summary_and_reward_curve():
 def test_expert_file_gives_legal_observed_pairs(tmp_path):
     from train_helpers import tiny_config, tiny_suite
 
-    from reconfig.core.experts import build_experts, save_experts
+    from reconfig.commands.experts import build_experts
+    from reconfig.core.experts import save_experts
     from reconfig.core.task import load_suite
     from train.data import make_env, make_expert
 
