@@ -2,8 +2,12 @@
 # GPU benchmarks in one machine start, each stage under its own time limit so one slow stage cannot
 # starve the others; each prints its table as it goes and writes OUT_DIR/<stage>.json (+ .log).
 # Usage: bash experiments/gpu_benchmarks.sh OUT_DIR [STAGE[:SECONDS] ...]
-#   stages: illegal env profile train latency fig8 physics scaling (default: all, 150 s each)
+#   stages: illegal env profile train latency fig8 physics scaling scalingn ship16 ship32
+#           (default: the first eight, 150 s each)
 #   e.g.    bash experiments/gpu_benchmarks.sh "$OUT" profile:120 train:300
+# ship16 / ship32 train the shipped policies (SIGINT at the limit keeps the last chunk's
+# checkpoint), then evaluate and install experiments/checkpoints/n16 / n32 and tar them to OUT.
+# The GPU image has no mujoco: carry its wheels (device README, Notes) for the physics stage.
 set -u
 out=${1:-out/bench}
 shift || true
@@ -30,6 +34,11 @@ stage() {
            --out "$out/physics.json" ;;
     scaling) set -- python experiments/bench_scaling.py --devices 1 2 4 8 --n 16 --batch 65536 \
            --out "$out/scaling.json" ;;
+    scalingn) set -- python experiments/bench_scaling_n.py --preset gpu --out "$out/scaling_n.json" ;;
+    ship16|ship32) n=${name#ship}; set -- bash -c "timeout -s INT $((limit * 2 / 3)) python -m reconfig train \
+           --config experiments/ship-n$n.toml --out runs/ship-n$n; python experiments/ship_policy.py \
+           experiments/ship-n$n.toml --skip-train --run runs/ship-n$n $([ "$n" = 32 ] && echo --astar 0) && \
+           tar czf $out/ship$n.tgz experiments/checkpoints/n$n runs/ship-n$n/metrics.jsonl" ;;
     *) echo "unknown stage $name"; return ;;
   esac
   echo "=== $name (limit ${limit}s): $*"
