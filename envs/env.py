@@ -16,6 +16,7 @@ from envs import mask as masks
 from envs import state as st
 from envs.bank import TaskBank, bank_from_tasks, check_compatible, tasks_of
 from envs.observation import Observation, observe
+from reconfig.core import lattice, moves
 from reconfig.core.task import SuiteEntry, Task, load_suite, load_task
 
 #: ``arm_mask_fn(task, positions, rotations) -> (A,) bool``: moves the arm can execute.
@@ -68,7 +69,7 @@ class Env(struct.PyTreeNode):
 
     @property
     def n_rolls(self) -> int:
-        return 4 if self.roll_actions else 1
+        return lattice.n_rolls(self.roll_actions)
 
     @property
     def action_shape(self) -> tuple[int, int, int, int]:
@@ -124,9 +125,9 @@ class Env(struct.PyTreeNode):
         extras)``. Without an arm mask ``stuck`` cannot change (a legal move leaves its inverse
         legal, an illegal one changes nothing); with one it is recomputed from the next mask."""
         n, p = self.n_modules, self.params
-        i, j, k, r, in_range = st.decode_action(action, n, self.n_rolls)
+        i, j, k, r, in_range = moves.decode(action, n, self.n_rolls)
         legal = in_range & masks.action_legal(state.positions, state.rotations, state.task.bounds, i, j, k)
-        moved_p, moved_q = st.apply_move(state.positions, state.rotations, i, j, k, r)
+        moved_p, moved_q = moves.apply(state.positions, state.rotations, i, j, k, r)
         positions = jnp.where(legal, moved_p, state.positions)
         rotations = jnp.where(legal, moved_q, state.rotations)
         dist = st.distance(state.task, positions, rotations)

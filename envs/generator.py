@@ -21,7 +21,7 @@ from envs import tables
 from envs.bank import TaskBank, check_compatible, tasks_of
 from envs.env import ArmMaskFn, Env, EnvParams, from_bank
 from envs.wrappers import pick_legal
-from reconfig.core import rules
+from reconfig.core import lattice, moves, rules
 from reconfig.core.task import SuiteEntry, Task
 
 
@@ -42,25 +42,11 @@ def invertible(positions: jax.Array, rotations: jax.Array, n_rolls: int) -> jax.
     the old cell along a or -a."""
     words = masks.offset_words(positions)
     occupied = jnp.sum(words & tables.FACE_MASK, axis=1, dtype=jnp.int32)  # (N,) face bits
-    axis = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> a
+    axis, _ = moves.all_targets(positions, rotations)  # (N, 6): [j, k] -> a
     opposite = jnp.asarray(tables.OPPOSITE)[axis]
     along = ((occupied[:, None, None] >> axis[None]) | (occupied[:, None, None] >> opposite[None])) & 1
     ok = jnp.broadcast_to((along != 0)[..., None], along.shape + (n_rolls,))
     return ok | (jnp.arange(n_rolls) == 0)
-
-
-def inverse_action(before_p, before_q, after_p, after_q, i, n_rolls: int) -> jax.Array:
-    """Flat index of a move that takes module i of the ``after`` configuration back to its
-    ``before`` cell and pose (docked on the lowest-numbered module that allows it)."""
-    n = before_p.shape[0]
-    offset = before_p[i][None, :] - after_p  # from each module to the old cell
-    direction = jnp.argmax(jnp.all(offset[:, None, :] == jnp.asarray(tables.NORMALS)[None], axis=-1), axis=1)
-    touching = (jnp.sum(jnp.abs(offset), axis=1) == 1) & (jnp.arange(n) != i)
-    face = jnp.asarray(tables.BODY_FACE)[after_q, direction]  # (N,)
-    restores = jnp.asarray(tables.ROLL)[direction, :n_rolls, after_q[i]] == before_q[i]  # (N, R)
-    j = jnp.argmax(touching & jnp.any(restores, axis=1))
-    r = jnp.argmax(restores[j])
-    return ((i * n + j) * 6 + face[j]) * n_rolls + r
 
 
 class WalkGenerator(struct.PyTreeNode):
@@ -87,10 +73,10 @@ class WalkGenerator(struct.PyTreeNode):
             other = allowed & (jnp.arange(n) != last)[:, None, None, None]
             allowed = jnp.where(jnp.any(other), other, allowed).reshape(-1)
             action = pick_legal(u, allowed)
-            i, j, k, r, _ = st.decode_action(action, n, rolls)
+            i, j, k, r, _ = moves.decode(action, n, rolls)
             go = (t < depth) & allowed[action]
-            p2, q2 = st.apply_move(p, q, i, j, k, r)
-            inverse = inverse_action(p, q, p2, q2, i, rolls)
+            p2, q2 = moves.apply(p, q, i, j, k, r)
+            inverse = moves.inverse(p, q, p2, q2, i, rolls)
             p2, q2 = jnp.where(go, p2, p), jnp.where(go, q2, q)
             off_goal = go & (st.distance(goal, p2, q2) > 0)
             end_p, end_q = jnp.where(off_goal, p2, end_p), jnp.where(off_goal, q2, end_q)
@@ -120,8 +106,7 @@ def solved_configuration(item: Task | SuiteEntry) -> Task:
     plan = item.reference_plan if isinstance(item, SuiteEntry) else None
     if plan is None:
         raise ValueError(f"task {task.name} is not solved and has no reference plan to reach its goal")
-    for action in plan:
-        state = rules.apply(task, state, action)
+    state = rules.replay(task, plan)[-1]
     if not rules.solved(task, state):
         raise ValueError(f"task {task.name}: its reference plan does not reach the goal")
     return task.with_state(state.positions, state.rotations)
@@ -138,7 +123,8 @@ def from_generator(
     tasks = [solved_configuration(g) for g in goals]
     n, roll = check_compatible(tasks_of(tasks))
     names = st.type_vocabulary(tasks)
-    source = WalkGenerator(st.stack([st.task_arrays(t, names) for t in tasks]), min_depth, max_depth, 4 if roll else 1)
+    source = WalkGenerator(st.stack([st.task_arrays(t, names) for t in tasks]), min_depth, max_depth,
+                           lattice.n_rolls(roll))
     return from_bank(source, n_modules=n, roll_actions=roll, type_names=names, params=params, arm_mask_fn=arm_mask_fn)
 
 

@@ -115,26 +115,3 @@ def satisfied(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> j
 def distance(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
     """Number of unsatisfied goal entries, () int32."""
     return jnp.sum(~satisfied(task, positions, rotations)).astype(jnp.int32)
-
-
-
-def decode_action(action: jax.Array, n_modules: int, n_rolls: int):
-    """``(i, j, k, r, in_range)`` of a flat action index (DESIGN "Moves"); out-of-range indices
-    decode to a clipped action with ``in_range`` False."""
-    size = n_modules * n_modules * 6 * n_rolls
-    a = jnp.asarray(action, jnp.int32)
-    in_range = (a >= 0) & (a < size)
-    a = jnp.clip(a, 0, size - 1)
-    r = a % n_rolls
-    a = a // n_rolls
-    k = a % 6
-    a = a // 6
-    return a // n_modules, a % n_modules, k, r, in_range
-
-
-def apply_move(positions: jax.Array, rotations: jax.Array, i, j, k, r):
-    """Configuration after carrying i across body face k of j, rolled r quarter turns (no checks)."""
-    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations[j], k]
-    target = positions[j] + jnp.asarray(tables.NORMALS)[direction]
-    turned = jnp.asarray(tables.ROLL)[direction, r, rotations[i]]
-    return positions.at[i].set(target), rotations.at[i].set(turned)

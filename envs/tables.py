@@ -19,8 +19,7 @@ FACE_DIRECTION = lattice.FACE_DIRECTION.astype(np.int32)  # (24, 6): world direc
 OPPOSITE = lattice.OPPOSITE_FACE.astype(np.int32)
 ROLL = lattice.ROLL.astype(np.int32)  # (6, 4, 24)
 POSES = lattice.POSES.astype(np.int32)  # (24, 6)
-#: ``BODY_FACE[q, d]``: body face of a module with rotation q that points along world direction d.
-BODY_FACE = np.argsort(FACE_DIRECTION, axis=1).astype(np.int32)
+BODY_FACE = lattice.BODY_FACE.astype(np.int32)  # (24, 6): body face along world direction
 
 NEIGHBOURHOOD = np.array(
     list(NORMALS)

@@ -38,7 +38,10 @@ from envs import factored  # noqa: E402
 from envs import mask as masks  # noqa: E402
 from envs import state as st  # noqa: E402
 from envs.wrappers import pick_legal  # noqa: E402
-from reconfig.core import generate  # noqa: E402
+from reconfig.core import (
+    generate,  # noqa: E402
+    moves,  # noqa: E402
+)
 from reconfig.core.io import write_json_atomic  # noqa: E402
 
 #: ``--preset gpu``: one GPU, batches large enough to fill it, every N.
@@ -56,7 +59,7 @@ def _rollout(form: str, n_rolls: int, steps: int):
     def dense_move(key, task, p, q):
         legal = masks.legal_mask(p, q, task.bounds, n_rolls).reshape(-1)
         flat = pick_legal(jax.random.bits(key, (), jnp.uint32), legal)
-        i, j, k, r, _ok = st.decode_action(flat, p.shape[0], n_rolls)
+        i, j, k, r, _ok = moves.decode(flat, p.shape[0], n_rolls)
         return i, j, k, r
 
     def factored_move(key, task, p, q):
@@ -69,7 +72,7 @@ def _rollout(form: str, n_rolls: int, steps: int):
         def step(carry, key):
             p, q, _d = carry
             i, j, k, r = draw(key, task, p, q)
-            p, q = st.apply_move(p, q, i, j, k, r)
+            p, q = moves.apply(p, q, i, j, k, r)
             return (p, q, st.distance(task, p, q)), None
 
         (p, q, d), _ = jax.lax.scan(step, (task.positions, task.rotations, jnp.int32(0)), jax.random.split(key, steps))

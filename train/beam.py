@@ -36,6 +36,7 @@ from flax import struct
 from envs import state as st
 from envs.bank import bank_from_tasks
 from envs.env import Env
+from reconfig.core import moves
 from reconfig.core.task import SuiteEntry, Task
 from train.distributions import masked_logits
 from train.evaluate import revisit_mask
@@ -126,8 +127,8 @@ class Beam:
 
 def _children(beam: Beam, parent, action, n_modules: int, n_rolls: int):
     """Successor configurations of ``(parent slot, flat action)`` pairs, (K, N, 3) and (K, N)."""
-    i, j, k, r, _ = st.decode_action(action, n_modules, n_rolls)
-    return jax.vmap(st.apply_move)(beam.positions[parent], beam.rotations[parent], i, j, k, r)
+    i, j, k, r, _ = moves.decode(action, n_modules, n_rolls)
+    return jax.vmap(moves.apply)(beam.positions[parent], beam.rotations[parent], i, j, k, r)
 
 
 def _rank_key(opt: SearchOptions, ac, params, cost_net, cost_params, obs, score):

@@ -12,9 +12,9 @@ import numpy as np
 from flax import struct
 
 from envs import state as st
-from envs import tables
 from envs.bank import bank_from_tasks
 from envs.env import Env
+from reconfig.core import moves
 from reconfig.core.task import SuiteEntry, Task
 from train.distributions import MaskedCategorical
 
@@ -36,10 +36,8 @@ def revisit_mask(positions, rotations, history_p, history_q, seen, n_rolls: int)
     n = positions.shape[0]
     same = jnp.all(history_p == positions[None], axis=-1) & (history_q == rotations[None])  # (T, N)
     others = (jnp.sum(same, axis=1, keepdims=True) - same) == n - 1  # all but module i agree
-    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N_j, 6)
-    target = positions[:, None, :] + jnp.asarray(tables.NORMALS)[direction]  # (N_j, 6, 3)
-    turned = jnp.asarray(tables.ROLL)[direction[None, :, :, None], jnp.arange(n_rolls)[None, None, None],
-                                      rotations[:, None, None, None]]  # (N_i, N_j, 6, R)
+    direction, target = moves.all_targets(positions, rotations)  # (N_j, 6), (N_j, 6, 3)
+    turned = moves.all_turned(rotations, direction, n_rolls)  # (N_i, N_j, 6, R)
     cell = jnp.all(history_p[:, :, None, None, :] == target[None, None], axis=-1)  # (T, N_i, N_j, 6)
     pose = history_q[:, :, None, None, None] == turned[None]  # (T, N_i, N_j, 6, R)
     hit = (seen[:, None] & others)[:, :, None, None, None] & cell[..., None] & pose

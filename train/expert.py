@@ -17,7 +17,7 @@ import numpy as np
 
 from envs import state as st
 from envs.generator import make_bank
-from reconfig.core import rules
+from reconfig.core import moves, rules
 from reconfig.core.experts import load_experts
 from reconfig.core.task import SuiteEntry
 
@@ -82,8 +82,8 @@ def from_walks(env, key: jax.Array, count: int) -> dict:
             p, q = carry
             t, action = xs
             obs = env.observation_of(task, p, q, t)
-            i, j, k, r, _ = st.decode_action(jnp.maximum(action, 0), n, rolls)
-            p2, q2 = st.apply_move(p, q, i, j, k, r)
+            i, j, k, r, _ = moves.decode(jnp.maximum(action, 0), n, rolls)
+            p2, q2 = moves.apply(p, q, i, j, k, r)
             go = action >= 0
             return (jnp.where(go, p2, p), jnp.where(go, q2, q)), obs
 

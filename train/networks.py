@@ -23,12 +23,10 @@ import jax
 import jax.numpy as jnp
 
 from envs import tables
+from reconfig.core import moves
 from train.config import NetworkConfig
 
-_NORMALS = jnp.asarray(tables.NORMALS)
-_ROTATIONS = jnp.asarray(tables.lattice.ROTATIONS, jnp.int32)
 _FACE_DIRECTION = jnp.asarray(tables.FACE_DIRECTION)
-_ROLL = jnp.asarray(tables.ROLL)
 _BODY_FACE = jnp.asarray(tables.BODY_FACE)
 
 
@@ -71,9 +69,8 @@ def action_geometry(obs, n_rolls: int):
     """
     pos, rot = obs.positions, obs.rotations
     faces = _body_face(rot, obs.facing)
-    target = pos[:, None, :] + jnp.einsum("jab,kb->jka", _ROTATIONS[rot], _NORMALS)  # (N, 6, 3)
-    axis = _FACE_DIRECTION[rot]  # (N_j, 6): docking direction of (j, k)
-    new_rot = _ROLL[axis[None, :, :, None], jnp.arange(n_rolls)[None, None, None, :], rot[:, None, None, None]]
+    axis, target = moves.all_targets(pos, rot)  # (N_j, 6) docking direction and (N_j, 6, 3) cell of (j, k)
+    new_rot = moves.all_turned(rot, axis, n_rolls)  # (N_i, N_j, 6, R)
     new_facing = _facing(faces[:, None, None, None], new_rot)  # (N_i, N_j, 6, R)
     same_type = obs.types[:, None] == obs.goal_types[None, :]  # (N_i, G)
     at_goal = jnp.all(target[:, :, None, :] == obs.goal_positions[None, None], axis=-1)  # (N_j, 6, G)

@@ -36,7 +36,7 @@ import numpy as np
 from reconfig.arm import kinematics as kin
 from reconfig.arm.constants import LATCH_CLEARANCE, PULL_DISTANCE
 from reconfig.arm.geometry import canonical_x
-from reconfig.core import lattice
+from reconfig.core import lattice, moves
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
 
@@ -146,13 +146,12 @@ def feasibility_mask(positions, rotations, n_rolls: int = 1) -> jax.Array:
 
     # dock side, over (j, k, r, d[, e], F): dock, post-dock and P2 reached; the foothold does
     # not look into the target, the release cell or the approach cell
-    j = jnp.arange(n)[:, None, None, None]
-    k = jnp.arange(6)[None, :, None, None]
     r = jnp.arange(n_rolls)[None, None, :, None]
     d4 = jnp.arange(6)[None, None, None, :]
     shape = (n, 6, n_rolls, 6)
-    axis = jnp.broadcast_to(jnp.asarray(lattice.FACE_DIRECTION)[rotations[j], k], shape)
-    target = positions[j] + normals[axis]  # (N, 6, R, 6, 3)
+    direction, cells = moves.all_targets(positions, rotations)  # (N_j, 6), (N_j, 6, 3)
+    axis = jnp.broadcast_to(direction[:, :, None, None], shape)
+    target = jnp.broadcast_to(cells[:, :, None, None, :], (*shape, 3))  # (N, 6, R, 6, 3)
     d_after = jnp.asarray(ROLLED_DIRECTION)[axis, jnp.broadcast_to(r, shape), jnp.broadcast_to(d4, shape)]
     dock_side = (
         reach(target, d_after, zero, c_pos, f_dir) & reach(target, d_after, one, c_pos, f_dir)
@@ -181,7 +180,7 @@ def feasibility_mask(positions, rotations, n_rolls: int = 1) -> jax.Array:
 
 def arm_mask_fn(roll_actions: bool = False):
     """The mask as ``envs``' optional ``arm_mask_fn(task, positions, rotations) -> (A,) bool``."""
-    n_rolls = 4 if roll_actions else 1
+    n_rolls = lattice.n_rolls(roll_actions)
 
     def fn(task, positions, rotations):
         return feasibility_mask(positions, rotations, n_rolls)

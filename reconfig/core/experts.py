@@ -119,14 +119,12 @@ def experts_from_plans(
             if not check.ok:
                 raise ValueError(f"{task.name}: the {source} plan is not valid: {check.message}")
         per_task["offsets"].append(len(per_step["action"]))
-        state = rules.State.of(task)
-        for s, action in enumerate(actions or ()):
+        for s, (action, state) in enumerate(zip(actions or (), rules.replay(task, actions or ()))):
             per_step["task_index"].append(t)
             per_step["step"].append(s)
             per_step["positions"].append(state.positions)
             per_step["rotations"].append(state.rotations)
             per_step["action"].append(rules.flat_index(task, action))
-            state = rules.apply(task, state, action)
         per_task["task_names"].append(task.name)
         per_task["module_types"].append([names.index(m) for m in task.module_types])
         per_task["start_positions"].append(task.positions)

@@ -98,6 +98,15 @@ ROLL = np.array(
     dtype=np.int64,
 )
 
+#: ``BODY_FACE[q, d]``: body face of a module with rotation q that points along world direction d.
+BODY_FACE = np.argsort(FACE_DIRECTION, axis=1)
+
+
+def n_rolls(roll_actions: bool) -> int:
+    """Size R of the roll axis of the action array: the 4 quarter turns of ``ROLL`` with roll
+    actions, else 1 (the only place this is decided)."""
+    return ROLL.shape[1] if roll_actions else 1
+
 
 def neighbours(cell) -> np.ndarray:
     """The six face-adjacent cells of a lattice cell, in face order, shape (6, 3)."""

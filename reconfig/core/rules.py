@@ -49,7 +49,7 @@ def flat_index(task: Task, action) -> int:
     """Flat action index of DESIGN "Moves"."""
     i, j, k, r = (int(x) for x in action)
     n = task.n_modules
-    return ((i * n + j) * 6 + k) * 4 + r if task.roll_actions else (i * n + j) * 6 + k
+    return ((i * n + j) * 6 + k) * task.n_rolls + (r if task.roll_actions else 0)
 
 
 def unflatten(task: Task, index: int) -> tuple[int, int, int, int]:
@@ -151,13 +151,25 @@ def apply(task: Task, state: State, action) -> State:
     """The state after a legal action; ValueError naming the rule if it is illegal."""
     rule = broken_rule(task, state, action)
     if rule is not None:
-        raise ValueError(f"action {list(action)} breaks {rule}: {RULE_TEXT[rule]}")
+        raise ValueError(f"action {[int(x) for x in action]} breaks {rule}: {RULE_TEXT[rule]}")
     i, j, k, r = (int(x) for x in action)
     positions = state.positions.copy()
     rotations = state.rotations.copy()
     positions[i] = target_cell(state, j, k)
     rotations[i] = lattice.ROLL[docking_direction(state, j, k), r, state.rotations[i]]
     return State(positions, rotations)
+
+
+def replay(task: Task, actions) -> list[State]:
+    """Every state of a plan from the task's start: ``len(actions) + 1`` states; ValueError
+    naming the step, the action and its rule at the first illegal move."""
+    states = [State.of(task)]
+    for s, action in enumerate(actions):
+        try:
+            states.append(apply(task, states[-1], action))
+        except ValueError as err:
+            raise ValueError(f"step {s}: {err}") from None
+    return states
 
 
 def inverse_action(task: Task, before: State, action) -> tuple[int, int, int, int] | None:

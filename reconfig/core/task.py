@@ -79,7 +79,7 @@ class Task:
     @property
     def n_rolls(self) -> int:
         """Size of the roll axis of the action array: 4 with roll actions, else 1."""
-        return 4 if self.roll_actions else 1
+        return lattice.n_rolls(self.roll_actions)
 
     @property
     def type_names(self) -> tuple[str, ...]:

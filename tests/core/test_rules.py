@@ -122,7 +122,7 @@ def test_mask_equals_per_action_rule_check(roll_actions):
     for task, state in random_states(12, seed=1 + roll_actions, roll_actions=roll_actions, sizes=range(3, 8)):
         mask = rules.legal_mask(task, state)
         n, _, _, r = mask.shape
-        assert r == (4 if roll_actions else 1)
+        assert r == lattice.n_rolls(roll_actions)
         for action in np.ndindex(*mask.shape):
             assert mask[action] == (rules.broken_rule(task, state, action) is None), action
 
