@@ -19,6 +19,7 @@ from jax import lax
 
 from envs import mask as masks
 from envs import tables
+from reconfig.core import moves
 
 
 def module_neighbours(positions: jax.Array) -> jax.Array:
@@ -96,7 +97,7 @@ def _modules(words, open_, free, movable) -> jax.Array:
 
 
 def _targets(words, open_, free, movable, rotations, i) -> jax.Array:
-    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d
+    direction = moves.all_docking(rotations)  # (N, 6): [j, k] -> d
     ok = _target_words(words, open_, free, i)
     return movable[i] & (((ok[:, None] >> direction) & 1) != 0)
 
@@ -117,7 +118,7 @@ def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, 
     """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N."""
     words, open_, free, movable = _parts(positions, bounds)
     ok = _target_words(words, open_, free, i)[j]
-    d = jnp.asarray(tables.FACE_DIRECTION)[rotations[j], k]
+    d = moves.docking(rotations[j], k)
     return movable[i] & (((ok >> d) & 1) != 0)
 
 

@@ -42,7 +42,7 @@ def invertible(positions: jax.Array, rotations: jax.Array, n_rolls: int) -> jax.
     the old cell along a or -a."""
     words = masks.offset_words(positions)
     occupied = jnp.sum(words & tables.FACE_MASK, axis=1, dtype=jnp.int32)  # (N,) face bits
-    axis, _ = moves.all_targets(positions, rotations)  # (N, 6): [j, k] -> a
+    axis = moves.all_docking(rotations)  # (N, 6): [j, k] -> a
     opposite = jnp.asarray(tables.OPPOSITE)[axis]
     along = ((occupied[:, None, None] >> axis[None]) | (occupied[:, None, None] >> opposite[None])) & 1
     ok = jnp.broadcast_to((along != 0)[..., None], along.shape + (n_rolls,))

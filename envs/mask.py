@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from envs import tables
+from reconfig.core import moves
 
 MAX_MODULES = 32
 
@@ -114,7 +115,7 @@ def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_
     ``reconfig.core.rules.legal_mask``. ``k`` is a body face of j: its world direction is
     ``FACE_DIRECTION[rot[j], k]``."""
     world = legal_world(positions, bounds)
-    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations]  # (N, 6): [j, k] -> d
+    direction = moves.all_docking(rotations)  # (N, 6): [j, k] -> d
     # one (N, N) column per (k, r), stacked last: cheaper for XLA's CPU back end than a
     # broadcast shift, whose flat reshape turns into per-element index arithmetic
     columns = [((world >> direction[None, :, k]) & 1) != 0 for k in range(6) for _ in range(n_rolls)]
@@ -131,7 +132,7 @@ def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, 
     hood_i = jnp.sum(near_i & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
     hood_j = jnp.sum(near_j & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
     open_, free = _target_bits(positions[j], hood_j, bounds)
-    direction = jnp.asarray(tables.FACE_DIRECTION)[rotations[j], k]
+    direction = moves.docking(rotations[j], k)
     removed = _u32(1) << jnp.asarray(i, jnp.uint32)
     grip = (hood_i & tables.FACE_MASK) != tables.FACE_MASK
     connected = connected_without(face_rows(positions), removed)

@@ -195,7 +195,7 @@ def with_arm_mask(env, on: bool = True):
 
 _MASK = jax.jit(feasibility_mask, static_argnums=2)
 #: ``_FACE_TOWARD[q][d]``: the body face that points along world direction ``d`` under rotation ``q``.
-_FACE_TOWARD = np.argsort(lattice.FACE_DIRECTION, axis=1).tolist()
+_FACE_TOWARD = lattice.BODY_FACE.tolist()
 
 
 class ArmAwareModel(MoveModel):

@@ -59,9 +59,14 @@ def apply(positions: jax.Array, rotations: jax.Array, i, j, k, r):
     return positions.at[i].set(positions[j] + _NORMALS[direction]), rotations.at[i].set(turned(direction, r, rotations[i]))
 
 
+def all_docking(rotations: jax.Array) -> jax.Array:
+    """(N_j, 6): the docking direction of every ``(j, k)``."""
+    return _FACE_DIRECTION[rotations]
+
+
 def all_targets(positions: jax.Array, rotations: jax.Array):
     """Docking direction (N_j, 6) and target cell (N_j, 6, 3) of every ``(j, k)``."""
-    direction = _FACE_DIRECTION[rotations]
+    direction = all_docking(rotations)
     return direction, positions[:, None, :] + _NORMALS[direction]
 
 

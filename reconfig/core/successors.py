@@ -21,7 +21,7 @@ from reconfig.core.task import Task
 _FACE_DIRECTION = lattice.FACE_DIRECTION.tolist()
 _ROLL = lattice.ROLL.tolist()
 #: ``_FACE_TOWARD[q][d]``: the body face that points along world direction ``d`` under rotation ``q``.
-_FACE_TOWARD = np.argsort(lattice.FACE_DIRECTION, axis=1).tolist()
+_FACE_TOWARD = lattice.BODY_FACE.tolist()
 #: Facings are coded 0..6: 0 for orientation-free modules, 1 + world direction otherwise.
 _FACING_CODES = 7
 _NORMALS = lattice.FACE_NORMALS.tolist()

@@ -31,6 +31,7 @@ def test_layout_targets_and_turns_match_the_reference_on_every_action(roll):
         pos, rot = jnp.asarray(state.positions, jnp.int32), jnp.asarray(state.rotations, jnp.int32)
         direction, cells = (np.asarray(x) for x in moves.all_targets(pos, rot))
         rolled = np.asarray(moves.all_turned(rot, jnp.asarray(direction), r_count))
+        assert np.array_equal(np.asarray(moves.all_docking(rot)), direction)
         flat = np.arange(moves.n_actions(n, r_count))
         i, j, k, r, ok = (np.asarray(x) for x in jax.jit(moves.decode, static_argnums=(1, 2))(flat, n, r_count))
         assert ok.all() and not np.asarray(moves.decode(-1, n, r_count)[4])
@@ -39,7 +40,7 @@ def test_layout_targets_and_turns_match_the_reference_on_every_action(roll):
             action = (int(i[a]), int(j[a]), int(k[a]), int(r[a]))
             assert rules.unflatten(task, a) == action and rules.flat_index(task, action) == a
             jj, kk, rr = action[1:]
-            assert direction[jj, kk] == rules.docking_direction(state, jj, kk)
+            assert direction[jj, kk] == rules.docking_direction(state, jj, kk) == moves.docking(rot[jj], kk)
             assert np.array_equal(cells[jj, kk], rules.target_cell(state, jj, kk))
             assert rolled[action] == lattice.ROLL[direction[jj, kk], rr, state.rotations[action[0]]]
 
