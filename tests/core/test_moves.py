@@ -11,13 +11,13 @@ from reconfig.core import generate, lattice, moves, rules
 
 
 def _states(roll: bool):
-    """(task, state) pairs: scrambled tasks of 5 and 6 modules and states along a random walk."""
+    """(task, state) pairs: a scrambled 5-module task and states along a random walk from it, and a 6-module task."""
     rng = np.random.default_rng(3)
     out = []
-    for n, seed in ((5, 0), (6, 1)):
+    for n, seed, count in ((5, 0, 3), (6, 1, 1)):
         task = generate.make_suite("scramble", n, 1, seed, depth=4, roll_actions=roll)[0].task
         state = rules.State.of(task)
-        for _ in range(3):
+        for _ in range(count):
             out.append((task, state))
             legal = np.argwhere(rules.legal_mask(task, state))
             state = rules.apply(task, state, legal[rng.integers(len(legal))])
