@@ -1,0 +1,81 @@
+"""Several policy checkpoints side by side on the same held-out suites, in one run: the rows of
+experiments/bench_beam.py (greedy rollout, beam widths, best-of-K sampling) for each checkpoint,
+plus beams ranked by a learned cost-to-go, next to exact A* and the greedy planner (computed
+once per suite).
+
+    python experiments/bench_policies.py --checkpoints experiments/checkpoints/n16 runs/X
+        [--suites experiments/suites/heldout-n16.json ...] [--widths 1 4 16 64] [--samples 16]
+        [--cost experiments/cost_to_go/n16 --cost-widths 16] [--astar 20000]
+        [--out out/bench/policies.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_beam import baselines, policy_row, print_suite  # noqa: E402
+from benchlib import git_commit  # noqa: E402
+
+from reconfig.core.io import write_json_atomic  # noqa: E402
+from reconfig.core.task import load_suite  # noqa: E402
+from reconfig.plan.search import astar  # noqa: E402
+
+
+def policy_rows(tasks, checkpoint: str, optimal, widths, samples: int, cost: str | None, cost_widths) -> list[dict]:
+    """bench_beam's policy rows of one checkpoint, then its cost-ranked beams."""
+    rows = [policy_row(tasks, checkpoint, optimal, width=w) for w in widths]
+    if samples:
+        rows.append(policy_row(tasks, checkpoint, optimal, samples=samples))
+    if cost:
+        rows += [policy_row(tasks, checkpoint, optimal, cost_checkpoint=cost, width=w, rank="cost") for w in cost_widths]
+    return rows
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--checkpoints", nargs="+", required=True, help="policy run directories")
+    parser.add_argument("--suites", nargs="+", default=["experiments/suites/heldout-n16.json",
+                                                        "experiments/suites/heldout-n16-paper.json"])
+    parser.add_argument("--widths", type=int, nargs="+", default=[1, 4, 16, 64])
+    parser.add_argument("--samples", type=int, default=16, help="best-of-K sampling row (0: none)")
+    parser.add_argument("--cost", default=None, help="cost-to-go run directory for the cost-ranked beams")
+    parser.add_argument("--cost-widths", type=int, nargs="+", default=[16])
+    parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task (0: no A*)")
+    parser.add_argument("--out", default="out/bench/policies.json")
+    args = parser.parse_args(argv)
+    for path in args.checkpoints:
+        if not Path(path, "spec.json").is_file():
+            parser.error(f"--checkpoints: {path}: not a policy run directory (no spec.json)")
+    if args.cost and not Path(args.cost, "cost.json").is_file():
+        parser.error(f"--cost: {args.cost}: not a cost-to-go run directory (no cost.json)")
+    import jax
+
+    results = []
+    for path in args.suites:
+        name, entries = load_suite(path)
+        tasks = [e.task for e in entries]
+        base, optimal = baselines(tasks, args.astar)
+        lower = statistics.fmean(astar(t, node_budget=0).lower_bound for t in tasks)
+        for checkpoint in args.checkpoints:
+            rows = base + policy_rows(tasks, checkpoint, optimal, args.widths, args.samples, args.cost, args.cost_widths)
+            results.append({"suite": name, "path": path, "n_modules": tasks[0].n_modules, "checkpoint": checkpoint,
+                            "lower_bound": lower, "rows": rows})
+            print_suite(results[-1])
+    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
+              "device": str(jax.devices()[0]), "commit": git_commit(), "command": " ".join(sys.argv),
+              "cost_checkpoint": args.cost, "suites": results}
+    write_json_atomic(args.out, record)
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
