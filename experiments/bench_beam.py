@@ -15,8 +15,6 @@ shipped one for each suite's module count.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
@@ -25,10 +23,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from benchlib import git_commit  # noqa: E402
+from benchlib import write_record  # noqa: E402
 
 from reconfig.core import rules  # noqa: E402
-from reconfig.core.io import write_json_atomic  # noqa: E402
 from reconfig.core.task import load_suite  # noqa: E402
 from reconfig.plan.greedy import greedy  # noqa: E402
 from reconfig.plan.search import astar  # noqa: E402
@@ -120,17 +117,12 @@ def main(argv=None) -> int:
     parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task (0: no A*)")
     parser.add_argument("--out", default="out/bench/beam.json")
     args = parser.parse_args(argv)
-    import jax
 
     results = []
     for path in args.suites:
         results.append(bench_suite(path, args.checkpoint, args.widths, args.samples, args.astar))
         print_suite(results[-1])
-    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
-              "device": str(jax.devices()[0]), "commit": git_commit(), "command": " ".join(sys.argv),
-              "suites": results}
-    write_json_atomic(args.out, record)
-    print(f"\nwrote {args.out}")
+    write_record(args.out, suites=results)
     return 0
 
 

@@ -22,8 +22,6 @@ Per suite:
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
@@ -33,11 +31,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_beam import _row, policy_row  # noqa: E402
-from benchlib import git_commit  # noqa: E402
+from benchlib import write_record  # noqa: E402
 
 from reconfig.commands import planners  # noqa: E402
 from reconfig.core import rules
-from reconfig.core.io import write_json_atomic  # noqa: E402
 from reconfig.core.task import load_suite  # noqa: E402
 
 RANKS = ("logp", "cost", "logp+cost")
@@ -143,17 +140,12 @@ def main(argv=None) -> int:
     parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task and per label")
     parser.add_argument("--out", default="out/bench/cost.json")
     args = parser.parse_args(argv)
-    import jax
 
     results = []
     for path in args.suites:
         results.append(bench_suite(path, args.cost, args.policy, args.widths, args.astar))
         print_suite(results[-1])
-    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
-              "device": str(jax.devices()[0]), "commit": git_commit(), "command": " ".join(sys.argv),
-              "suites": results}
-    write_json_atomic(args.out, record)
-    print(f"\nwrote {args.out}")
+    write_record(args.out, suites=results)
     return 0
 
 

@@ -16,8 +16,6 @@ tasks both solved).
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
@@ -27,11 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_beam import policy_row  # noqa: E402
-from benchlib import git_commit  # noqa: E402
+from benchlib import write_record  # noqa: E402
 
 from reconfig.commands.experts import build_experts  # noqa: E402
 from reconfig.core.generate import CATALOGUE, independent_task, scrambled_task  # noqa: E402
-from reconfig.core.io import write_json_atomic  # noqa: E402
 from reconfig.core.task import load_suite  # noqa: E402
 from reconfig.plan.search import astar  # noqa: E402
 
@@ -107,7 +104,6 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", default="runs/bench-data")
     parser.add_argument("--out", default="out/bench/data.json")
     args = parser.parse_args(argv)
-    import jax
 
     walks, pairs = training_entries(args.n_modules, args.scrambles, args.independent)
     t0 = time.perf_counter()
@@ -138,11 +134,8 @@ def main(argv=None) -> int:
                 moves = "-" if r["mean_moves"] is None else f"{r['mean_moves']:.2f}"
                 print(f"  {name:<24} {r['planner']:<14} {100 * r['success_rate']:>6.1f}% {moves:>6} {ratio:>6} "
                       f"{r['time_per_task_s']:>7.3f} s")
-    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
-              "commit": git_commit(), "command": " ".join(sys.argv), "variants": results,
-              "astar_mean_moves": {name: statistics.fmean(o for o in optimal if o) for name, _t, optimal in heldout}}
-    write_json_atomic(args.out, record)
-    print(f"\nwrote {args.out}")
+    write_record(args.out, variants=results,
+                 astar_mean_moves={name: statistics.fmean(o for o in optimal if o) for name, _t, optimal in heldout})
     return 0
 
 

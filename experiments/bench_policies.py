@@ -12,8 +12,6 @@ once per suite).
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 from pathlib import Path
@@ -22,9 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_beam import baselines, policy_row, print_suite  # noqa: E402
-from benchlib import git_commit  # noqa: E402
+from benchlib import write_record  # noqa: E402
 
-from reconfig.core.io import write_json_atomic  # noqa: E402
 from reconfig.core.task import load_suite  # noqa: E402
 from reconfig.plan.search import astar  # noqa: E402
 
@@ -56,7 +53,6 @@ def main(argv=None) -> int:
             parser.error(f"--checkpoints: {path}: not a policy run directory (no spec.json)")
     if args.cost and not Path(args.cost, "cost.json").is_file():
         parser.error(f"--cost: {args.cost}: not a cost-to-go run directory (no cost.json)")
-    import jax
 
     results = []
     for path in args.suites:
@@ -69,11 +65,7 @@ def main(argv=None) -> int:
             results.append({"suite": name, "path": path, "n_modules": tasks[0].n_modules, "checkpoint": checkpoint,
                             "lower_bound": lower, "rows": rows})
             print_suite(results[-1])
-    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
-              "device": str(jax.devices()[0]), "commit": git_commit(), "command": " ".join(sys.argv),
-              "cost_checkpoint": args.cost, "suites": results}
-    write_json_atomic(args.out, record)
-    print(f"\nwrote {args.out}")
+    write_record(args.out, cost_checkpoint=args.cost, suites=results)
     return 0
 
 

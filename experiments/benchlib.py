@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import platform
 import subprocess
+import sys
 
 
 def git_commit() -> str:
@@ -12,3 +15,16 @@ def git_commit() -> str:
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+def write_record(path, **fields) -> None:
+    """Write a benchmark record: where it ran (machine, device, commit, command) plus ``fields``,
+    as JSON, atomically; print where."""
+    import jax
+
+    from reconfig.core.io import write_json_atomic
+
+    record = {"machine": f"{platform.node()} {os.cpu_count()} cores, jax {jax.__version__} {jax.default_backend()}",
+              "device": str(jax.devices()[0]), "commit": git_commit(), "command": " ".join(sys.argv), **fields}
+    write_json_atomic(path, record)
+    print(f"\nwrote {path}")
