@@ -7,7 +7,9 @@ several widths and best-of-K sampling, next to exact A* and the greedy planner, 
 For every policy search the program is compiled once on the first task (``compile_s``), then
 every task is planned on its own, as ``reconfig plan`` would, and timed (``time_per_task_s``).
 Every plan is checked with ``rules.check_plan``. ``moves_vs_astar`` is the mean of ``moves /
-optimal`` over the tasks both solved; ``lower_bound`` the mean assignment bound of the starts.
+optimal`` over the tasks both solved; ``lower_bound`` the mean assignment bound of the starts;
+per row, ``lower`` is that bound's mean over the tasks the row solved and ``gap_vs_lower`` the
+mean of ``moves / bound - 1`` over them, which bounds the gap to the optimum where A* gives up.
 Prints a table and writes JSON (read by experiments/fig_beam.py). Default checkpoint: the
 shipped one for each suite's module count.
 """
@@ -75,7 +77,18 @@ def policy_row(tasks, checkpoint: str, optimal, cost_checkpoint: str | None = No
         lengths.append(len(actions) if ok else None)
         nodes.append(int(out["nodes"][0]))
     return _row(f"policy {describe(opt)}", lengths, seconds, optimal, compile_s=compile_s,
-                mean_nodes=statistics.fmean(nodes), width=opt.width, samples=opt.samples)
+                mean_nodes=statistics.fmean(nodes), width=opt.width, samples=opt.samples, rank=opt.rank,
+                refill=opt.refill)
+
+
+def with_gaps(rows: list[dict], lower: list[int]) -> list[dict]:
+    """``rows`` with ``lower`` (mean assignment bound of the tasks each solved) and
+    ``gap_vs_lower`` (mean ``moves / bound - 1`` over them) added."""
+    for r in rows:
+        pairs = [(m, b) for m, b in zip(r["moves"], lower) if m is not None and b]
+        r["lower"] = statistics.fmean(b for _, b in pairs) if pairs else None
+        r["gap_vs_lower"] = statistics.fmean(m / b - 1 for m, b in pairs) if pairs else None
+    return rows
 
 
 def bench_suite(path: str, checkpoint: str | None, widths, samples: int, node_budget: int) -> dict:
@@ -91,19 +104,22 @@ def bench_suite(path: str, checkpoint: str | None, widths, samples: int, node_bu
     if samples:
         rows.append(policy_row(tasks, checkpoint, optimal, samples=samples))
     return {"suite": name, "path": path, "n_modules": tasks[0].n_modules, "checkpoint": checkpoint,
-            "lower_bound": statistics.fmean(lower), "rows": rows}
+            "lower_bound": statistics.fmean(lower), "rows": with_gaps(rows, lower)}
 
 
 def print_suite(result: dict, print_fn=print) -> None:
     print_fn(f"\n{result['suite']} ({len(result['rows'][0]['moves'])} tasks, N = {result['n_modules']}, "
              f"mean assignment lower bound {result['lower_bound']:.2f}; checkpoint {result['checkpoint']})")
-    print_fn(f"{'planner':<28} {'solved':>7} {'moves':>6} {'vs A*':>6} {'s/task':>7} {'nodes':>7} {'compile':>8}")
+    print_fn(f"{'planner':<34} {'solved':>7} {'moves':>6} {'vs A*':>6} {'lower':>6} {'<=gap':>6} {'s/task':>7} "
+             f"{'nodes':>7} {'compile':>8}")
     for r in result["rows"]:
         ratio = "-" if r["moves_vs_astar"] is None else f"{r['moves_vs_astar']:.3f}"
         moves = "-" if r["mean_moves"] is None else f"{r['mean_moves']:.2f}"
+        lower = "-" if r.get("lower") is None else f"{r['lower']:.2f}"
+        gap = "-" if r.get("gap_vs_lower") is None else f"{100 * r['gap_vs_lower']:.1f}%"
         nodes = f"{r['mean_nodes']:.0f}" if "mean_nodes" in r else "-"
         comp = f"{r['compile_s']:.1f}s" if "compile_s" in r else "-"
-        print_fn(f"{r['planner']:<28} {100 * r['success_rate']:>6.1f}% {moves:>6} {ratio:>6} "
+        print_fn(f"{r['planner']:<34} {100 * r['success_rate']:>6.1f}% {moves:>6} {ratio:>6} {lower:>6} {gap:>6} "
                  f"{r['time_per_task_s']:>7.3f} {nodes:>7} {comp:>8}")
 
 

@@ -1,11 +1,12 @@
 """Several policy checkpoints side by side on the same held-out suites, in one run: the rows of
 experiments/bench_beam.py (greedy rollout, beam widths, best-of-K sampling) for each checkpoint,
-plus beams ranked by a learned cost-to-go, next to exact A* and the greedy planner (computed
-once per suite).
+plus beams ranked by a learned cost-to-go and (``--no-refill``) the beams without refilling, as
+they were before the refill fix, next to exact A* and the greedy planner (computed once per
+suite).
 
     python experiments/bench_policies.py --checkpoints experiments/checkpoints/n16 runs/X
         [--suites experiments/suites/heldout-n16.json ...] [--widths 1 4 16 64] [--samples 16]
-        [--cost experiments/cost_to_go/n16 --cost-widths 16] [--astar 20000]
+        [--cost experiments/cost_to_go/n16 --cost-widths 16] [--no-refill] [--astar 20000]
         [--out out/bench/policies.json]
 """
 
@@ -19,16 +20,22 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_beam import baselines, policy_row, print_suite  # noqa: E402
+from bench_beam import baselines, policy_row, print_suite, with_gaps  # noqa: E402
 from benchlib import write_record  # noqa: E402
 
 from reconfig.core.task import load_suite  # noqa: E402
 from reconfig.plan.search import astar  # noqa: E402
 
 
-def policy_rows(tasks, checkpoint: str, optimal, widths, samples: int, cost: str | None, cost_widths) -> list[dict]:
-    """bench_beam's policy rows of one checkpoint, then its cost-ranked beams."""
-    rows = [policy_row(tasks, checkpoint, optimal, width=w) for w in widths]
+def policy_rows(tasks, checkpoint: str, optimal, widths, samples: int, cost: str | None, cost_widths,
+                no_refill: bool = False) -> list[dict]:
+    """bench_beam's policy rows of one checkpoint (each beam also without refill when
+    ``no_refill``), then its cost-ranked beams."""
+    rows = []
+    for w in widths:
+        rows.append(policy_row(tasks, checkpoint, optimal, width=w))
+        if no_refill and w > 1:
+            rows.append(policy_row(tasks, checkpoint, optimal, width=w, refill=False))
     if samples:
         rows.append(policy_row(tasks, checkpoint, optimal, samples=samples))
     if cost:
@@ -45,6 +52,8 @@ def main(argv=None) -> int:
     parser.add_argument("--samples", type=int, default=16, help="best-of-K sampling row (0: none)")
     parser.add_argument("--cost", default=None, help="cost-to-go run directory for the cost-ranked beams")
     parser.add_argument("--cost-widths", type=int, nargs="+", default=[16])
+    parser.add_argument("--no-refill", action="store_true",
+                        help="also each beam without refill (the first preselection only), side by side")
     parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task (0: no A*)")
     parser.add_argument("--out", default="out/bench/policies.json")
     args = parser.parse_args(argv)
@@ -59,11 +68,12 @@ def main(argv=None) -> int:
         name, entries = load_suite(path)
         tasks = [e.task for e in entries]
         base, optimal = baselines(tasks, args.astar)
-        lower = statistics.fmean(astar(t, node_budget=0).lower_bound for t in tasks)
+        lower = [astar(t, node_budget=0).lower_bound for t in tasks]
         for checkpoint in args.checkpoints:
-            rows = base + policy_rows(tasks, checkpoint, optimal, args.widths, args.samples, args.cost, args.cost_widths)
+            rows = base + policy_rows(tasks, checkpoint, optimal, args.widths, args.samples, args.cost, args.cost_widths,
+                                      args.no_refill)
             results.append({"suite": name, "path": path, "n_modules": tasks[0].n_modules, "checkpoint": checkpoint,
-                            "lower_bound": lower, "rows": rows})
+                            "lower_bound": statistics.fmean(lower), "rows": with_gaps(rows, lower)})
             print_suite(results[-1])
     write_record(args.out, cost_checkpoint=args.cost, suites=results)
     return 0

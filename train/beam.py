@@ -6,11 +6,15 @@ a candidate's score is the cumulative log-probability of its path (``rank="logp+
 ``value_weight`` times the critic's value of the successor; ``rank="cost"`` ranks by a learned
 cost-to-go of the successor, ``train.cost_to_go``, ties by log-probability, and ``"logp+cost"``
 by the log-probability minus ``value_weight`` times it). ``jax.lax.top_k`` over the W x A
-candidate scores preselects ``8 W`` of them (by log-probability whatever the ranking); among those, duplicates of a better candidate and
-states already kept at an earlier depth (a closed set) are dropped, and the W best distinct
-successors form the next beam. States are compared by ``state_hash``, which merges
+candidate scores preselects ``preselect`` x W of them (8 W by default, by log-probability
+whatever the ranking); among those, duplicates of a better candidate and states already kept at
+an earlier depth (a closed set) are dropped, and the W best distinct successors form the next
+beam. When fewer than W remain (the preselection held mostly duplicates and closed states), the
+beam is refilled from the next-best candidates, a round of ``preselect`` x W at a time, until
+it holds W states or no legal move is left (``refill=False`` keeps the first round only: the
+behaviour before that fix, for comparison). States are compared by ``state_hash``, which merges
 interchangeable modules the way A* does (``reconfig.core.successors.MoveModel.key``). The search
-stops at the first depth where a preselected successor solves the task (all paths of a depth
+stops at the first depth where a kept candidate solves the task (all paths of a depth
 are equally long, so that plan is the shortest the search found), when the beam is empty, or at
 ``max_steps``.
 
@@ -44,7 +48,7 @@ from train.evaluate import revisit_mask
 RANKINGS = ("logp", "logp+value", "cost", "logp+cost")
 #: Rankings that need a cost-to-go model (``run_search``'s ``cost``).
 COST_RANKINGS = ("cost", "logp+cost")
-#: Candidates preselected by ``top_k`` per beam slot before deduplication.
+#: Candidates preselected by ``top_k`` per beam slot and refill round, before deduplication.
 PRESELECT = 8
 #: Draws per rollout tried in order when the first would revisit a state of its path.
 SAMPLE_TRIES = 4
@@ -61,6 +65,8 @@ class SearchOptions:
     rank: str = "logp"
     value_weight: float = 1.0
     temperature: float = 1.0
+    preselect: int = PRESELECT
+    refill: bool = True
 
     def __post_init__(self):
         if self.width < 1:
@@ -75,6 +81,8 @@ class SearchOptions:
             raise ValueError(f"unknown ranking {self.rank!r} (choose from {', '.join(RANKINGS)})")
         if self.temperature <= 0:
             raise ValueError(f"temperature must be > 0, got {self.temperature}")
+        if self.preselect < 1:
+            raise ValueError(f"preselect must be >= 1, got {self.preselect}")
 
     @property
     def slots(self) -> int:
@@ -142,12 +150,11 @@ def _rank_key(opt: SearchOptions, ac, params, cost_net, cost_params, obs, score)
 def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: SearchOptions, cost_net=None,
                 cost_params=None):
     n, rolls, w, t_max = env.n_modules, env.n_rolls, opt.slots, opt.max_steps
-    a_count = env.num_actions
     sampling = opt.samples > 0
     exact_revisits = not sampling and w == 1  # greedy's rule; wider beams use the closed set
-    preselect = 1 if w == 1 else min(w * a_count, PRESELECT * w)
     observe = jax.vmap(lambda p, q, t: env.observation_of(task, p, q, t), in_axes=(0, 0, None))
     hash_many = jax.vmap(lambda p, q: state_hash(task, p, q))
+    solved_many = jax.vmap(lambda p, q: st.distance(task, p, q) == 0)
 
     start_hash = state_hash(task, task.positions, task.rotations)
     beam = Beam(
@@ -163,6 +170,10 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
     closed = jnp.zeros((t_max + 1, w, 2), jnp.uint32).at[0, 0].set(start_hash)
     closed_ok = jnp.zeros((t_max + 1, w), bool).at[0, 0].set(True)
     solved0 = st.distance(task, task.positions, task.rotations) == 0
+    ranking = None
+    if opt.rank != "logp":
+        ranking = lambda p, q, t, score: _rank_key(opt, ac, params, cost_net, cost_params,  # noqa: E731
+                                                   observe(p, q, t), score)
 
     def expand(carry):
         beam, closed, closed_ok, t, found, _stop, best, nodes, key = carry
@@ -185,34 +196,19 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
                                                          n, rolls)
             child_p, child_q = _children(beam, parent, action, n, rolls)
             child_h = hash_many(child_p, child_q)
+            solves = valid & solved_many(child_p, child_q)
+            winner = jnp.argmax(jnp.where(solves, score, -jnp.inf))
+            any_solved, win_parent, win_action = jnp.any(solves), parent[winner], action[winner]
         else:
             # width 1 ranks by the masked logits themselves, exactly greedy's argmax
             ranked = masked_logits(logits, mask) if w == 1 else beam.score[:, None] + logp
             ranked = jnp.where(mask, ranked, -jnp.inf).reshape(-1)
-            top, flat = jax.lax.top_k(ranked, preselect)
-            parent, action = flat // a_count, flat % a_count
-            valid = jnp.isfinite(top)
-            score = beam.score[parent] + logp[parent, action]
-            child_p, child_q = _children(beam, parent, action, n, rolls)
-            child_h = hash_many(child_p, child_q)
-            order = jnp.arange(preselect)
-            if opt.rank != "logp":
-                ranking = _rank_key(opt, ac, params, cost_net, cost_params, observe(child_p, child_q, t + 1), score)
-                key_ = jnp.where(valid, ranking, -jnp.inf)
-                order = jnp.argsort(-key_, stable=True)
-                parent, action, valid, score = parent[order], action[order], valid[order], score[order]
-                child_p, child_q, child_h = child_p[order], child_q[order], child_h[order]
-            if w > 1:
-                same = jnp.all(child_h[:, None, :] == child_h[None, :, :], axis=-1)
-                earlier = jnp.arange(preselect)[None, :] < jnp.arange(preselect)[:, None]
-                duplicate = jnp.any(same & earlier & valid[None, :], axis=1)
-                valid = valid & ~duplicate & ~_member(child_h, closed.reshape(-1, 2), closed_ok.reshape(-1))
-        solves = valid & jax.vmap(lambda p, q: st.distance(task, p, q) == 0)(child_p, child_q)
-        # keep the W best valid candidates (all of them solving ones when one solves)
-        rank = jnp.cumsum(valid) - 1
-        slot = jnp.where(valid & (rank < w), rank, w)
-        if sampling:
-            slot = jnp.where(valid, jnp.arange(w), w)
+            kept, (any_solved, win_parent, win_action) = _select(
+                opt, beam, ranked, logp, closed.reshape(-1, 2), closed_ok.reshape(-1), t, ranking,
+                lambda parent, action: _children(beam, parent, action, n, rolls), hash_many, solved_many)
+            parent, action, valid, score, child_p, child_q, child_h = kept
+        # the kept candidates fill slots 0, 1, ... (sampling: rollout k stays in slot k)
+        slot = jnp.where(valid, jnp.arange(w), w)
         new = Beam(
             positions=beam.positions.at[slot].set(child_p, mode="drop"),
             rotations=beam.rotations.at[slot].set(child_q, mode="drop"),
@@ -223,9 +219,7 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
             hist_q=beam.hist_q.at[slot].set(beam.hist_q[parent], mode="drop"),
             hashes=beam.hashes.at[slot].set(beam.hashes[parent].at[:, t + 1].set(child_h), mode="drop"),
         )
-        any_solved = jnp.any(solves)
-        winner = jnp.argmax(jnp.where(solves, score, -jnp.inf))
-        best = jnp.where(any_solved, beam.actions[parent[winner]].at[t].set(action[winner]), best)
+        best = jnp.where(any_solved, beam.actions[win_parent].at[t].set(win_action), best)
         closed = closed.at[t + 1].set(new.hashes[:, t + 1])
         closed_ok = closed_ok.at[t + 1].set(new.alive)
         nodes = nodes + jnp.sum(beam.alive)
@@ -243,6 +237,61 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
     # a solving path was kept in the beam, so ``depth`` counts its moves; unsolved: slot 0's path
     actions = jnp.where(found & ~solved0, best, beam.actions[0])
     return {"solved": found, "moves": depth, "actions": actions, "nodes": nodes}
+
+
+def _select(opt: SearchOptions, beam: Beam, ranked, logp, closed_h, closed_ok, t, ranking, children, hash_many,
+            solved_many):
+    """The next beam of a beam search: up to W distinct, not closed successors, packed into
+    slots 0, 1, ... as ``(parent, action, valid, score, positions, rotations, hash)`` (W each),
+    and the best solving candidate ``(found, parent, action)``.
+
+    A round takes the ``opt.preselect`` x W best remaining candidates of ``ranked`` (W x A, flat;
+    -inf: illegal or taken), orders them by ``ranking`` (None: as preselected), drops duplicates
+    of a better candidate, states of the closed set and states already kept, and appends the
+    rest. With ``opt.refill`` (width > 1) rounds repeat, on the next-best candidates, until W
+    are kept, one solves, or no legal candidate is left; otherwise one round, whatever it keeps.
+    Each round has the same shapes, so this is one ``lax.while_loop`` inside the jitted step."""
+    w, a_count = beam.score.shape[0], logp.shape[1]
+    k = 1 if w == 1 else min(w * a_count, opt.preselect * w)
+    dedup = w > 1
+
+    def one_round(state):
+        ranked, kept, count, found, win_parent, win_action = state
+        top, flat = jax.lax.top_k(ranked, k)
+        ranked = ranked.at[flat].set(-jnp.inf)
+        parent, action = flat // a_count, flat % a_count
+        valid = jnp.isfinite(top)
+        score = beam.score[parent] + logp[parent, action]
+        child_p, child_q = children(parent, action)
+        child_h = hash_many(child_p, child_q)
+        if ranking is not None:
+            order = jnp.argsort(-jnp.where(valid, ranking(child_p, child_q, t + 1, score), -jnp.inf), stable=True)
+            parent, action, valid, score = parent[order], action[order], valid[order], score[order]
+            child_p, child_q, child_h = child_p[order], child_q[order], child_h[order]
+        if dedup:
+            same = jnp.all(child_h[:, None, :] == child_h[None, :, :], axis=-1)
+            earlier = jnp.arange(k)[None, :] < jnp.arange(k)[:, None]
+            duplicate = jnp.any(same & earlier & valid[None, :], axis=1)
+            kept_valid, kept_h = kept[2], kept[6]
+            valid = (valid & ~duplicate & ~_member(child_h, closed_h, closed_ok)
+                     & ~_member(child_h, kept_h, kept_valid))
+        solves = valid & solved_many(child_p, child_q)
+        rank = count + jnp.cumsum(valid) - 1
+        slot = jnp.where(valid & (rank < w), rank, w)
+        fresh = (parent, action, valid, score, child_p, child_q, child_h)
+        kept = tuple(old.at[slot].set(new, mode="drop") for old, new in zip(kept, fresh, strict=True))
+        winner = jnp.argmax(jnp.where(solves, score, -jnp.inf))
+        win_parent = jnp.where(found, win_parent, parent[winner])  # a round runs only while none solved
+        win_action = jnp.where(found, win_action, action[winner])
+        return ranked, kept, jnp.minimum(count + jnp.sum(valid), w), found | jnp.any(solves), win_parent, win_action
+
+    kept = (jnp.zeros(w, jnp.int32), jnp.zeros(w, jnp.int32), jnp.zeros(w, bool), jnp.full(w, -jnp.inf),
+            beam.positions, beam.rotations, jnp.zeros((w, 2), jnp.uint32))
+    state = one_round((ranked, kept, jnp.int32(0), jnp.bool_(False), jnp.int32(0), jnp.int32(0)))
+    if opt.refill and dedup:
+        state = jax.lax.while_loop(lambda s: (s[2] < w) & ~s[3] & jnp.any(jnp.isfinite(s[0])), one_round, state)
+    _ranked, kept, _count, found, win_parent, win_action = state
+    return kept, (found, win_parent, win_action)
 
 
 def _sample_moves(beam: Beam, task, logits, logp, mask, key, t, opt: SearchOptions, hash_many, n, rolls):
@@ -303,5 +352,8 @@ def describe(opt: SearchOptions) -> str:
     """A short name of the search: ``greedy``, ``beam 16`` or ``best of 8 samples``."""
     if opt.samples:
         return f"best of {opt.samples} samples"
-    return "greedy" if opt.width == 1 else f"beam {opt.width}" + ("" if opt.rank == "logp" else f" ({opt.rank})")
+    if opt.width == 1:
+        return "greedy"
+    notes = [n for n in (opt.rank != "logp" and opt.rank, not opt.refill and "no refill") if n]
+    return f"beam {opt.width}" + (f" ({', '.join(notes)})" if notes else "")
 

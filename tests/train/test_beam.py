@@ -80,6 +80,26 @@ def test_beam_1_is_the_greedy_rollout(checkpoint):
         np.testing.assert_array_equal(out["actions"][m][: out["moves"][m]], greedy["actions"][m][: greedy["moves"][m]])
 
 
+def test_the_beam_is_refilled_when_its_preselection_holds_only_duplicates(checkpoint):
+    from train.policy import Policy
+
+    # one candidate per slot: the W most likely successors are mostly the same few states, so
+    # the preselection alone leaves the beam part empty; refilled, it holds W states at every
+    # depth after the first (nodes = 1 + W per further depth), and every plan is legal
+    tasks = _tasks(5, count=4, depth=5, seed=100)
+    policy = Policy.load(checkpoint)
+    w = 8
+    full = policy.search(tasks, policy.search_options(max_steps=6, width=w, preselect=1))
+    once = policy.search(tasks, policy.search_options(max_steps=6, width=w, preselect=1, refill=False))
+    np.testing.assert_array_equal(full["nodes"], 1 + w * (full["moves"] - 1))
+    assert np.all(once["nodes"] < 1 + w * (once["moves"] - 1))
+    for out in (full, once):
+        for m, task in enumerate(tasks):
+            actions = [rules.unflatten(task, int(a)) for a in out["actions"][m][: out["moves"][m]]]
+            check = rules.check_plan(task, actions)
+            assert check.steps == len(actions) and check.solved == bool(out["solved"][m])
+
+
 @pytest.mark.parametrize("options", [{"beam": 1}, {"beam": 8}, {"beam": 8, "rank": "logp+value"},
                                      {"samples": 8}])
 def test_every_plan_passes_check_plan_and_reports_like_astar(checkpoint, options):
@@ -122,6 +142,8 @@ def test_bad_options_are_errors():
         SearchOptions(rank="value")
     with pytest.raises(ValueError, match="beam width"):
         SearchOptions(width=0)
+    with pytest.raises(ValueError, match="preselect"):
+        SearchOptions(width=4, preselect=0)
 
 
 def test_unknown_type_names_are_one_clear_error(checkpoint):
