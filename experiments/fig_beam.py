@@ -1,11 +1,17 @@
 """Success and moves / optimal against beam width, the policy's beam search next to the greedy
-planner and A*, one column per suite, from the JSON of experiments/bench_beam.py.
+planner and A*, one column per suite, from the JSON of experiments/bench_beam.py or
+experiments/bench_policies.py.
 
-    python experiments/fig_beam.py [--json out/bench/beam.json ...] [--out docs/figures/beam.png]
+    python experiments/fig_beam.py [--json out/bench/beam.json ...] [--suites NAME ...]
+        [--out docs/figures/beam.png]
 
 Width 1 is the policy's greedy rollout. Moves / optimal is the mean over the tasks both the
-planner and A* solved (A* is 1 by definition); suites where A* ran out of budget on every task
-have no such panel.
+planner and A* solved (A* is 1 by definition); where A* did not solve every task of a suite (N =
+32: it runs out of budget) the lower panel is moves / assignment lower bound instead (mean over
+the tasks each planner solved; the optimum lies between the bound and every plan). Beams ranked by a
+learned cost-to-go are left out; beams without refill (``bench_policies.py --no-refill``) are a
+second, dashed line. ``--suites`` picks suites by name, in that order (a suite measured in
+several files: the last one read).
 """
 
 from __future__ import annotations
@@ -20,42 +26,65 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+_BASELINES = {"A*": ("k", "--"), "greedy planner": ("r", ":")}
 
-def _suites(paths) -> list[tuple[dict, str]]:
-    out = []
+
+def _suites(paths, names) -> list[tuple[dict, str]]:
+    out = {}
     for path in paths:
         record = json.loads(Path(path).read_text())
-        out += [(s, record.get("device", "")) for s in record["suites"]]
-    return out
+        for s in record["suites"]:
+            out[s["suite"]] = (s, record.get("device", ""))
+    if names:
+        missing = [n for n in names if n not in out]
+        if missing:
+            raise SystemExit(f"--suites: {', '.join(missing)} not in {', '.join(map(str, paths))}")
+        return [out[n] for n in names]
+    return list(out.values())
 
 
-def plot(paths, out: str) -> None:
-    suites = _suites(paths)
+def _beams(suite: dict, refill: bool) -> list[dict]:
+    rows = (r for r in suite["rows"] if r.get("width") and not r.get("samples") and r.get("rank", "logp") == "logp"
+            and (r.get("refill", True) == refill or r["width"] == 1))
+    return sorted(rows, key=lambda r: r["width"])
+
+
+def _quality(row: dict, vs_optimal: bool):
+    if vs_optimal:
+        return row["moves_vs_astar"]
+    return None if row.get("gap_vs_lower") is None else 1 + row["gap_vs_lower"]
+
+
+def plot(paths, out: str, names=None) -> None:
+    suites = _suites(paths, names)
     fig, axes = plt.subplots(2, len(suites), figsize=(3.6 * len(suites), 6), squeeze=False, sharex=True)
     for col, (suite, _device) in enumerate(suites):
-        beams = sorted((r for r in suite["rows"] if r.get("width") and not r.get("samples")), key=lambda r: r["width"])
-        widths = [r["width"] for r in beams]
+        vs_optimal = any(r["planner"] == "A*" and r["success_rate"] == 1 for r in suite["rows"])
         top, bottom = axes[0, col], axes[1, col]
-        top.plot(widths, [100 * r["success_rate"] for r in beams], "o-", label="policy beam (1 = greedy rollout)")
-        ratios = [(r["width"], r["moves_vs_astar"]) for r in beams if r["moves_vs_astar"] is not None]
-        if ratios:
-            bottom.plot(*zip(*ratios), "o-", label="policy beam")
+        for refill, style, label in ((True, "o-", "policy beam (1 = greedy rollout)"), (False, "s--", "beam, no refill")):
+            beams = _beams(suite, refill)
+            if refill is False and not any(r["width"] > 1 for r in beams):
+                continue
+            widths = [r["width"] for r in beams]
+            top.plot(widths, [100 * r["success_rate"] for r in beams], style, color="C0" if refill else "C1",
+                     label=label)
+            points = [(r["width"], _quality(r, vs_optimal)) for r in beams if _quality(r, vs_optimal) is not None]
+            if points:
+                bottom.plot(*zip(*points), style, color="C0" if refill else "C1", label=label)
         for r in suite["rows"]:
-            if r["planner"] in ("A*", "greedy planner") or r.get("samples"):
-                style = {"A*": "k--", "greedy planner": "r:"}.get(r["planner"], "g-.")
-                top.axhline(100 * r["success_rate"], linestyle=style[1:], color=style[0], label=r["planner"])
-                if r["moves_vs_astar"] is not None:
-                    bottom.axhline(r["moves_vs_astar"], linestyle=style[1:], color=style[0], label=r["planner"])
+            if r["planner"] in _BASELINES or r.get("samples"):
+                color, line = _BASELINES.get(r["planner"], ("g", "-."))
+                top.axhline(100 * r["success_rate"], linestyle=line, color=color, label=r["planner"])
+                if _quality(r, vs_optimal) is not None:
+                    bottom.axhline(_quality(r, vs_optimal), linestyle=line, color=color, label=r["planner"])
         top.set_title(f"{suite['suite']} (N = {suite['n_modules']})", fontsize=9)
         top.set_xscale("log", base=2)
         top.set_ylabel("solved (%)")
-        bottom.set_ylabel("moves / optimal")
+        bottom.set_ylabel("moves / optimal" if vs_optimal else "moves / lower bound")
         bottom.set_xlabel("beam width")
         top.grid(alpha=0.3)
         bottom.grid(alpha=0.3)
-        if col == 0:
-            top.legend(fontsize=7)
-            bottom.legend(fontsize=7)
+        bottom.legend(fontsize=7)
     device = suites[0][1] if suites else ""
     fig.suptitle("Policy beam search vs greedy planner and A*" + (f" ({device})" if device else ""), fontsize=10)
     fig.tight_layout()
@@ -66,10 +95,12 @@ def plot(paths, out: str) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--json", nargs="+", default=["out/bench/beam.json"], help="experiments/bench_beam.py outputs")
+    parser.add_argument("--json", nargs="+", default=["out/bench/beam.json"],
+                        help="experiments/bench_beam.py or bench_policies.py outputs")
+    parser.add_argument("--suites", nargs="+", default=None, help="suite names to plot, in order (default: all)")
     parser.add_argument("--out", default="docs/figures/beam.png")
     args = parser.parse_args(argv)
-    plot(args.json, args.out)
+    plot(args.json, args.out, args.suites)
     return 0
 
 
