@@ -13,8 +13,10 @@ handling remain the judges of a whole plan.
 Reach is tabulated once in the base frame (``reach_table``); ``feasibility_mask`` evaluates the
 mask of one configuration in JAX, shaped like the env's action mask, and ``arm_mask_fn`` wraps
 it with the signature ``envs`` takes as its optional extra mask (``with_arm_mask`` puts it on an
-env: TOML ``env.arm_mask``). ``ArmAwareModel`` is the search planners' move model restricted to
-the moves the mask keeps and not forbidden (moves the handling found it cannot execute).
+env: TOML ``env.arm_mask``). ``StateReach`` is the same mask in NumPy, one move at a time (for
+searches that check only the moves they push). ``ArmAwareModel`` is the search planners' move
+model restricted to the moves the mask keeps and not forbidden (moves the handling found it
+cannot execute).
 
 Relation to the handling (tested on small tasks, ``tests/arm/test_feasibility.py``): the mask is
 exact about reach (the roll joints J1 and J5 span two turns, so the base and tool frames' turn
@@ -65,31 +67,50 @@ ROLLED_DIRECTION = np.array(
 )
 
 
-def _reachable(offset: np.ndarray, d: int, shift: float) -> bool:
-    """Whether the tool reaches face direction ``d`` of the cell at ``offset`` from the foothold
-    module (foothold on its +z face, base frame = world axes), ``shift`` out from the centre."""
-    normal = lattice.FACE_NORMALS[d].astype(np.float64)
-    position = offset + shift * normal - np.array([0.0, 0.0, 0.5])
-    if np.linalg.norm(position) > kin.REACH + 1e-9:
-        return False
-    z = -normal
-    x = lattice.FACE_NORMALS[canonical_x(d)].astype(np.float64)
-    pose = np.eye(4)
-    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, np.cross(z, x), z, position
-    return kin.inverse_kinematics(pose).reachable
-
-
 @functools.lru_cache(maxsize=1)
 def reach_table() -> np.ndarray:
     """``T[s, x, y, z, d]`` bool: face ``d`` of the cell at offset (x, y, z) - WINDOW from the
-    foothold module is reachable at ``SHIFTS[s]`` (foothold on the module's +z face)."""
+    foothold module is reachable at ``SHIFTS[s]`` (foothold on the module's +z face): the tool,
+    docking onto the face (z against its normal, x along ``canonical_x``), is within reach and
+    has a valid branch of the closed-form IK."""
     w = WINDOW
+    offsets = np.stack(np.meshgrid(*[np.arange(-w, w + 1)] * 3, indexing="ij"), axis=-1).astype(np.float64)
     table = np.zeros((len(SHIFTS), 2 * w + 1, 2 * w + 1, 2 * w + 1, 6), dtype=bool)
-    for s, shift in enumerate(SHIFTS):
-        for x, y, z in np.ndindex(2 * w + 1, 2 * w + 1, 2 * w + 1):
-            for d in range(6):
-                table[s, x, y, z, d] = _reachable(np.array([x - w, y - w, z - w], dtype=np.float64), d, shift)
+    for d in range(6):
+        normal = lattice.FACE_NORMALS[d].astype(np.float64)
+        x = lattice.FACE_NORMALS[canonical_x(d)].astype(np.float64)
+        rotation = np.stack([x, np.cross(-normal, x), -normal], axis=1)
+        for s, shift in enumerate(SHIFTS):
+            position = offsets + shift * normal - np.array([0.0, 0.0, 0.5])
+            near = np.linalg.norm(position, axis=-1) <= kin.REACH + 1e-9
+            poses = np.tile(np.eye(4), (int(near.sum()), 1, 1))
+            poses[:, :3, :3], poses[:, :3, 3] = rotation, position[near]
+            table[s, ..., d][near] = kin.inverse_kinematics_batch(poses)[2] == 0
     return table
+
+
+@functools.lru_cache(maxsize=1)
+def world_reach_table() -> np.ndarray:
+    """``W[f, s, x, y, z, d]`` bool: ``reach_table`` for a foothold on a face looking along world
+    direction ``f``, indexed by the world offset (x, y, z) - WINDOW and world face direction d."""
+    table = reach_table()
+    w = WINDOW
+    offsets = np.stack(np.meshgrid(*[np.arange(-w, w + 1)] * 3, indexing="ij"), axis=-1)  # (X, Y, Z, 3)
+    out = np.zeros((6, *table.shape), dtype=bool)
+    for f in range(6):
+        local = offsets @ BASE_ROTATIONS[f] + w  # the window is a cube: R^T keeps it
+        for d in range(6):
+            out[f, ..., d] = table[:, local[..., 0], local[..., 1], local[..., 2], LOCAL_DIRECTION[f, d]]
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _flat_reach_table() -> tuple[np.ndarray, np.ndarray]:
+    """``world_reach_table`` padded by 2 offsets (False there), flat, and its strides: every
+    cell ``StateReach`` asks about lies within 1 of a move's source or target, and only
+    footholds within WINDOW + 1 of that cell are asked."""
+    table = np.pad(world_reach_table(), [(0, 0), (0, 0), (2, 2), (2, 2), (2, 2), (0, 0)])
+    return table.reshape(-1), np.array(table.strides, dtype=np.int64) // table.itemsize
 
 
 def _occupied(cells, positions, skip=None):
@@ -196,20 +217,122 @@ def with_arm_mask(env, on: bool = True):
 _MASK = jax.jit(feasibility_mask, static_argnums=2)
 #: ``_FACE_TOWARD[q][d]``: the body face that points along world direction ``d`` under rotation ``q``.
 _FACE_TOWARD = lattice.BODY_FACE.tolist()
+_FACE_DIRECTION = lattice.FACE_DIRECTION.tolist()
+_ROLL = lattice.ROLL.tolist()
+_NORMALS = lattice.FACE_NORMALS
+_DIRECTIONS = np.arange(6)
+_GRASP_SHIFTS = np.array([1, 0, 0])[:, None]  # pre-grasp and grasp at the source, P1 pulled out
+_DOCK_SHIFTS = np.array([0, 1])[:, None]  # dock and post-dock at the target
+
+
+class StateReach:
+    """``feasibility_mask`` of one configuration, one move at a time, in NumPy (equal to the JAX
+    mask at every action, tested): the free footholds are found once, the grasp side of each
+    module and the dock side of each target as first asked for."""
+
+    def __init__(self, positions, rotations):
+        self.positions = np.asarray(positions, dtype=np.int64).reshape(-1, 3)
+        self.rotations = [int(q) for q in rotations]
+        n = len(self.positions)
+        self.occupant = {tuple(c): m for m, c in enumerate(self.positions.tolist())}
+        c_index, f_dir = np.repeat(np.arange(n), 6), np.tile(_DIRECTIONS, n)
+        f_cell = self.positions[c_index] + _NORMALS[f_dir]
+        free = np.array([tuple(c) not in self.occupant for c in f_cell.tolist()], dtype=bool)
+        self.c_index, self.f_dir, self.f_cell = c_index[free], f_dir[free], f_cell[free]
+        self.c_pos = self.positions[self.c_index]
+        self._table, strides = _flat_reach_table()
+        self._strides, self._shift_stride = strides[2:5], int(strides[1])
+        self._base = self.f_dir * strides[0] - self.c_pos @ self._strides + (WINDOW + 2) * int(self._strides.sum())
+        self._grasp: dict[int, tuple] = {}
+        self._dock: dict[tuple, tuple] = {}
+
+    def _near(self, cell) -> np.ndarray:
+        """(F,): footholds whose module lies within WINDOW + 1 of ``cell`` (each axis)."""
+        return np.abs(self.c_pos - cell).max(axis=1) <= WINDOW + 1
+
+    def _reach(self, cells, d, s, near) -> np.ndarray:
+        """(..., F): face ``d`` (...) of ``cells`` (..., 3), each within 1 of the cell that
+        ``near`` was found for, reached at ``SHIFTS[s]`` (s (...) or an int) from each foothold."""
+        index = self._base + ((cells @ self._strides) + d + np.asarray(s) * self._shift_stride)[..., None]
+        return near & self._table[np.where(near, index, 0)]
+
+    def _looks(self, cells) -> np.ndarray:
+        """(..., F): the foothold face looks into the cell."""
+        return np.all(cells[..., None, :] == self.f_cell, axis=-1)
+
+    def _free(self, cells, mover: int) -> np.ndarray:
+        """(K,): the cells (K, 3) are empty once ``mover`` has left its cell."""
+        return np.array([self.occupant.get(c, mover) == mover for c in map(tuple, cells.tolist())], dtype=bool)
+
+    def _grasp_side(self, i: int):
+        """(6_d, F): pre-grasp, grasp and P1 of grasp direction d reached from a foothold not on
+        module i and not looking into the pull-out cell; (6_d,): the pull-out cell is free."""
+        side = self._grasp.get(i)
+        if side is None:
+            src = self.positions[i]
+            pulled = src + _NORMALS
+            cells = np.stack([np.broadcast_to(src, (6, 3)), np.broadcast_to(src, (6, 3)), pulled])  # (3, 6, 3)
+            reach = self._reach(cells, _DIRECTIONS, _GRASP_SHIFTS, self._near(src)).all(axis=0)
+            reach &= (self.c_index != i) & ~self._looks(pulled)
+            side = self._grasp[i] = (reach, self._free(pulled, -1))
+        return side
+
+    def _dock_side(self, target: tuple, axis: int, r: int):
+        """For the grasp direction d (rolled to ``d_after``) and approach direction e: (6_d, 6_e,
+        F) dock, post-dock and P2 reached from a foothold looking into none of the target, release
+        and approach cells; (6_d, 6_e) e allowed; the release (6_d, 3) and approach (6_e, 3) cells."""
+        side = self._dock.get((target, axis, r))
+        if side is None:
+            t = np.array(target, dtype=np.int64)
+            d_after = ROLLED_DIRECTION[axis, r]  # (6,): grasp direction d after the roll
+            approach = t + _NORMALS  # (6_e, 3)
+            near = self._near(t)
+            at = self._reach(t, d_after, _DOCK_SHIFTS, near)  # (2, 6_d, F)
+            off = self._reach(approach, d_after[:, None], 0, near)  # (6_d, 6_e, F)
+            release = t + _NORMALS[d_after]
+            dock = at.all(axis=0) & ~self._looks(t)[None] & ~self._looks(release)  # (6_d, F)
+            p2 = off & ~self._looks(approach)[None]  # (6_d, 6_e, F)
+            e_allowed = _DIRECTIONS[None, :] != lattice.OPPOSITE_FACE[d_after][:, None]
+            side = self._dock[(target, axis, r)] = (dock[:, None, :] & p2, e_allowed, release, approach)
+        return side
+
+    def feasible(self, action) -> bool:
+        """``feasibility_mask`` at action ``(i, j, k, r)`` of this configuration."""
+        i, j, k, r = (int(x) for x in action)
+        axis = _FACE_DIRECTION[self.rotations[j]][k]
+        target = tuple(int(x) for x in self.positions[j] + _NORMALS[axis])
+        grasp, grasp_free = self._grasp_side(i)
+        if not grasp_free.any():
+            return False
+        dock, e_allowed, release, approach = self._dock_side(target, axis, r)
+        ok = np.any(grasp[:, None, :] & dock, axis=-1) & e_allowed & self._free(approach, i)[None]
+        return bool(np.any(np.any(ok, axis=-1) & self._free(release, i) & grasp_free))
 
 
 class ArmAwareModel(MoveModel):
-    """The search planners' move model with only arm-feasible moves: a successor is kept when
-    ``feasibility_mask`` keeps one of its actions (anchor and roll are tried in order) and the
-    step from the state's identity to the successor's is not in ``forbidden``, a set that may
-    grow while a search runs (``handling.execute_plan`` adds the moves the handling could not
-    execute): ``(key, child key)`` forbids one move, ``(key, element)`` every move of the module
-    with that identity code from that state."""
+    """The search planners' move model with only arm-feasible moves: a successor (module, target
+    cell, facing) is kept when ``feasibility_mask`` keeps one of its actions (anchors and rolls
+    tried in order; the first kept one is its action) and the step from the state's identity to
+    the successor's is not in ``forbidden``, a set that may grow between searches
+    (``handling.execute_plan`` adds the moves the handling could not execute): ``(key, child
+    key)`` forbids one move, ``(key, element)`` every move of the module with that identity code
+    from that state.
+
+    ``successors`` checks every successor with the JAX mask of the state; ``candidates`` and
+    ``resolve`` split the same thing in two for searches that check a successor only when they
+    need it (``search.best_first``): ``candidates`` yields the legal, not forbidden successors in
+    the same order, ``resolve`` keeps one (with its action) or drops it, by ``StateReach``."""
+
+    #: Configurations whose ``StateReach`` is kept (a search re-expands recent states).
+    CACHED_STATES = 256
 
     def __init__(self, task: Task, forbidden: set | frozenset = frozenset()):
         super().__init__(task)
         self.forbidden = forbidden
         self._masks: dict[tuple, np.ndarray] = {}
+        self._reach: dict[tuple, StateReach] = {}
+        self._index: dict[tuple, set] = {}
+        self._indexed = 0
 
     def arm_mask(self, cells, rotations) -> np.ndarray:
         """The feasibility mask of a state, (N, N, 6, R) bool, cached per state."""
@@ -220,25 +343,84 @@ class ArmAwareModel(MoveModel):
             mask = self._masks[state] = mask.reshape(self.n, self.n, 6, self.n_rolls)
         return mask
 
+    def state_reach(self, cells, rotations) -> StateReach:
+        """The ``StateReach`` of a state (the last ``CACHED_STATES`` are kept)."""
+        state = (cells, rotations)
+        reach = self._reach.pop(state, None)
+        if reach is None:
+            reach = StateReach(self.positions(cells), rotations)
+            if len(self._reach) >= self.CACHED_STATES:
+                del self._reach[next(iter(self._reach))]
+        self._reach[state] = reach
+        return reach
+
+    def _forbidden_from(self, key) -> set:
+        """What ``forbidden`` holds about moves from the state with identity ``key``."""
+        if len(self.forbidden) != self._indexed:
+            self._index = {}
+            for at, what in self.forbidden:
+                self._index.setdefault(at, set()).add(what)
+            self._indexed = len(self.forbidden)
+        return self._index.get(key, ())
+
+    def candidates(self, cells, rotations, wanted=None):
+        """The legal successors that ``forbidden`` does not exclude, before the arm check: one
+        ``(action, cell, rotation)`` per (module, target cell, facing), in order of first
+        appearance, with its first legal action (``wanted`` as in ``moves``)."""
+        no = self._forbidden_from(self.key(cells, rotations)) if self.forbidden else ()
+        key = self.key(cells, rotations) if no else None
+        for i, t, anchors in self.moves(cells, wanted):
+            if no:
+                old = self.element(i, cells[i], rotations[i])
+                if old in no:
+                    continue
+            if self.n_rolls == 1:
+                j, d = anchors[0]
+                if key is None or self.replace_element(key, old, self.element(i, t, rotations[i])) not in no:
+                    yield (i, j, _FACE_TOWARD[rotations[j]][d], 0), t, rotations[i]
+                continue
+            seen = set()
+            for j, d in anchors:
+                for r in range(self.n_rolls):
+                    q = _ROLL[d][r][rotations[i]]
+                    facing = self.facing(i, q)
+                    if facing in seen:
+                        continue
+                    seen.add(facing)
+                    if key is not None and self.replace_element(key, old, self.element(i, t, q)) in no:
+                        continue
+                    yield (i, j, _FACE_TOWARD[rotations[j]][d], r), t, q
+
+    def _resolve(self, cells, rotations, item, kept) -> tuple | None:
+        """``item`` of ``candidates`` with the first of its actions that ``kept(action)`` keeps."""
+        action, t, q = item
+        if self.n_rolls == 1:
+            return item if kept(action) else None
+        i = action[0]
+        facing = self.facing(i, q)
+        occupied = {c: m for m, c in enumerate(cells)}
+        anchors = sorted((occupied[c], int(lattice.OPPOSITE_FACE[d]))
+                         for d, c in enumerate(self.neighbours[t]) if c in occupied and occupied[c] != i)
+        for j, d in anchors:
+            for r in range(self.n_rolls):
+                q2 = _ROLL[d][r][rotations[i]]
+                if self.facing(i, q2) != facing:
+                    continue
+                a = (i, j, _FACE_TOWARD[rotations[j]][d], r)
+                if kept(a):
+                    return a, t, q2
+        return None
+
+    def resolve(self, cells, rotations, item) -> tuple | None:
+        """A successor of ``candidates`` as ``successors`` yields it, or None if the mask drops it."""
+        return self._resolve(cells, rotations, item, self.state_reach(cells, rotations).feasible)
+
     def successors(self, cells, rotations, wanted=None):
         """As ``MoveModel.successors`` (``wanted`` as in ``moves``), restricted to arm-feasible,
         not forbidden moves."""
         mask = self.arm_mask(cells, rotations)
-        key = self.key(cells, rotations) if self.forbidden else None
-        for i, t, anchors in self.moves(cells, wanted):
-            if key is not None and (key, self.element(i, cells[i], rotations[i])) in self.forbidden:
-                continue
-            seen = set()
-            for j, d in anchors:
-                k = _FACE_TOWARD[rotations[j]][d]
-                for r in range(self.n_rolls):
-                    if not mask[i, j, k, r]:
-                        continue
-                    new_cells, new_rots = self.apply(cells, rotations, (i, j, k, r))
-                    facing = self.facing(i, new_rots[i])
-                    if facing in seen:
-                        continue
-                    seen.add(facing)
-                    if key is not None and (key, self.key(new_cells, new_rots)) in self.forbidden:
-                        continue
-                    yield (i, j, k, r), t, new_rots[i]
+        kept = lambda a: bool(mask[a])  # noqa: E731
+        for item in self.candidates(cells, rotations, wanted):
+            item = self._resolve(cells, rotations, item, kept)
+            if item is not None:
+                yield item

@@ -270,8 +270,14 @@ def best_first(
     restriction for local searches: the result is then no longer optimal), ``targets(cells,
     key)`` likewise the cells they may move to; ``deadline`` is a
     ``time.perf_counter()`` value.
+
+    A model with ``candidates`` and ``resolve`` (``feasibility.ArmAwareModel``) has its
+    successors checked lazily: ``resolve`` is asked only about the children that are pushed and,
+    in order of priority, about those above the node's priority until one passes (the priority
+    the node is put back at); the search is the same as over its ``successors``.
     """
     cells0, rots0, key0 = start_state
+    resolve = getattr(model, "resolve", None)
     h0 = h.value(key0)
     expansions = generated = 0
     if math.isinf(h0):
@@ -326,8 +332,11 @@ def best_first(
         cells_to = None if targets is None else targets(state_cells, key)
         wanted = None if allowed is None and cells_to is None else (
             lambda i, allowed=allowed, cells_to=cells_to: cells_to if allowed is None or i in allowed else ())
-        successors = h.prepare(key, state_cells, state_rots, model.successors(state_cells, state_rots, wanted))
-        for action, cell, rot in successors:
+        expand = model.successors if resolve is None else model.candidates
+        successors = h.prepare(key, state_cells, state_rots, expand(state_cells, state_rots, wanted))
+        later: dict[float, list] = {}  # lazy checks: children above f, by priority
+        for item in successors:
+            action, cell, rot = item
             i = action[0]
             old = model.element(i, state_cells[i], state_rots[i])
             new = model.element(i, cell, rot)
@@ -336,8 +345,16 @@ def best_first(
             if fc <= low:
                 continue
             if fc > f:
-                next_f = min(next_f, fc)
+                if resolve is None:
+                    next_f = min(next_f, fc)
+                else:
+                    later.setdefault(fc, []).append(item)
                 continue
+            if resolve is not None:
+                item = resolve(state_cells, state_rots, item)
+                if item is None:
+                    continue
+                action, cell, rot = item
             ckey = MoveModel.replace_element(key, old, new)
             if ckey in closed or ckey in avoid or best_g.get(ckey, math.inf) <= g1:
                 continue
@@ -345,6 +362,10 @@ def best_first(
             generated += 1
             tie += 1
             heapq.heappush(heap, (fc, hc, -tie, nid, (action, cell, rot, ckey, g1)))
+        for fc in sorted(later):  # the smallest priority of a child that resolves
+            if any(resolve(state_cells, state_rots, item) is not None for item in later[fc]):
+                next_f = fc
+                break
         if next_f < math.inf:
             tie += 1
             heapq.heappush(heap, (next_f, hv, -tie, nid, None))

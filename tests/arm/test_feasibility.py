@@ -170,3 +170,37 @@ def test_env_arm_mask_option_from_the_config():
     env = feasibility.with_arm_mask(make_env(config), config.env.arm_mask)
     assert env.arm_mask_fn is not None
     assert feasibility.with_arm_mask(env.replace(arm_mask_fn=None), False).arm_mask_fn is None
+
+
+@pytest.mark.parametrize("seed, n, depth, roll", [(0, 12, 6, False), (1, 5, 3, True)])
+def test_state_reach_equals_the_jax_mask_at_every_action(seed, n, depth, roll):
+    task = generate.scrambled_task(seed, n, depth, roll_actions=roll).task
+    n_rolls = 4 if roll else 1
+    mask = np.asarray(MASK(task.positions, task.rotations, n_rolls)).reshape(n, n, 6, n_rolls)
+    reach = feasibility.StateReach(task.positions, task.rotations)
+    got = np.array([reach.feasible(a) for a in np.ndindex(mask.shape)]).reshape(mask.shape)
+    np.testing.assert_array_equal(got, mask)
+    assert 0 < mask.sum() < mask.size
+
+
+class EagerArmAwareModel(feasibility.ArmAwareModel):
+    """The arm-aware model without lazy checks: the search sees ``successors`` (the JAX mask)."""
+
+    resolve = None
+
+
+@pytest.mark.parametrize("seed, n, depth, roll", [(4, 6, 4, False), (0, 12, 6, False), (3, 5, 3, True)])
+def test_lazy_arm_aware_search_equals_the_eager_one(seed, n, depth, roll):
+    # same plan, same expansions and pushes, with and without forbidden moves
+    from reconfig.plan.search import astar
+
+    task = generate.scrambled_task(seed, n, depth, roll_actions=roll).task
+    model = feasibility.ArmAwareModel(task)
+    cells, rots = model.start()
+    first = next(iter(model.successors(cells, rots)))
+    edge = (model.key(cells, rots), model.key(*model.apply(cells, rots, first[0])))
+    for forbidden in (frozenset(), {edge}):
+        lazy = astar(task, model=feasibility.ArmAwareModel(task, forbidden))
+        eager = astar(task, model=EagerArmAwareModel(task, forbidden))
+        assert lazy.solved and (lazy.actions, lazy.nodes, lazy.generated) == (eager.actions, eager.nodes, eager.generated)
+    assert lazy.actions[0] != first[0]
