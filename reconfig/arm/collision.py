@@ -49,11 +49,53 @@ class HandlingError(ValueError):
     """The arm cannot execute a move; the message is the reason reported for it."""
 
 
+class Occupancy:
+    """The lattice cells ``cells`` (K, 3) (integer coordinates) as a dense grid over their
+    bounding box (and the same grid grown by one cell), to find the occupied cells near points
+    without looking at every cell."""
+
+    _CORNERS = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), axis=-1).reshape(1, 8, 3).astype(bool)
+
+    def __init__(self, cells: np.ndarray):
+        cells = np.asarray(cells, dtype=np.float64).reshape(-1, 3)
+        lattice_cells = np.rint(cells).astype(np.int64)
+        if np.any(lattice_cells != cells):
+            raise ValueError("cells: not on the lattice (integer coordinates)")
+        self.low = lattice_cells.min(axis=0) - 2  # two empty layers around: ``near`` looks one cell out
+        self.grid = np.zeros(tuple(lattice_cells.max(axis=0) - self.low + 3), dtype=bool)
+        self.grid[tuple((lattice_cells - self.low).T)] = True
+        grown = self.grid.copy()
+        for axis in range(3):  # a cell next to (or diagonally next to) an occupied one
+            grown = grown | np.roll(grown, 1, axis) | np.roll(grown, -1, axis)
+        self.grown = grown
+
+    def near(self, points: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs (point index, cell centre) of points (P, 3) and occupied cells whose cube,
+        grown by ``margin`` (< 0.5) on every side, holds the point: index (M,), centres (M, 3)."""
+        nearest = np.rint(points).astype(np.int64) - self.low
+        inside = np.all((nearest >= 0) & (nearest < self.grid.shape), axis=-1)
+        keep = np.flatnonzero(inside)
+        keep = keep[self.grown[tuple(nearest[keep].T)]]  # else no occupied cell within one
+        p = points[keep]
+        lo = np.ceil(p - 0.5 - margin).astype(np.int64) - self.low  # the one or two cells per axis
+        hi = np.floor(p + 0.5 + margin).astype(np.int64) - self.low
+        cells = np.where(self._CORNERS, hi[:, None, :], lo[:, None, :])  # (P', 8, 3), inside the padded grid
+        index, which = np.nonzero(self.grid[cells[..., 0], cells[..., 1], cells[..., 2]])
+        return keep[index], (cells[index, which] + self.low).astype(np.float64)
+
+
 def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     """Whether a unit cube at any of ``poses`` (S, 4, 4) overlaps any unit cube at ``cells``
     (K, 3) deeper than ``CONTACT_TOLERANCE`` (separating-axis test on the 15 axes)."""
     poses = np.asarray(poses, dtype=np.float64)
     if len(cells) == 0 or len(poses) == 0:
+        return False
+    # only cells within reach of the poses' bounding box can overlap (centres < 1 + sqrt(3)/2 apart)
+    cells = np.asarray(cells, dtype=np.float64)
+    reach = 1.0 + np.sqrt(3) / 2
+    box = (cells >= poses[:, :3, 3].min(axis=0) - reach) & (cells <= poses[:, :3, 3].max(axis=0) + reach)
+    cells = cells[np.all(box, axis=1)]
+    if len(cells) == 0:
         return False
     rot = poses[:, :3, :3]
     delta = np.asarray(cells, dtype=np.float64)[None] - poses[:, None, :3, 3]  # (S, K, 3)
@@ -99,16 +141,20 @@ def arm_hits(base: np.ndarray, q: np.ndarray, cells: np.ndarray, spacing: float 
     cells = np.asarray(cells, dtype=np.float64).reshape(-1, 3)
     if len(cells) == 0:
         return False
+    occupancy = Occupancy(cells)
     points = link_points(base, q, spacing).reshape(-1, 3)
     for chunk in range(0, len(points), 4096):
-        gap = np.maximum(np.abs(points[chunk:chunk + 4096, None] - cells[None]) - 0.5, 0.0)
-        if np.any(np.linalg.norm(gap, axis=2) < ARM_RADIUS - PENETRATION_TOL):
+        part = points[chunk:chunk + 4096]
+        index, centres = occupancy.near(part, ARM_RADIUS)  # a point deeper in a cube lies within this
+        gap = np.maximum(np.abs(part[index] - centres) - 0.5, 0.0)
+        if np.any(np.linalg.norm(gap, axis=1) < ARM_RADIUS - PENETRATION_TOL):
             return True
     tools = base @ kin.forward_kinematics(q)  # (S, 4, 4)
     plate = (np.einsum("sij,pj->spi", tools[:, :3, :3], PLATE_POINTS) + tools[:, None, :3, 3]).reshape(-1, 3)
     for chunk in range(0, len(plate), 4096):
-        depth = 0.5 - np.max(np.abs(plate[chunk:chunk + 4096, None] - cells[None]), axis=2)
-        if np.any(depth > PENETRATION_TOL / 2):
+        part = plate[chunk:chunk + 4096]
+        index, centres = occupancy.near(part, 0.0)
+        if np.any(0.5 - np.max(np.abs(part[index] - centres), axis=1) > PENETRATION_TOL / 2):
             return True
     return False
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 
 import numpy as np
 
@@ -192,15 +193,28 @@ def solve_path(targets, q_start) -> tuple[np.ndarray | None, str | None, int]:
 
     Returns ``(q, None, M)`` or ``(None, reason, m)`` for the first sample ``m`` with no branch.
     """
-    q_prev = np.asarray(q_start, dtype=np.float64)
-    solutions, valid, reason = inverse_kinematics_batch(targets, q1_hint=float(q_prev[0]))
+    q_prev = [float(x) for x in q_start]
+    solutions, valid, reason = inverse_kinematics_batch(targets, q1_hint=q_prev[0])
     out = np.empty((len(solutions), 5))
+    branches, valid = solutions.tolist(), valid.tolist()
     for m in range(len(solutions)):
         if reason[m]:
             return None, REASONS[reason[m]], m
-        shifted = shift_rolls(solutions[m][valid[m]], q_prev)
-        out[m] = q_prev = shifted[np.argmin(np.abs(shifted - q_prev).max(axis=1))]
+        best, gap = None, math.inf
+        for q, ok in zip(branches[m], valid[m]):
+            if ok:  # as ``shift_rolls``, in floats: the per-sample arrays cost more than the arithmetic
+                for a, low, high in _ROLL_LIMITS:
+                    shifted = q[a] + _TURN * round((q_prev[a] - q[a]) / _TURN)
+                    q[a] = shifted - _TURN if shifted > high else shifted + _TURN if shifted < low else shifted
+                d = max(abs(x - y) for x, y in zip(q, q_prev))
+                if d < gap:
+                    best, gap = q, d
+        out[m] = q_prev = best
     return out, None, len(solutions)
+
+
+_TURN = 2 * np.pi
+_ROLL_LIMITS = tuple((a, float(JOINT_LIMITS[a, 0]), float(JOINT_LIMITS[a, 1])) for a in ROLL_JOINTS)
 
 
 def shift_rolls(q, q_ref) -> np.ndarray:

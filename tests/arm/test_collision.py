@@ -75,3 +75,35 @@ def test_checks_agree_with_the_physics_geometry_on_random_poses():
         hits[0] += hit
         hits[1] += hit_self
     assert hits[0] > 20 and hits[1] > 20
+
+
+def test_neighbourhood_checks_equal_checking_every_cell():
+    # arm_hits looks only at the occupied cells near each point (``Occupancy``), module_hits only
+    # at cells near the poses' box: the verdicts equal the brute-force test against every cell
+    from reconfig.arm import kinematics as kin
+    from reconfig.core import generate
+
+    cells = generate.scrambled_task(7, 16, 10).task.positions.astype(np.float64)
+    rng = np.random.default_rng(3)
+
+    def every_cell(base, q):
+        points = collision.link_points(base, q).reshape(-1, 3)
+        gap = np.maximum(np.abs(points[:, None] - cells[None]) - 0.5, 0.0)
+        tools = base @ kin.forward_kinematics(q)
+        plate = (np.einsum("sij,pj->spi", tools[:, :3, :3], collision.PLATE_POINTS) + tools[:, None, :3, 3]).reshape(-1, 3)
+        return bool(np.any(np.linalg.norm(gap, axis=2) < collision.ARM_RADIUS - PENETRATION_TOL)
+                    or np.any(0.5 - np.max(np.abs(plate[:, None] - cells[None]), axis=2) > PENETRATION_TOL / 2))
+
+    verdicts = []
+    for _ in range(300):
+        base = np.eye(4)
+        base[:3, 3] = cells[rng.integers(len(cells))] + 0.5 * np.eye(3)[rng.integers(3)]
+        q = rng.uniform(-1.5, 1.5, (int(rng.integers(1, 6)), 5))
+        hit = collision.arm_hits(base, q, cells, self_check=False)
+        assert hit == every_cell(base, q)
+        verdicts.append(hit)
+        poses = base @ kin.forward_kinematics(q) @ GRIP
+        assert collision.module_hits(poses, cells) == any(collision.module_hits(poses, c[None]) for c in cells)
+    assert 30 < sum(verdicts) < 270
+    with pytest.raises(ValueError, match="cells"):
+        collision.Occupancy(np.array([[0.5, 0.0, 0.0]]))

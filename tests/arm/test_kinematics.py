@@ -114,3 +114,18 @@ def test_joint_positions_follow_the_chain_of_transforms():
         expected = np.vstack([np.zeros(3), [f[:3, 3] for f in frames]])
         np.testing.assert_allclose(kin.joint_positions(q), expected, atol=1e-12)
         np.testing.assert_allclose(kin.joint_positions(q)[-1], kin.forward_kinematics(q)[:3, 3], atol=1e-12)
+
+
+def test_solve_path_picks_what_shift_rolls_picks():
+    # solve_path's per-sample branch choice in floats equals shift_rolls + argmin on arrays
+    rng = np.random.default_rng(2)
+    q0 = rng.uniform(-1.0, 1.0, 5)
+    poses = kin.forward_kinematics(q0 + np.linspace(0, 1, 40)[:, None] * rng.uniform(-1.5, 1.5, 5))
+    q, reason, m = kin.solve_path(poses, q0)
+    assert reason is None and m == 40
+    solutions, valid, _ = kin.inverse_kinematics_batch(poses, q1_hint=float(q0[0]))
+    prev = q0
+    for s in range(40):
+        shifted = kin.shift_rolls(solutions[s][valid[s]], prev)
+        prev = shifted[np.argmin(np.abs(shifted - prev).max(axis=1))]
+        np.testing.assert_array_equal(q[s], prev)
