@@ -6,8 +6,11 @@ a stage that fails or runs out of time says why and the demo goes on with the ne
 1. ``task``: the demo task (``generate.paper_task``) to ``task.json``, shown as by ``reconfig
    task show``.
 2. ``plan <planner>``: the reference plan (the paper's reversed scramble walk) and every
-   ``reconfig plan`` planner; each plan is checked with ``rules.check_plan`` and written to
-   ``plan-<planner>.json``; the shortest legal, solving plan becomes ``plan.json``.
+   ``reconfig plan`` planner, then ``astar-arm``: ``reconfig plan --planner astar --arm-aware``
+   (only moves the walking arm can execute, checked by the handling, replanned where one fails);
+   each plan is checked with ``rules.check_plan`` and written to ``plan-<planner>.json``; the
+   shortest legal, solving arm-aware plan becomes ``plan.json`` (the shortest of all when no
+   arm-aware plan came), and the demo says which.
 3. ``handle``: ``reconfig handle`` executes ``plan.json`` with the arm: ``motion.npz``.
 4. ``validate``: ``reconfig validate`` checks the motion in physics (C MuJoCo back end):
    ``validation.json``.
@@ -54,7 +57,7 @@ SEARCH_PLANNERS = ("astar", "wastar", "greedy")
 #: Time budget (s) given to each search planner; it stops and says so when it runs out.
 SEARCH_TIME = 30
 #: Time limit (s) of each stage; the overall budget cuts them further.
-LIMITS = {"plan": 45, "train": 330, "handle": 90, "validate": 120, "video": 150, "frame": 40,
+LIMITS = {"plan": 45, "plan-arm": 150, "train": 330, "handle": 90, "validate": 120, "video": 150, "frame": 40,
           "viewer": 60, "figures": 90}
 #: Seconds of the budget a stage leaves to the stages after it, unless it says otherwise.
 RESERVE = 20
@@ -177,7 +180,7 @@ class Demo:
         return f"{len(plan.actions)} moves, {check.message}"
 
     def plan_with_cli(self, task: Task, planner: str, extra: list[str] = (), folder: Path | None = None,
-                      row: str | None = None) -> str:
+                      row: str | None = None, limit: float = LIMITS["plan"]) -> str:
         """``reconfig plan`` with ``planner``; the plan is recorded as ``row`` (default the planner)."""
         folder = folder or self.out
         row = row or planner
@@ -186,20 +189,29 @@ class Demo:
         start = time.perf_counter()
         label = f"plan {row}" + ("" if folder == self.out else f" ({folder.name})")
         self.run(label, ["plan", str(folder / "task.json"), "--planner", planner,
-                                                   *extra, "--out", str(path)], LIMITS["plan"])
+                                                   *extra, "--out", str(path)], limit)
         return self.add_plan(task, row, load_plan(path), time.perf_counter() - start, folder)
 
     def best_plan(self) -> PlanResult | None:
-        """The shortest legal, solving plan of the demo task."""
+        """The shortest legal, solving arm-aware plan of the demo task, else the shortest of all."""
         good = [p for p in self.plans if p.good and p.folder == self.out]
-        return min(good, key=lambda p: len(p.plan.actions)) if good else None
+        arm = [p for p in good if p.plan.extra.get("arm_aware")]
+        return min(arm or good, key=lambda p: len(p.plan.actions)) if good else None
 
     def write_best(self) -> str:
         best = self.best_plan()
         if best is None:
             raise StageError("no planner produced a legal, solving plan")
         save_plan(best.plan, self.out / "plan.json")
-        return f"plan.json from {best.planner}: {len(best.plan.actions)} moves"
+        extra = best.plan.extra
+        if extra.get("arm_aware"):
+            replans = extra.get("replans", 0)
+            how = "as planned" if not replans else f"after {replans} replan(s) where a move failed"
+            kind = f"arm-aware: every move executed by the walking arm in planning, {how}"
+        else:
+            kind = "pure sequence: no arm-aware plan came, moves the arm cannot do are replanned in handle"
+        self.facts["plan"] = f"{best.planner}, {len(best.plan.actions)} moves ({kind})"
+        return f"plan.json from {best.planner}: {len(best.plan.actions)} moves, {kind}"
 
     def handle(self) -> str:
         from reconfig.arm.motion import load_motion
@@ -271,7 +283,7 @@ class Demo:
         for p in self.plans:
             self.say(f"{p.plan.task:<22s} {p.planner:<14s} {len(p.plan.actions):>5d} {p.seconds:6.1f}s  "
                      f"{p.check.message}")
-        for key, label in (("executable_moves", "executable moves"), ("validation", "physics validation"),
+        for key, label in (("plan", "plan.json"), ("executable_moves", "executable moves"), ("validation", "physics validation"),
                            ("policy_shipped", "shipped policies"), ("policy_heldout", "policy trained here"),
                            ("policy_training", "policy training")):
             self.say(f"{label}: {self.facts.get(key, 'not available (see stages)')}")
@@ -304,10 +316,11 @@ def _plan_shipped(demo: Demo, task: Task, folder: Path, widths) -> None:
                    lambda row=row, args=args: demo.plan_with_cli(task, "policy", args, folder, row))
 
 
-def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_PLANNERS,
+def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_PLANNERS, arm_aware: bool = True,
              policy_entry: SuiteEntry | None = None, train_config: str = "experiments/demo.toml",
              figures: bool = True, video: bool = True, log=sys.stdout) -> Demo:
-    """Run every stage on ``entry`` into folder ``out`` within ``budget`` seconds.
+    """Run every stage on ``entry`` into folder ``out`` within ``budget`` seconds; ``arm_aware``:
+    plan with arm-aware A* too (row ``astar-arm``), whose plan ``plan.json`` then is.
 
     With ``policy_entry`` a policy is trained with ``train_config`` and plans that task (the
     policy knows the types and sizes it was trained on), next to its reference and A* plans.
@@ -317,6 +330,10 @@ def run_demo(out, entry: SuiteEntry, *, budget: float = 540.0, planners=SEARCH_P
     start = time.perf_counter()
     if demo.stage("task", lambda: demo.write_task(task)):
         _plan_all(demo, entry, planners, demo.out)
+        if arm_aware:
+            demo.stage("plan astar-arm", lambda: demo.plan_with_cli(
+                task, "astar", ["--arm-aware", "--time-budget", str(SEARCH_TIME)], row="astar-arm",
+                limit=LIMITS["plan-arm"]))
         if policy_entry is not None:
             _plan_shipped(demo, task, demo.out, (1, BEAM))
         if demo.stage("best plan", demo.write_best):
@@ -384,9 +401,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", type=float, default=540.0, help="overall time budget in s (default 540)")
     parser.add_argument("--train-config", default="experiments/demo.toml", help="policy config (default %(default)s)")
     parser.add_argument("--no-policy", action="store_true", help="skip training and the policy planner")
+    parser.add_argument("--no-arm-aware", action="store_true",
+                        help="skip the arm-aware A* plan (plan.json is then the shortest pure-sequence plan)")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
     args = parser.parse_args(argv)
     demo = run_demo(args.out, demo_entry(args.modules, args.seed, args.depth), budget=args.budget,
+                    arm_aware=not args.no_arm_aware,
                     policy_entry=None if args.no_policy else policy_demo_entry(args.seed),
                     train_config=args.train_config, figures=not args.no_figures)
     return 0 if demo.best_plan() is not None else 1

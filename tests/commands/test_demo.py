@@ -22,13 +22,17 @@ def test_demo_tiny_task_end_to_end(tmp_path):
     assert task.name == entry.task.name
     assert rules.check_plan(task, plan.actions).ok
     stages = {s.name: s for s in demo.stages}
-    for name in ("task", "plan reference", "plan astar", "best plan", "handle", "validate", "frame", "viewer"):
+    for name in ("task", "plan reference", "plan astar", "plan astar-arm", "best plan", "handle", "validate", "frame",
+                 "viewer"):
         if name == "frame" and "RECONFIG_GL_UNAVAILABLE" in os.environ:  # tests/conftest.py: no GL here
             assert "offscreen rendering is not available" in stages[name].detail
             continue
         assert stages[name].ok, (name, stages[name].detail)
     assert rules.check_plan(task, load_plan(tmp_path / "plan-astar.json").actions).ok
-    assert len(plan.actions) == min(len(p.plan.actions) for p in demo.plans)
+    # plan.json is the arm-aware plan, and the demo says so
+    assert demo.best_plan().planner == "astar-arm" and plan.extra["arm_aware"]
+    assert len(plan.actions) == min(len(p.plan.actions) for p in demo.plans if p.plan.extra.get("arm_aware"))
+    assert "arm-aware" in stages["best plan"].detail and "plan.json: astar-arm" in log.getvalue()
     assert (tmp_path / "motion.npz").exists() and (tmp_path / "validation.json").exists()
     if "RECONFIG_GL_UNAVAILABLE" not in os.environ:
         assert stages["frame"].detail.endswith("(arm motion)")
@@ -45,7 +49,7 @@ def test_demo_tiny_task_end_to_end(tmp_path):
 def test_demo_failed_stage_is_reported_and_demo_goes_on(tmp_path):
     entry = _tiny()
     bad = type(entry)(entry.task, entry.scramble_depth, entry.reference_plan[:-1] + ((0, 1, 0, 0),))
-    demo = run_demo(tmp_path, bad, planners=(), figures=False, video=False, log=io.StringIO())
+    demo = run_demo(tmp_path, bad, planners=(), arm_aware=False, figures=False, video=False, log=io.StringIO())
     by_name = {s.name: s for s in demo.stages}
     assert not by_name["plan reference"].ok and "breaks R1" in by_name["plan reference"].detail
     assert not by_name["best plan"].ok and "no planner" in by_name["best plan"].detail
