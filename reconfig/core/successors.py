@@ -25,6 +25,11 @@ _FACE_TOWARD = lattice.BODY_FACE.tolist()
 #: Facings are coded 0..6: 0 for orientation-free modules, 1 + world direction otherwise.
 _FACING_CODES = 7
 _NORMALS = lattice.FACE_NORMALS.tolist()
+#: ``_OPPOSITE[d]``: the direction opposite to ``d``.
+_OPPOSITE = [_NORMALS.index([-v for v in n]) for n in _NORMALS]
+#: States whose immovable modules ``MoveModel`` remembers (a greedy state, its lookahead and the
+#: tiebreaks of its children ask for the same states several times).
+_STUCK_CACHE = 4096
 
 
 class NeighbourCodes(dict):
@@ -96,6 +101,7 @@ class MoveModel:
         self.n_cells = self.side**3
         self.n_rolls = task.n_rolls
         self.neighbours = NeighbourCodes(task.bounds)
+        self._stuck: dict[tuple[int, ...], frozenset[int]] = {}  # cells -> immovable modules (memo)
         self.type_ids = task.type_ids().tolist()
         faces = task.functional_faces()
         #: Functional body face of each module, -1 for orientation-free modules.
@@ -157,15 +163,21 @@ class MoveModel:
 
     # -- moves ---------------------------------------------------------------------------------
 
-    def _immovable(self, cells, occupied) -> set[int]:
-        nb = self.neighbours
-        adjacency = [[occupied[c] for c in nb[cell] if c in occupied] for cell in cells]
-        stuck = articulation_points(adjacency)  # R5
-        stuck.update(m for m, a in enumerate(adjacency) if len(a) == 6)  # R6
-        stuck.add(0)  # R1
+    def _immovable(self, cells, occupied) -> frozenset[int]:
+        cells = tuple(cells)
+        stuck = self._stuck.get(cells)
+        if stuck is None:
+            nb = self.neighbours
+            adjacency = [[occupied[c] for c in nb[cell] if c in occupied] for cell in cells]
+            found = articulation_points(adjacency)  # R5
+            found.update(m for m, a in enumerate(adjacency) if len(a) == 6)  # R6
+            found.add(0)  # R1
+            if len(self._stuck) >= _STUCK_CACHE:
+                self._stuck.clear()
+            stuck = self._stuck[cells] = frozenset(found)
         return stuck
 
-    def immovable(self, cells) -> set[int]:
+    def immovable(self, cells) -> frozenset[int]:
         """Modules that no action can move now (R1, R5 or R6)."""
         return self._immovable(cells, {c: m for m, c in enumerate(cells)})
 
@@ -214,6 +226,24 @@ class MoveModel:
         cell = self.neighbours[cells[j]][d]
         rot = _ROLL[d][r][rotations[i]]
         return cells[:i] + (cell,) + cells[i + 1:], rotations[:i] + (rot,) + rotations[i + 1:]
+
+    def action_to(self, cells, rotations, i: int, t: int, rotation: int):
+        """A legal action that carries module ``i`` to cell ``t`` with ``rotation`` (its anchor:
+        the first neighbour of ``t`` in module order, then face order), or None if none is legal."""
+        occupied = {c: m for m, c in enumerate(cells)}
+        if i == 0 or t < 0 or t in occupied or i in self._immovable(cells, occupied):  # R1, R3..R6
+            return None
+        around = self.neighbours[t]
+        if all(c in occupied and c != cells[i] for c in around):  # R7
+            return None
+        anchors = sorted((occupied[c], _OPPOSITE[d]) for d, c in enumerate(around) if c in occupied)
+        for j, d in anchors:
+            if j == i:  # R2
+                continue
+            for r in range(self.n_rolls):  # R8
+                if _ROLL[d][r][rotations[i]] == rotation:
+                    return i, j, _FACE_TOWARD[rotations[j]][d], r
+        return None
 
     def successors(self, cells, rotations, wanted=None):
         """One legal action per distinct successor identity: yields ``(action, cell, rotation)``,

@@ -5,7 +5,8 @@ The score of a state is ``h``, the per-type assignment of modules to goal entrie
 facing, a count for the others, where the assignment is trivial). From each state the planner
 tries, in order: the moves that lower ``h`` (most first; ties go to the move that leaves the
 fewest misplaced modules pinned, i.e. unable to move because they hold the structure together
-or are enclosed, then the fewest goal cells blocked by a wrong module or out of reach); if
+or are enclosed, then the fewest goal cells blocked by a wrong module, out of reach or sealed
+(empty with every neighbour occupied, so R7 keeps it empty)); if
 there are none, the nearest path of at most ``lookahead`` moves to a lower ``h``
 (``search.best_first``, ``local_budget`` expansions, moving only misplaced modules and those
 that may have to make way); then the ``sideways`` best other moves by the same order (none by
@@ -14,6 +15,7 @@ state when a state has none left. Visited states are never entered again (cycle 
 plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
 ``node_budget``, ``time_budget`` or ``stuck`` (every option tried) rather than looping; an
 unsolved result carries the partial plan it stopped on (empty when it backtracked to the start).
+A solved plan is shortened by ``shorten.shorten`` (pairs of moves merged while legal).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
 from reconfig.plan.search import Assignment, PlanResult, best_first
+from reconfig.plan.shorten import shorten
 
 
 class _Tiebreak:
@@ -67,10 +70,12 @@ class _Tiebreak:
         return {self.model.split_element(e)[2]: e for e in key}
 
     def _poor(self, cell, at) -> int:
-        """1 if goal cell ``cell`` holds a wrong module, or is empty with no module next to it."""
+        """1 if goal cell ``cell`` holds a wrong module, or is empty with no module next to it or
+        with modules on every side (sealed: no move can fill it, R7)."""
         if cell in at:
             return 1 - self.h.satisfies(at[cell])
-        return int(not any(n in at or n == self.origin for n in self.model.neighbours[cell]))
+        around = [n in at or n == self.origin for n in self.model.neighbours[cell]]
+        return int(not any(around) or all(around))
 
     def _pinned(self, cells, at) -> int:
         return sum(1 for m in self.model.immovable(cells) if m and not self.h.satisfies(at[cells[m]]))
@@ -182,7 +187,7 @@ class _Greedy:
 def greedy(
     task: Task,
     *,
-    lookahead: int = 3,
+    lookahead: int = 6,
     local_budget: int = 300,
     restarts: int = 4,
     sideways: int = 0,
@@ -201,7 +206,8 @@ def greedy(
     ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``.
     ``rank_limit`` (default ``max(32, 8192 // N)``) caps the improving moves that get tiebreak
     scores; structures of more than ``focus_above`` modules get the focused lookahead
-    (docs/planners.md "Greedy at large N")."""
+    (docs/planners.md "Greedy at large N"). A solved plan is shortened (``shorten``) unless
+    ``model`` is a subclass that restricts moves (arm-aware), whose plan is kept as found."""
     if rank_limit is None:  # about the same tiebreak work per state at every N
         rank_limit = max(32, 8192 // task.n_modules)
     if lookahead < 1 or sideways < 0 or restarts < 0 or rank_limit < 1:
@@ -221,6 +227,8 @@ def greedy(
         generated += run.generated
         if status in ("solved", "time_budget") or expansions >= nodes:
             break
+    if status == "solved" and type(run.model) is MoveModel:  # a restricting model keeps its plan
+        plan = shorten(run.model, plan)
     return PlanResult("greedy", task.name, status, plan, expansions, time.perf_counter() - start,
                       None, int(h0), generated)
 

@@ -135,3 +135,41 @@ def test_assignment_beats_misplaced_when_facings_are_wrong():
     key = model.key(cells, rots)
     assert Misplaced(model).value(key) == 1
     assert Assignment(model).value(key) == 2
+
+
+@pytest.mark.parametrize("seed,n,roll,bounds", CASES[::3])
+def test_action_to_finds_a_legal_action_exactly_when_one_reaches_the_cell_and_rotation(seed, n, roll, bounds):
+    task = generate.scrambled_task(seed, n, 4, roll_actions=roll, bounds=bounds).task
+    model = MoveModel(task)
+    for state in _states(task, 4, seed):
+        cells, rots = _coded(model, state)
+        legal = rules.legal_mask(task, state)
+        reach = {}
+        for action in np.argwhere(legal):
+            after = rules.apply(task, state, action)
+            i = int(action[0])
+            reach.setdefault((i, model.encode(after.positions[i]), int(after.rotations[i])), True)
+        tried = set(reach) | {(i, t, q) for i in range(n) for t in model.neighbours[cells[-1]] for q in (rots[i], 0)}
+        for i, t, q in tried:
+            action = model.action_to(cells, rots, i, t, q)
+            assert (action is not None) == ((i, t, q) in reach), (i, t, q)
+            if action is not None:
+                assert legal[action]
+                assert model.apply(cells, rots, action)[0][i] == t and model.apply(cells, rots, action)[1][i] == q
+
+
+def test_immovable_modules_match_networkx_on_random_states_cached_or_not():
+    """R1, R5 (cut vertices, oracle: networkx) and R6 (enclosed), asked twice per state (memo)."""
+    import networkx as nx
+
+    for seed in range(3):
+        task = generate.independent_task(seed, 24, bounds=4).task
+        model = MoveModel(task)
+        for state in _states(task, 4, seed):
+            cells = _coded(model, state)[0]
+            at = {c: m for m, c in enumerate(cells)}
+            graph = nx.Graph([(m, at[n]) for m, c in enumerate(cells) for n in model.neighbours[c] if n in at])
+            enclosed = {m for m, c in enumerate(cells) if all(n in at for n in model.neighbours[c])}
+            expected = set(nx.articulation_points(graph)) | enclosed | {0}
+            assert model.immovable(cells) == expected
+            assert model.immovable(list(cells)) == expected  # the memo, asked with another sequence type

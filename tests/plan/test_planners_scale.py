@@ -51,6 +51,15 @@ def test_greedy_plans_check_at_64_modules():
         assert len(result.actions) >= result.lower_bound
 
 
+def test_greedy_plans_check_on_a_generated_64_module_pair():
+    """A freshly generated independent 64-module pair (not a suite task): solved, legal, and
+    never below the assignment bound it reports."""
+    task = generate.independent_task(7, 64, bounds=12).task
+    result = planners.plan(task, "greedy", time_budget=60)
+    assert result.solved and rules.check_plan(task, result.actions).ok
+    assert result.lower_bound >= 50 and len(result.actions) >= result.lower_bound
+
+
 @pytest.mark.parametrize("roll", [False, True])
 def test_greedy_candidate_filter_keeps_every_lowering_move(roll):
     """Every successor that lowers the assignment bound is among the moves greedy generates."""
