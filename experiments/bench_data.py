@@ -1,9 +1,11 @@
 """Behaviour cloning on different expert data, same budget each: the paper's reversed random
-walks against optimal A* plans of the same scrambles, and A* plans with independent start/goal
-pairs added; each policy then planned greedily and with a beam on held-out suites.
+walks against optimal A* plans of the same scrambles, A* plans with independent start/goal
+pairs added, and DAgger (A* plans, then A* relabelling of the states the policy visits); each
+policy then planned greedily and with a beam on held-out suites.
 
     python experiments/bench_data.py [--n-modules 8] [--scrambles 400] [--independent 100]
-        [--steps 1500] [--batch-size 256] [--widths 1 16] [--out out/bench/data.json]
+        [--steps 1500] [--batch-size 256] [--widths 1 16] [--variants walks astar ...]
+        [--dagger-states 8] [--out out/bench/data.json]
 
 The training tasks are fresh scrambles of depths drawn in [2, 12] (seeds 300000+) and
 independent pairs (seeds after them). Every variant trains the network of
@@ -11,6 +13,12 @@ experiments/ship-n8.toml from the same initial parameters for ``--steps`` Adam s
 ``--batch-size`` pairs (``train.bc.train``) and is saved as a run folder under ``--runs``; the
 rows are those of experiments/bench_beam.py (plans checked with the rules, moves / A* over the
 tasks both solved).
+
+DAgger (``dagger``), same total budget: BC on the A* plans for half the steps; that policy's
+greedy rollouts of the training scrambles; up to ``--dagger-states`` distinct unsolved states
+each rollout visited (after its start) become tasks of their own, solved by exact A*; BC then
+goes on from the half-way parameters (a fresh Adam state) for the other half of the steps on
+the A* plans plus those relabelled plans (every state along them labelled with its optimal move).
 """
 
 from __future__ import annotations
@@ -28,11 +36,14 @@ from bench_beam import policy_row  # noqa: E402
 from benchlib import write_record  # noqa: E402
 
 from reconfig.commands.experts import build_experts  # noqa: E402
+from reconfig.core import rules  # noqa: E402
 from reconfig.core.generate import CATALOGUE, independent_task, scrambled_task  # noqa: E402
-from reconfig.core.task import load_suite  # noqa: E402
+from reconfig.core.task import SuiteEntry, load_suite  # noqa: E402
 from reconfig.plan.search import astar  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "ship-n8.toml"
+VARIANTS = {"walks": "reversed walks", "astar": "A* plans", "independent": "A* plans + independent pairs",
+            "dagger": "DAgger (A* plans, then A* on the policy's states)"}
 
 
 def training_entries(n: int, scrambles: int, independent: int, seed: int = 300_000):
@@ -44,8 +55,10 @@ def training_entries(n: int, scrambles: int, independent: int, seed: int = 300_0
     return walks, pairs
 
 
-def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int, lr: float, seed: int) -> dict:
-    """BC of the ship-n8 network on the concatenated expert pairs; the run folder it saves."""
+def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int, lr: float, seed: int,
+                  start=None) -> dict:
+    """BC of the ship-n8 network on the concatenated expert pairs, from fresh parameters (seeded)
+    or from ``start``'s; the run folder it saves."""
     import jax
     import numpy as np
 
@@ -73,7 +86,7 @@ def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int,
                                 joined["action"])
     ac = make_actor_critic(config.network, EnvSpec(env.n_modules, env.n_rolls, env.n_types))
     first = jax.tree.map(lambda x: x[0], pairs["obs"])
-    params = ac.init(jax.random.PRNGKey(seed), first)
+    params = ac.init(jax.random.PRNGKey(seed), first) if start is None else start
     t0 = time.perf_counter()
     params, info = bc.train(params, ac.logits, pairs, jax.random.PRNGKey(seed + 1), steps=steps,
                             batch_size=batch_size, lr=lr)
@@ -89,6 +102,50 @@ def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int,
             "final_bc_accuracy": float(np.mean(np.asarray(info["bc_accuracy"])[-100:]))}
 
 
+def visited_states(run: Path, entries, per_task: int) -> list[SuiteEntry]:
+    """Up to ``per_task`` distinct unsolved states (after the start) of the greedy rollout of the
+    policy in ``run`` on each entry's task, each as a task with that start and the same goal."""
+    import dataclasses
+
+    from train.policy import Policy
+
+    policy = Policy.load(run)
+    tasks = [e.task for e in entries]
+    out = policy.evaluate(tasks)
+    visited = []
+    for task, actions, moves in zip(tasks, out["actions"], out["moves"]):
+        seen = set()
+        for k, state in enumerate(rules.replay(task, [rules.unflatten(task, int(a)) for a in actions[:int(moves)]])[1:]):
+            key = (state.positions.tobytes(), state.rotations.tobytes())
+            if len(seen) == per_task:
+                break
+            if key in seen or rules.distance(task, state) == 0:
+                continue
+            seen.add(key)
+            visited.append(SuiteEntry(dataclasses.replace(task, name=f"{task.name}-visit{k + 1}",
+                                                          positions=state.positions, rotations=state.rotations)))
+    return visited
+
+
+def dagger_variant(data, walks, run: Path, steps: int, batch_size: int, lr: float, seed: int,
+                   per_task: int) -> dict:
+    """The DAgger variant of the module docstring: its result, with the relabelled data's size."""
+    from train.policy import Policy
+
+    half = steps // 2
+    first = train_variant("DAgger, first half", [data["astar"]], run.with_name(run.name + "-half"), half, batch_size,
+                          lr, seed)
+    t0 = time.perf_counter()
+    visited = visited_states(Path(first["run"]), walks, per_task)
+    relabelled = build_experts("dagger", visited, "astar", {"node_budget": 20000})
+    label_s = time.perf_counter() - t0
+    result = train_variant(VARIANTS["dagger"], [data["astar"], relabelled], run, steps - half, batch_size, lr, seed,
+                           start=Policy.load(first["run"]).params)
+    result.update(train_s=first["train_s"] + result["train_s"], relabel_s=label_s, visited_states=len(visited),
+                  relabelled_pairs=relabelled.n_steps, half_run=first["run"])
+    return result
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n-modules", type=int, default=8)
@@ -101,6 +158,8 @@ def main(argv=None) -> int:
     parser.add_argument("--widths", type=int, nargs="+", default=[1, 16])
     parser.add_argument("--suites", nargs="+", default=["experiments/suites/heldout-n8.json",
                                                         "experiments/suites/heldout-n8-independent.json"])
+    parser.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS))
+    parser.add_argument("--dagger-states", type=int, default=8, help="relabelled states per rollout (DAgger)")
     parser.add_argument("--runs", default="runs/bench-data")
     parser.add_argument("--out", default="out/bench/data.json")
     args = parser.parse_args(argv)
@@ -111,8 +170,7 @@ def main(argv=None) -> int:
             "independent": build_experts("independent", pairs, "astar")}
     print(f"expert data in {time.perf_counter() - t0:.1f} s: " + ", ".join(f"{k} {v.n_steps} pairs"
                                                                         for k, v in data.items()))
-    variants = {"reversed walks": [data["walks"]], "A* plans": [data["astar"]],
-                "A* plans + independent pairs": [data["astar"], data["independent"]]}
+    parts = {"walks": [data["walks"]], "astar": [data["astar"]], "independent": [data["astar"], data["independent"]]}
     heldout = []
     for path in args.suites:
         name, entries = load_suite(path)
@@ -120,14 +178,23 @@ def main(argv=None) -> int:
         optimal = [len(r.actions) if r.solved else None for r in (astar(t, node_budget=20000) for t in tasks)]
         heldout.append((name, tasks, optimal))
     results = []
-    for v, (label, parts) in enumerate(variants.items()):
-        run = Path(args.runs) / f"variant{v}"
-        result = train_variant(label, parts, run, args.steps, args.batch_size, args.lr, args.seed)
+    for v, variant in enumerate(VARIANTS):
+        if variant not in args.variants:
+            continue
+        run, label = Path(args.runs) / f"variant{v}", VARIANTS[variant]
+        if variant == "dagger":
+            result = dagger_variant(data, walks, run, args.steps, args.batch_size, args.lr, args.seed,
+                                    args.dagger_states)
+        else:
+            result = train_variant(label, parts[variant], run, args.steps, args.batch_size, args.lr, args.seed)
         result["suites"] = {name: [policy_row(tasks, str(run), optimal, width=w) for w in args.widths]
                             for name, tasks, optimal in heldout}
         results.append(result)
         print(f"\n{label}: {result['pairs']} pairs of {result['tasks']} tasks, BC {result['train_s']:.0f} s, "
               f"final loss {result['final_bc_loss']:.3f}, accuracy {result['final_bc_accuracy']:.3f}")
+        if "visited_states" in result:
+            print(f"  relabelled {result['visited_states']} visited states with A* ({result['relabelled_pairs']} pairs, "
+                  f"{result['relabel_s']:.0f} s)")
         for name, rows in result["suites"].items():
             for r in rows:
                 ratio = "-" if r["moves_vs_astar"] is None else f"{r['moves_vs_astar']:.3f}"
