@@ -61,27 +61,37 @@ class Occupancy:
         lattice_cells = np.rint(cells).astype(np.int64)
         if np.any(lattice_cells != cells):
             raise ValueError("cells: not on the lattice (integer coordinates)")
-        self.low = lattice_cells.min(axis=0) - 2  # two empty layers around: ``near`` looks one cell out
+        self.low = lattice_cells.min(axis=0) - 2  # two empty layers around the cells
         self.grid = np.zeros(tuple(lattice_cells.max(axis=0) - self.low + 3), dtype=bool)
         self.grid[tuple((lattice_cells - self.low).T)] = True
         grown = self.grid.copy()
         for axis in range(3):  # a cell next to (or diagonally next to) an occupied one
             grown = grown | np.roll(grown, 1, axis) | np.roll(grown, -1, axis)
-        self.grown = grown
+        self.grown = grown  # (the empty layers keep np.roll from wrapping occupied cells round)
 
-    def near(self, points: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
-        """The pairs (point index, cell centre) of points (P, 3) and occupied cells whose cube,
-        grown by ``margin`` (< 0.5) on every side, holds the point: index (M,), centres (M, 3)."""
-        nearest = np.rint(points).astype(np.int64) - self.low
-        inside = np.all((nearest >= 0) & (nearest < self.grid.shape), axis=-1)
-        keep = np.flatnonzero(inside)
-        keep = keep[self.grown[tuple(nearest[keep].T)]]  # else no occupied cell within one
-        p = points[keep]
-        lo = np.ceil(p - 0.5 - margin).astype(np.int64) - self.low  # the one or two cells per axis
-        hi = np.floor(p + 0.5 + margin).astype(np.int64) - self.low
-        cells = np.where(self._CORNERS, hi[:, None, :], lo[:, None, :])  # (P', 8, 3), inside the padded grid
-        index, which = np.nonzero(self.grid[cells[..., 0], cells[..., 1], cells[..., 2]])
-        return keep[index], (cells[index, which] + self.low).astype(np.float64)
+    def lookup(self, grid: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """(...,) ``grid`` at integer ``cells`` (..., 3), False off the grid."""
+        local = cells - self.low
+        inside = np.all((local >= 0) & (local < grid.shape), axis=-1)
+        out = np.zeros(inside.shape, dtype=bool)
+        out[inside] = grid[tuple(local[inside].T)]
+        return out
+
+    def in_nearest(self, points: np.ndarray) -> np.ndarray:
+        """(P,): the point's nearest cell is occupied."""
+        return self.lookup(self.grid, np.rint(points).astype(np.int64))
+
+    def across_faces(self, points: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """For points (P, 3) whose nearest cell is free, the pairs (point index, cell centre) of
+        points and the occupied cells (next to the nearest one) whose cube grown by ``margin``
+        (< 0.5) on every side holds the point: index (M,), centres (M, 3)."""
+        nearest = np.rint(points).astype(np.int64)
+        offset = points - nearest
+        step = np.where(np.abs(offset) > 0.5 - margin - 1e-9, np.sign(offset), 0).astype(np.int64)
+        some = np.flatnonzero(step.any(axis=1) & self.lookup(self.grown, nearest))
+        cells = nearest[some, None, :] + self._CORNERS * step[some, None, :]  # (P', 8, 3)
+        index, which = np.nonzero(self.lookup(self.grid, cells))
+        return some[index], cells[index, which].astype(np.float64)
 
 
 def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
@@ -145,18 +155,31 @@ def arm_hits(base: np.ndarray, q: np.ndarray, cells: np.ndarray, spacing: float 
     points = link_points(base, q, spacing).reshape(-1, 3)
     for chunk in range(0, len(points), 4096):
         part = points[chunk:chunk + 4096]
-        index, centres = occupancy.near(part, ARM_RADIUS)  # a point deeper in a cube lies within this
+        if occupancy.in_nearest(part).any():  # a point inside a cube
+            return True
+        index, centres = occupancy.across_faces(part, ARM_RADIUS)  # a point deeper in a cube lies within this
         gap = np.maximum(np.abs(part[index] - centres) - 0.5, 0.0)
         if np.any(np.linalg.norm(gap, axis=1) < ARM_RADIUS - PENETRATION_TOL):
             return True
     tools = base @ kin.forward_kinematics(q)  # (S, 4, 4)
+    # the plate lies within 0.31 of the tool frame's origin: it can reach into a cube only from a
+    # sample whose origin's nearest cell is next to an occupied one; a plate point deeper in a
+    # cube than PENETRATION_TOL / 2 is in its nearest cell
+    tools = tools[occupancy.lookup(occupancy.grown, np.rint(tools[:, :3, 3]).astype(np.int64))]
     plate = (np.einsum("sij,pj->spi", tools[:, :3, :3], PLATE_POINTS) + tools[:, None, :3, 3]).reshape(-1, 3)
     for chunk in range(0, len(plate), 4096):
         part = plate[chunk:chunk + 4096]
-        index, centres = occupancy.near(part, 0.0)
-        if np.any(0.5 - np.max(np.abs(part[index] - centres), axis=1) > PENETRATION_TOL / 2):
+        part = part[occupancy.in_nearest(part)]
+        if np.any(0.5 - np.max(np.abs(part - np.rint(part)), axis=1) > PENETRATION_TOL / 2):
             return True
     return False
+
+
+def point_segment_distance(p, a, b) -> np.ndarray:
+    """Distance from the points p to the segments a-b (..., 3), of non-zero length."""
+    d = b - a
+    t = np.clip(np.sum((p - a) * d, -1) / np.sum(d * d, -1), 0.0, 1.0)
+    return np.linalg.norm(a + t[..., None] * d - p, axis=-1)
 
 
 def segment_distance(p1, q1, p2, q2) -> np.ndarray:
@@ -187,8 +210,16 @@ def self_hits(q: np.ndarray, grip: np.ndarray | None = None, spacing: float = 0.
             return True
     tools = kin.forward_kinematics(q)
     links = sorted(set(PLATE_LINKS) | (set(MODULE_LINKS) if grip is not None else set()))
-    points = {k: link_points(np.eye(4), q, spacing, (k,)) for k in links}
-    tool_frame = {k: np.einsum("sji,snj->sni", tools[:, :3, :3], p - tools[:, None, :3, 3]) for k, p in points.items()}
+    # a link point near the plate lies within 0.41 of the tool frame's origin, near the held
+    # module within 0.97 of its centre: only the samples whose link axis comes that near count
+    reach = {k: point_segment_distance(tools[:, :3, 3], *cores[k]) < 0.45 for k in PLATE_LINKS}
+    if grip is not None:
+        centre = (tools @ grip)[:, :3, 3]
+        for k in MODULE_LINKS:
+            reach[k] = reach.get(k, False) | (point_segment_distance(centre, *cores[k]) < 1.0)
+    points = {k: link_points(np.eye(4), q[reach[k]], spacing, (k,)) for k in links}
+    tool_frame = {k: np.einsum("sji,snj->sni", tools[reach[k], :3, :3], p - tools[reach[k], None, :3, 3])
+                  for k, p in points.items()}
     for k in PLATE_LINKS:
         local = tool_frame[k]
         radial = np.maximum(np.linalg.norm(local[..., :2], axis=-1) - PLATE_RADIUS, 0.0)
