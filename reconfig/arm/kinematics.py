@@ -176,15 +176,24 @@ def inverse_kinematics_batch(targets, q1_hint=0.0, plane_tol: float = 1e-7):
 def inverse_kinematics(target, q1_hint: float = 0.0, plane_tol: float = 1e-7) -> IKResult:
     """Closed-form inverse of ``forward_kinematics`` for one tool pose (4, 4) in the base frame:
     the distinct valid branches of ``inverse_kinematics_batch``."""
-    solutions, valid, reason = inverse_kinematics_batch(np.asarray(target)[None], q1_hint, plane_tol)
-    if reason[0]:
-        return IKResult(np.zeros((0, 5)), (), REASONS[reason[0]])
-    unique, names = [], []
-    for q, b in zip(solutions[0][valid[0]], np.array(BRANCHES)[valid[0]]):
-        if not any(float(np.max(np.abs(q - u))) < 1e-12 for u in unique):
-            unique.append(q)
-            names.append(tuple(str(x) for x in b))
-    return IKResult(np.stack(unique), tuple(names), None)
+    return inverse_kinematics_each(np.asarray(target)[None], q1_hint, plane_tol)[0]
+
+
+def inverse_kinematics_each(targets, q1_hint: float = 0.0, plane_tol: float = 1e-7) -> list[IKResult]:
+    """``inverse_kinematics`` of each tool pose (M, 4, 4), in one ``inverse_kinematics_batch``."""
+    solutions, valid, reason = inverse_kinematics_batch(targets, q1_hint, plane_tol)
+    out = []
+    for m in range(len(solutions)):
+        if reason[m]:
+            out.append(IKResult(np.zeros((0, 5)), (), REASONS[reason[m]]))
+            continue
+        unique, names = [], []
+        for q, b in zip(solutions[m][valid[m]], np.array(BRANCHES)[valid[m]]):
+            if not any(float(np.max(np.abs(q - u))) < 1e-12 for u in unique):
+                unique.append(q)
+                names.append(tuple(str(x) for x in b))
+        out.append(IKResult(np.stack(unique), tuple(names), None))
+    return out
 
 
 def solve_path(targets, q_start) -> tuple[np.ndarray | None, str | None, int]:

@@ -75,27 +75,54 @@ def _transfer_options(before: rules.State, after: rules.State, i: int, axis: int
     return out
 
 
-def _reaches(base: np.ndarray, pose: np.ndarray) -> bool:
-    local = to_local(base, pose)
-    if np.linalg.norm(local[:3, 3]) > kin.REACH + 1e-9:
+def _reaches(base: np.ndarray, poses: list[np.ndarray]) -> bool:
+    """Whether the closed-form IK reaches every one of the world tool ``poses`` from ``base``."""
+    local = np.stack([to_local(base, pose) for pose in poses])
+    if np.any(np.linalg.norm(local[:, :3, 3], axis=1) > kin.REACH + 1e-9):
         return False
-    return kin.inverse_kinematics(local).reachable
+    return not kin.inverse_kinematics_batch(local)[2].any()
 
 
-def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, dt: float):
-    """Joint samples of each phase of transfer ``t`` from the foothold frame ``base``, or
-    raise HandlingError. ``world`` holds the occupied cells ``before``, ``without`` (the
-    carried module) and ``after``; ``carry_cells`` are the A* waypoint cells of a blocked carry."""
-    cells = world["without"]
-    local = {name: to_local(base, pose) for name, pose in t.poses.items()}
+def _grasp_lines(base, t: Transfer, local: dict, world: dict, dt: float) -> list:
+    """Per IK branch of the pre-grasp pose from ``base``: ``(q_pre, approach, retreat)``, or the
+    reason (str) it fails; HandlingError when the pre-grasp pose is out of reach. It depends on
+    the grasp face only, so ``transfer_move`` asks once per foothold and grasp face."""
     first = kin.inverse_kinematics(local["pre_grasp"])
     if not first.reachable:
         raise HandlingError(f"grasp unreachable: {first.reason}")
-    last_error = "no IK branch"
+    out = []
     for q_pre in first.solutions:
         try:
             approach = clear_line(local["pre_grasp"], local["grasp"], q_pre, dt, "approach", base, world["before"])
-            retreat = clear_line(local["grasp"], local["p1"], approach[-1], dt, "pull-out", base, cells)
+            retreat = clear_line(local["grasp"], local["p1"], approach[-1], dt, "pull-out", base, world["without"])
+            out.append((q_pre, approach, retreat))
+        except (traj.SegmentError, HandlingError) as err:
+            out.append(str(err))
+    return out
+
+
+def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, dt: float, grasps: dict):
+    """Joint samples of each phase of transfer ``t`` from the foothold frame ``base``, or
+    raise HandlingError. ``world`` holds the occupied cells ``before``, ``without`` (the
+    carried module) and ``after``; ``carry_cells`` are the A* waypoint cells of a blocked carry;
+    ``grasps`` keeps ``_grasp_lines`` per foothold and grasp face."""
+    cells = world["without"]
+    local = {name: to_local(base, pose) for name, pose in t.poses.items()}
+    key = (base.tobytes(), t.grasp_dir)
+    if key not in grasps:
+        try:
+            grasps[key] = _grasp_lines(base, t, local, world, dt)
+        except HandlingError as err:
+            grasps[key] = err
+    if isinstance(grasps[key], HandlingError):
+        raise grasps[key]
+    last_error = "no IK branch"
+    for branch in grasps[key]:
+        if isinstance(branch, str):
+            last_error = branch
+            continue
+        q_pre, approach, retreat = branch
+        try:
             carry = _plan_carry(base, t, local, retreat[-1], cells, carry_cells, dt)
             dock = clear_line(local["p2"], local["dock"], carry[-1][-1], dt, "dock", base, cells)
             lift = clear_line(local["dock"], local["post_dock"], dock[-1], dt, "lift-off", base, world["after"])
@@ -141,16 +168,16 @@ def _waypoint_solutions(base, t: Transfer, cell, cells) -> list[np.ndarray]:
     """IK solutions holding the module at ``cell`` in any lattice orientation with the tool
     on a side whose neighbouring cell is free."""
     occupied = {tuple(int(x) for x in c) for c in cells}
-    out = []
     release = np.linalg.inv(t.grip)
+    tools = []
     for rotation in range(len(lattice.ROTATIONS)):
         tool = module_pose(cell, rotation) @ release
         tool_side = np.rint(2 * (tool[:3, 3] - cell)).astype(np.int64)
-        if tuple(int(x) for x in np.asarray(cell) + tool_side) in occupied:
-            continue
-        result = kin.inverse_kinematics(to_local(base, tool))
-        out.extend(result.solutions)
-    return out
+        if tuple(int(x) for x in np.asarray(cell) + tool_side) not in occupied:
+            tools.append(to_local(base, tool))
+    if not tools:
+        return []
+    return [q for result in kin.inverse_kinematics_each(np.stack(tools)) for q in result.solutions]
 
 
 def _candidate_footholds(before: rules.State, surf: surface.SurfaceMap, arm: ArmState, t: Transfer):
@@ -184,14 +211,15 @@ def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: R
     }
     carry_cells = carry_waypoints(surf_without, before, i, j, k)
     reasons: dict[str, int] = {}
+    grasps: dict = {}
     for t in _transfer_options(before, after, i, axis):
         for f in _candidate_footholds(before, surf_before, arm, t):
             base = foothold_frame(surf_before, f)
-            if not all(_reaches(base, t.poses[n]) for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")):
+            if not _reaches(base, [t.poses[n] for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")]):
                 reasons["ends out of reach"] = reasons.get("ends out of reach", 0) + 1
                 continue
             try:
-                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, world, carry_cells, rec.dt)
+                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, world, carry_cells, rec.dt, grasps)
             except HandlingError as err:
                 key = str(err).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
