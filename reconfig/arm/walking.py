@@ -1,5 +1,8 @@
 """Walking end over end along the A* face path of the surface map, latching the free end on
-the farthest face of the path within reach, then swapping base and tool."""
+the farthest face of the path within reach, then swapping base and tool. Where no face of the
+path beyond the current one can be latched, the arm steps off the path to another face within
+reach, nearest the goal on the surface map first (a farther foothold), and walks on from there
+along a new path; it gives up after ``MAX_DETOURS`` such steps."""
 
 from __future__ import annotations
 
@@ -15,18 +18,25 @@ from reconfig.arm.constants import LATCH_CLEARANCE
 from reconfig.arm.geometry import foothold_frame, latch_pose, swap_ends, to_local
 from reconfig.arm.recorder import ArmState, Recorder
 
+#: Steps off the face path (to a farther foothold within reach) a walk may take.
+MAX_DETOURS = 3
+#: Faces tried for one such step, nearest the goal first.
+DETOUR_FACES = 8
+
 
 def walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, rec: Recorder,
-         move: int) -> tuple[ArmState, int]:
+         move: int, max_detours: int = MAX_DETOURS) -> tuple[ArmState, int]:
     """Walk end over end to foothold ``goal`` along the A* face path on the structure at
     ``cells`` (whose map is ``surf``); returns the new arm state and the number of steps. Each
-    step latches on the farthest path face the arm reaches without hitting the structure."""
+    step latches on the farthest path face the arm reaches without hitting the structure; where
+    there is none, on another face within reach nearer the goal (``max_detours`` times)."""
     if arm.face == goal:
         return arm, 0
     path = surface.shortest_path(surf, arm.face, goal)
     if path is None:
         raise HandlingError(f"walking: no surface path from face {arm.face} to face {goal}")
-    at, steps = 0, 0
+    at, steps, detours, visited = 0, 0, 0, {arm.face}
+    to_goal = None
     while path[at] != goal:
         step = None
         for nxt in range(len(path) - 1, at, -1):
@@ -35,7 +45,17 @@ def walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, 
                 at = nxt
                 break
         if step is None:
-            raise HandlingError(f"walking: no face of the path beyond face {path[at]} is within reach")
+            if detours == max_detours:
+                raise HandlingError(f"walking: no face of the path beyond face {path[at]} is within reach "
+                                    f"({detours} steps off the path taken)")
+            to_goal = surface.hop_distances(surf, goal) if to_goal is None else to_goal
+            face, step = _detour(arm, surf, cells, path[at], to_goal, visited, rec.dt)
+            if step is None:
+                raise HandlingError(f"walking: no face of the path beyond face {path[at]} is within reach, "
+                                    f"nor another face nearer face {goal} ({detours} steps off the path taken)")
+            detours += 1
+            path, at = surface.shortest_path(surf, face, goal), 0
+        visited.add(path[at])
         to_pre, latch, swapped, lift = step
         rec.add(to_pre, "walk", arm, -1, move)
         rec.add(latch, "walk", arm, -1, move)
@@ -46,6 +66,21 @@ def walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, 
         arm = dataclasses.replace(swapped, q=lift[-1])
         steps += 1
     return arm, steps
+
+
+def _detour(arm: ArmState, surf, cells, stuck: int, to_goal: dict, visited: set, dt: float):
+    """A step from the arm's base onto a face off the path: the faces within reach not yet
+    stood on, fewer hops from the goal than ``stuck`` first (then the nearest to it in space),
+    at most ``DETOUR_FACES`` tried; ``(face, step)`` or ``(None, None)``."""
+    here = arm.frame[:3, 3]
+    faces = [f for f in surf.nodes if f not in visited and f in to_goal and f != stuck
+             and np.linalg.norm(surf.centre[f] - here) <= kin.REACH]
+    faces.sort(key=lambda f: (to_goal[f], float(np.linalg.norm(surf.centre[f] - here)), f))
+    for face in faces[:DETOUR_FACES]:
+        step = _try_step(arm, surf, cells, face, dt)
+        if step is not None:
+            return face, step
+    return None, None
 
 
 def _try_step(arm: ArmState, surf, cells, face: int, dt: float):

@@ -274,3 +274,27 @@ def test_relay_cells_within_reach_get_a_far_move_through_without_the_surface_pat
     monkeypatch.setattr(handling, "MAX_REACH_RELAYS", 0)
     stuck = handling.execute_plan(task, [move], dt=DT)
     assert "no relay works (0 on the surface path, 0 elsewhere in reach tried)" in stuck.report[0]["reason"]
+
+
+def test_walk_steps_off_the_face_path_to_a_farther_foothold():
+    # on this structure no face of the A* face path to face 16 can be latched at some point; the
+    # walk steps to another face within reach, nearer the goal, and gets there from it
+    task = generate.scrambled_task(0, 10, 6).task
+    state = rules.State.of(task)
+    surf = surface.build_surface_map(state.positions, state.rotations)
+    arm = handling.initial_arm(state)
+    cells = state.positions.astype(np.float64)
+    with pytest.raises(collision.HandlingError, match="walking: no face of the path"):
+        walking.walk(arm, surf, cells, 16, recorder.Recorder(0.05), 0, max_detours=0)
+    rec = recorder.Recorder(0.05)
+    end, steps = walking.walk(arm, surf, cells, 16, rec, 0)
+    assert end.face == 16 and steps >= 2
+    hops = [(e["from"], e["to"]) for e in rec.events if e["kind"] == "walk"]
+    path = surface.shortest_path(surf, arm.face, 16)
+    assert hops[0][0] == arm.face and hops[-1][1] == 16 and all(a[1] == b[0] for a, b in zip(hops, hops[1:]))
+    assert any(to not in path for _frm, to in hops)  # a foothold off the first path
+    q = np.array(rec.q)
+    assert kin.within_limits(q).all()
+    for frame_index in set(rec.foothold):  # the links stay out of the structure on every stretch
+        on = np.array(rec.foothold) == frame_index
+        assert not collision.arm_hits(rec.frames[frame_index], q[on], cells, self_check=False)
