@@ -18,6 +18,7 @@ from reconfig.arm import trajectory as traj
 from reconfig.arm.collision import HandlingError, carry_clear, clear_line, free_move
 from reconfig.arm.constants import LATCH_CLEARANCE, PULL_DISTANCE
 from reconfig.arm.geometry import canonical_x, foothold_frame, frame, module_pose, shifted, to_local, unit
+from reconfig.arm.reach import StateReach
 from reconfig.arm.recorder import ArmState, MoveReport, Recorder
 from reconfig.arm.walking import walk
 from reconfig.core import lattice, rules
@@ -200,6 +201,9 @@ def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: R
     """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first;
     the release is recorded as ``release_phase`` (``relay`` when the module is only put down)."""
     i, j, k, _r = action
+    if not StateReach(before.positions, before.rotations).feasible(action):  # a necessary condition
+        raise HandlingError("no single foothold reaches grasp and dock (ends out of reach: no free face reaches "
+                            "all six key poses)")
     after = rules.apply(task, before, action)
     axis = rules.docking_direction(before, j, k)
     surf_before = surface.build_surface_map(before.positions, before.rotations)
