@@ -1,7 +1,7 @@
 """Benchmark of arm motion over the held-out suites.
 
     .venv/bin/python experiments/bench_motion.py [--suites heldout-n8 heldout-n16 ...] [--limit K]
-        [--dt 0.05] [--mode reference|arm-aware] [--replan] [--motions DIR] [--out out/bench/motion.json]
+        [--dt 0.05] [--mode reference|arm-aware] [--replan] [--motions DIR] [--start S] [--out out/bench/motion.json]
 
 ``--mode reference`` (default): execute every task's reference plan (``--replan``: replanning
 with arm-aware A* where a move fails, instead of stopping). Per suite: fraction of moves
@@ -104,9 +104,9 @@ def _executed_as_planned(plan, motion) -> int:
     return len(plan) if not events else int(events[0]["move"])
 
 
-def bench_arm_aware(path: Path, limit: int | None, dt: float, motions: Path | None, partial=None) -> dict:
+def bench_arm_aware(path: Path, limit: int | None, dt: float, motions: Path | None, partial=None, start: int = 0) -> dict:
     name, entries = load_suite(path)
-    entries = entries[:limit]
+    entries = entries[start:limit]
     replanner = _replanner()
     astar = planners.search_of("astar")
     rows = []
@@ -218,6 +218,7 @@ def main(argv=None) -> int:
     parser.add_argument("--suites", nargs="+", default=list(DEFAULT_SUITES))
     parser.add_argument("--suite-dir", default="experiments/suites")
     parser.add_argument("--limit", type=int, default=None, help="first K tasks of each suite")
+    parser.add_argument("--start", type=int, default=0, help="arm-aware mode: skip the first S tasks of each suite")
     parser.add_argument("--dt", type=float, default=0.05)
     parser.add_argument("--mode", choices=tuple(COLUMNS), default="reference")
     parser.add_argument("--replan", action="store_true", help="reference mode: replan where a move fails")
@@ -239,7 +240,8 @@ def main(argv=None) -> int:
             rows.append(bench_suite(path, args.limit, args.dt, args.replan))
         else:
             motions = None if args.motions is None else Path(args.motions)
-            rows.append(bench_arm_aware(path, args.limit, args.dt, motions, partial=lambda r: write([*rows, r])))
+            rows.append(bench_arm_aware(path, args.limit, args.dt, motions, partial=lambda r: write([*rows, r]),
+                                        start=args.start))
         write(rows)
     columns = COLUMNS[args.mode]
     widths = [max(len(h), *(len(f.format(r[k])) for r in rows)) for k, h, f in columns]
