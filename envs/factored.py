@@ -1,145 +1,258 @@
-"""The factorised action form for large N: the module to move, then the target face.
+"""The factorised action form for any N: the module to move, then the target face.
 
 The dense mask of DESIGN "Moves" has N * N * 6 * R entries (393,216 at N = 256 without rolls)
-and its R5 check holds N-bit rows (``envs.mask``: at most 32 modules). Here the same rules are
-split in two masks, composed exactly: ``module_mask`` (N,) says which modules have a legal move,
-``target_mask(i)`` (N, 6) which body faces ``k`` of which modules ``j`` module ``i`` may dock
-onto; action ``(i, j, k, r)`` is legal iff ``module_mask[i] & target_mask(i)[j, k]`` and
-``0 <= r < R``. R5 is one depth-first search from module 0 for the cut vertices (Tarjan's
-low points; ``7 N`` fixed steps of a ``fori_loop``), so any N works; R3, R4, R6 and R7 come from
-``envs.mask.offset_words`` and ``envs.mask.target_words``. Memory per state is O(N^2) while a
-mask is computed and N + 6 N booleans for the two masks.
+and ``envs.mask`` builds it from N x N pair words and 32-bit R5 rows (at most 32 modules). Here
+the same rules are split in two masks, composed exactly: ``module_mask`` (N,) says which modules
+have a legal move, ``target_mask(i)`` (N, 6) which body faces ``k`` of which modules ``j``
+module ``i`` may dock onto; action ``(i, j, k, r)`` is legal iff ``module_mask[i] &
+target_mask(i)[j, k]`` and ``0 <= r < R``. Both come from O(N) per-module words:
+
+- cells are looked up by sorting the modules' cell keys once (``Occupancy``), so each module's
+  face neighbours and its 24-bit neighbourhood word (``envs.tables``) cost 24 binary searches,
+  not N pair tests; R3, R4, R6 and R7 follow from those words (``envs.mask.target_bits``);
+- R5 for every module at once is Tarjan and Vishkin's parallel biconnectivity
+  (``cut_vertices``): a breadth-first spanning tree, preorder numbers and the low/high values of
+  its subtrees, and the connected components of the auxiliary graph on tree edges, each a
+  fixed-point iteration of elementwise gathers over the six faces (rounds: the tree's height,
+  or the components' diameter), no sequential search.
+
+The flat action index is the dense one (``reconfig.core.moves.encode``): module i's targets are
+the contiguous block ``[i * N * 6 * R, (i + 1) * N * 6 * R)``.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from flax import struct
 from jax import lax
 
 from envs import mask as masks
 from envs import tables
 from reconfig.core import moves
 
+#: Largest task bound the cell keys hold (10 bits per axis, cells up to ``bounds + 2`` away).
+MAX_BOUNDS = 509
+_KEY_OFFSET = 512
+_NORMALS = jnp.asarray(tables.NORMALS)
+_OPPOSITE = jnp.asarray(tables.OPPOSITE)
+_FREE_MASK = jnp.asarray(tables.FREE_MASK)
+#: Fixed-point rounds between convergence checks off the CPU (fewer loop-condition round trips
+#: on a GPU; an inner loop, not unrolled: XLA would fuse the rounds and recompute each gather).
+_GPU_ROUNDS_PER_CHECK = 4
+
+
+def _keys(cells: jax.Array) -> jax.Array:
+    c = cells + _KEY_OFFSET
+    return (c[..., 0] << 20) | (c[..., 1] << 10) | c[..., 2]
+
+
+@struct.dataclass
+class Occupancy:
+    """The modules' cells sorted by key, for ``occupant`` look-ups in O(log N)."""
+
+    keys: jax.Array  # (N,) sorted cell keys
+    order: jax.Array  # (N,) module of each sorted key
+
+    @classmethod
+    def of(cls, positions: jax.Array) -> Occupancy:
+        keys = _keys(positions)
+        order = jnp.argsort(keys).astype(jnp.int32)
+        return cls(keys[order], order)
+
+    def occupant(self, cells: jax.Array) -> jax.Array:
+        """The module in each cell (..., 3), -1 where it is empty."""
+        key = _keys(cells)
+        at = jnp.minimum(jnp.searchsorted(self.keys, key), self.keys.shape[0] - 1)
+        return jnp.where(self.keys[at] == key, self.order[at], -1)
+
+
+def neighbourhood(positions: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(faces, hood)``: ``faces[m, d]`` the module next to m along world direction d, -1 if
+    none, (N, 6) int32; ``hood[m]`` the 24-bit neighbourhood word of ``envs.tables``, (N,)."""
+    near = Occupancy.of(positions).occupant(positions[:, None, :] + jnp.asarray(tables.NEIGHBOURHOOD))  # (N, 24)
+    hood = jnp.sum(jnp.where(near >= 0, 1 << jnp.arange(24, dtype=jnp.int32), 0), axis=1, dtype=jnp.int32)
+    return near[:, :6], hood
+
 
 def module_neighbours(positions: jax.Array) -> jax.Array:
     """``[m, d]``: the module in the cell next to module m along world direction d, -1 if
     none; (N, 6) int32."""
-    diff = positions[None, :, :] - positions[:, None, :]  # [m, x] = pos[x] - pos[m]
-    hit = jnp.all(diff[:, :, None, :] == jnp.asarray(tables.NORMALS)[None, None], axis=-1)  # (N, N, 6)
-    return jnp.where(jnp.any(hit, axis=1), jnp.argmax(hit, axis=1), -1).astype(jnp.int32)
+    return neighbourhood(positions)[0]
+
+
+def _fixed_point(f, x):
+    """Iterate ``f`` from ``x`` until nothing changes (``f`` must be idempotent at its fixed
+    point); off the CPU ``_GPU_ROUNDS_PER_CHECK`` rounds between checks."""
+    per_check = 1 if jax.default_backend() == "cpu" else _GPU_ROUNDS_PER_CHECK
+
+    def rounds(y):
+        return f(y) if per_check == 1 else lax.fori_loop(0, per_check, lambda _, z: f(z), y)
+
+    def changed(a, b):
+        return jnp.any(jnp.stack([jnp.any(u != v) for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b))]))
+
+    def body(carry):
+        y, _ = carry
+        z = rounds(y)
+        return z, changed(y, z)
+
+    return lax.while_loop(lambda c: c[1], body, (x, jnp.bool_(True)))[0]
 
 
 def cut_vertices(neighbours: jax.Array) -> jax.Array:
     """R5 for every module at once: ``[m]`` is True when the structure without m falls apart
-    (m is a cut vertex), (N,) bool, for a connected structure. Iterative Tarjan from module 0:
-    each step either follows one of the current module's six faces or finishes it, so ``7 N``
-    steps visit everything."""
+    (m is a cut vertex), (N,) bool, for a face-connected structure with ``neighbours`` from
+    ``module_neighbours``. Tarjan-Vishkin: in a breadth-first spanning tree from module 0 with
+    preorder numbers ``pre`` and subtree sizes, ``low``/``high`` are the least/greatest ``pre``
+    a non-tree edge from a subtree reaches; tree edges (named by their child) are joined when a
+    non-tree edge links two unrelated subtrees, or when the child's subtree reaches outside its
+    parent's; m is a cut vertex exactly when its tree edges fall in two or more components."""
     n = neighbours.shape[0]
-    minus = jnp.full(n, -1, jnp.int32)
-    init = (jnp.int32(0), minus.at[0].set(0), jnp.zeros(n, jnp.int32), minus, jnp.zeros(n, jnp.int32),
-            jnp.int32(0), jnp.zeros(n, bool), jnp.int32(0), jnp.bool_(False))
+    ids = jnp.arange(n, dtype=jnp.int32)
+    big = jnp.int32(n + 1)
+    has = neighbours >= 0
+    nb = jnp.maximum(neighbours, 0)
+    root = ids == 0
 
-    def step(_, carry):
-        v, order, low, parent, ptr, counter, cut, root_children, done = carry
-        d = ptr[v]
-        follow = ~done & (d < 6)
-        w = neighbours[v, jnp.minimum(d, 5)]
-        ws = jnp.maximum(w, 0)
-        fresh = follow & (w >= 0) & (order[ws] < 0)
-        back = follow & (w >= 0) & (order[ws] >= 0) & (w != parent[v])
-        ptr = ptr.at[v].add(follow.astype(jnp.int32))
-        counter = counter + fresh.astype(jnp.int32)
-        order = order.at[ws].set(jnp.where(fresh, counter, order[ws]))
-        low = low.at[ws].set(jnp.where(fresh, counter, low[ws]))
-        parent = parent.at[ws].set(jnp.where(fresh, v, parent[ws]))
-        root_children = root_children + (fresh & (v == 0)).astype(jnp.int32)
-        low = low.at[v].set(jnp.where(back, jnp.minimum(low[v], order[ws]), low[v]))
-        finish = ~done & (d >= 6)
-        p = parent[v]
-        ps = jnp.maximum(p, 0)
-        up = finish & (p >= 0)
-        low = low.at[ps].set(jnp.where(up, jnp.minimum(low[ps], low[v]), low[ps]))
-        cut = cut.at[ps].set(cut[ps] | (up & (p != 0) & (low[v] >= order[ps])))
-        done = done | (finish & (p < 0))
-        v = jnp.where(fresh, w, jnp.where(up, p, v))
-        return v, order, low, parent, ptr, counter, cut, root_children, done
+    def gather(x):  # x[neighbour] per face, (N, 6)
+        return x[nb]
 
-    out = lax.fori_loop(0, 7 * n, step, init)
-    cut, root_children = out[6], out[7]
-    return cut.at[0].set(root_children > 1)
+    depth = _fixed_point(lambda d: jnp.minimum(d, jnp.min(jnp.where(has, gather(d) + 1, big), axis=1)),
+                         jnp.where(root, 0, big))
+    up = has & (gather(depth) == depth[:, None] - 1)
+    parent_dir = jnp.argmax(up, axis=1).astype(jnp.int32)
+    parent = jnp.where(root, -1, jnp.take_along_axis(nb, parent_dir[:, None], axis=1)[:, 0])
+    child = has & (gather(parent) == ids[:, None])  # [v, d]: the neighbour across d is v's child
+    tree_dir = child | (jnp.arange(6) == parent_dir[:, None]) & ~root[:, None]
+    non_tree = has & ~tree_dir
+
+    size = _fixed_point(lambda s: 1 + jnp.sum(jnp.where(child, gather(s), 0), axis=1), jnp.ones(n, jnp.int32))
+    sizes = jnp.where(child, gather(size), 0)
+    before = jnp.cumsum(sizes, axis=1) - sizes  # [p, d]: sizes of p's children across faces < d
+    ps = jnp.maximum(parent, 0)
+    offset = 1 + before[ps, _OPPOSITE[parent_dir]]  # parent sees v across the face opposite parent_dir
+    pre = _fixed_point(lambda p: jnp.where(root, 0, p[ps] + offset), jnp.zeros(n, jnp.int32))
+
+    low0 = jnp.minimum(pre, jnp.min(jnp.where(non_tree, gather(pre), big), axis=1))
+    high0 = jnp.maximum(pre, jnp.max(jnp.where(non_tree, gather(pre), -1), axis=1))
+    low, high = _fixed_point(
+        lambda lh: (jnp.minimum(low0, jnp.min(jnp.where(child, gather(lh[0]), big), axis=1)),
+                    jnp.maximum(high0, jnp.max(jnp.where(child, gather(lh[1]), -1), axis=1))),
+        (low0, high0))
+
+    pre_n, size_n = gather(pre), gather(size)
+    inside = (pre[:, None] <= pre_n) & (pre_n < (pre + size)[:, None])  # neighbour in v's subtree
+    above = (pre_n <= pre[:, None]) & (pre[:, None] < pre_n + size_n)  # v in the neighbour's subtree
+    unrelated = non_tree & ~inside & ~above
+    escapes = (low < pre[ps]) | (high >= pre[ps] + size[ps])  # v's subtree reaches outside its parent's
+    joined_up = ~root & (parent > 0) & escapes  # edge of v joined to the edge of its parent
+    joined = unrelated | (joined_up[:, None] & (jnp.arange(6) == parent_dir[:, None])) \
+        | (child & ~root[:, None] & gather(joined_up))
+
+    def spread(label):
+        label = jnp.minimum(label, jnp.min(jnp.where(joined, gather(label), big), axis=1))
+        return label[label]
+
+    label = _fixed_point(spread, ids)
+    child_label = gather(label)
+    split_below = jnp.any(child & (child_label != label[:, None]), axis=1)
+    root_split = jnp.min(jnp.where(child, child_label, big), axis=1) != jnp.max(jnp.where(child, child_label, -1), axis=1)
+    return jnp.where(root, root_split & jnp.any(child, axis=1), split_below)
 
 
-def _parts(positions: jax.Array, bounds: jax.Array):
-    """``(words, open_, free, movable)``: the pair words and target words of ``envs.mask``, and
-    R1, R5, R6 per module, (N,) bool."""
+@struct.dataclass
+class Parts:
+    """The per-module words both masks are composed from (DESIGN "Moves", world directions):
+    ``open_`` (N,) 6-bit: the cell next to j along d is in bounds and empty (R3, R4); ``free``:
+    it also has an empty neighbour with everyone in place (R7 for any mover); ``movable`` (N,)
+    bool: R1, R5, R6; ``positions``, ``rotations``."""
+
+    positions: jax.Array
+    rotations: jax.Array
+    open_: jax.Array
+    free: jax.Array
+    movable: jax.Array
+    reaches: jax.Array  # (N,) bool: some target of module i passes R2, R3, R4 and R7
+
+
+def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> Parts:
+    """The ``Parts`` of a configuration, in O(N log N) work plus the R5 fixed points."""
     n = positions.shape[0]
-    words = masks.offset_words(positions)
-    open_, free, hood = masks.target_words(positions, bounds, words)
+    faces, hood = neighbourhood(positions)
+    open_, free = masks.target_bits(positions, hood, bounds)
     grip = (hood & tables.FACE_MASK) != tables.FACE_MASK
-    movable = (jnp.arange(n) != 0) & grip & ~cut_vertices(module_neighbours(positions))
-    return words, open_, free, movable
+    movable = (jnp.arange(n) != 0) & grip & ~cut_vertices(faces)
+    # a free target of another module, or an open cell next to i with another neighbour (i leaves it: R7)
+    has_free = free != 0
+    other_free = jnp.sum(has_free, dtype=jnp.int32) - has_free.astype(jnp.int32) > 0
+    anchored = (hood[:, None] & _FREE_MASK[None, :]) != 0  # (N, 6): the cell next to i along e touches another module
+    beside = jnp.any(((open_[:, None] >> jnp.arange(6)) & 1).astype(bool) & anchored, axis=1)
+    return Parts(positions, rotations, open_, free, movable, other_free | beside)
 
 
-def _target_words(words, open_, free, i) -> jax.Array:
+def module_mask_of(p: Parts) -> jax.Array:
+    """(N,) bool: modules that have at least one legal move (R1..R7)."""
+    return p.movable & p.reaches
+
+
+def target_words(p: Parts, i) -> jax.Array:
     """(N,) 6-bit words over world directions of the targets next to each j that module i may
-    move to (R2, R3, R4, R7): free ones, and those enclosed but for i's own cell."""
-    n = words.shape[0]
-    vacated = (words[:, i] >> 24) & open_
-    return jnp.where(jnp.arange(n) != i, free | vacated, 0)
+    move to (R2, R3, R4, R7): free ones, and open ones next to i's own cell (it leaves it)."""
+    n = p.positions.shape[0]
+    cells = p.positions[:, None, :] + _NORMALS[None]  # (N, 6, 3)
+    touches_i = jnp.sum(jnp.abs(cells - p.positions[i]), axis=-1) == 1
+    beside = jnp.sum(jnp.where(touches_i, 1 << jnp.arange(6, dtype=jnp.int32), 0), axis=1, dtype=jnp.int32)
+    return jnp.where(jnp.arange(n) != i, p.free | (p.open_ & beside), 0)
 
 
-def _modules(words, open_, free, movable) -> jax.Array:
-    n = words.shape[0]
-    vacated = (words.T >> 24) & open_[None, :]  # [i, j]
-    reach = jnp.where(jnp.eye(n, dtype=bool), 0, free[None, :] | vacated)
-    return movable & jnp.any(reach != 0, axis=1)
-
-
-def _targets(words, open_, free, movable, rotations, i) -> jax.Array:
-    direction = moves.all_docking(rotations)  # (N, 6): [j, k] -> d
-    ok = _target_words(words, open_, free, i)
-    return movable[i] & (((ok[:, None] >> direction) & 1) != 0)
+def target_mask_of(p: Parts, i) -> jax.Array:
+    """(N, 6) bool: ``[j, k]`` when module ``i`` may dock onto body face ``k`` of module ``j``
+    (all False when ``i`` cannot move)."""
+    direction = moves.all_docking(p.rotations)  # (N, 6): [j, k] -> d
+    ok = target_words(p, i)
+    return p.movable[i] & (((ok[:, None] >> direction) & 1) != 0)
 
 
 def module_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> jax.Array:
     """(N,) bool: modules that have at least one legal move (R1..R7)."""
-    del rotations  # which modules can move does not depend on the poses
-    return _modules(*_parts(positions, bounds))
+    return module_mask_of(parts(positions, rotations, bounds))
 
 
 def target_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i) -> jax.Array:
-    """(N, 6) bool: ``[j, k]`` when module ``i`` may dock onto body face ``k`` of module ``j``
-    (all False when ``i`` cannot move)."""
-    return _targets(*_parts(positions, bounds), rotations, i)
+    """(N, 6) bool: ``[j, k]`` when module ``i`` may dock onto body face ``k`` of module ``j``."""
+    return target_mask_of(parts(positions, rotations, bounds), i)
 
 
 def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:
     """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N."""
-    words, open_, free, movable = _parts(positions, bounds)
-    ok = _target_words(words, open_, free, i)[j]
+    p = parts(positions, rotations, bounds)
+    ok = target_words(p, i)[j]
     d = moves.docking(rotations[j], k)
-    return movable[i] & (((ok >> d) & 1) != 0)
+    return p.movable[i] & (((ok >> d) & 1) != 0)
 
 
-def dense_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int) -> jax.Array:
-    """The two masks composed into the dense (N, N, 6, R) form (for checks at small N)."""
+def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int) -> jax.Array:
+    """The two masks composed into the dense (N, N, 6, R) form, equal to ``envs.mask.legal_mask``
+    (and ``reconfig.core.rules.legal_mask``) for any N."""
     n = positions.shape[0]
-    parts = _parts(positions, bounds)
-    rows = jax.vmap(lambda i: _targets(*parts, rotations, i))(jnp.arange(n))
-    full = _modules(*parts)[:, None, None] & rows
+    p = parts(positions, rotations, bounds)
+    rows = jax.vmap(lambda i: target_mask_of(p, i))(jnp.arange(n))
+    full = module_mask_of(p)[:, None, None] & rows
     return jnp.broadcast_to(full[..., None], (n, n, 6, n_rolls))
 
 
 def random_move(key: jax.Array, positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int):
     """A uniformly random legal module, then a uniformly random legal target of it and roll:
-    ``(i, j, k, r)`` int32, and whether any move was legal."""
+    ``(i, j, k, r)`` int32, and whether any move was legal (``envs.wrappers.pick_legal`` on each
+    mask: O(N) per draw, never the dense mask)."""
+    from envs.wrappers import pick_legal  # envs.wrappers imports envs.env, which imports this module
+
     n = positions.shape[0]
-    pick_module, pick_target, pick_roll = jax.random.split(key, 3)
-    parts = _parts(positions, bounds)
-    movable = _modules(*parts)
-    i = jax.random.categorical(pick_module, jnp.where(movable, 0.0, -jnp.inf))
-    targets = _targets(*parts, rotations, i).reshape(-1)
-    t = jax.random.categorical(pick_target, jnp.where(targets, 0.0, -jnp.inf))
-    r = jax.random.randint(pick_roll, (), 0, n_rolls)
-    return (i.astype(jnp.int32), (t // 6).astype(jnp.int32), (t % 6).astype(jnp.int32), r), jnp.any(movable) & (n > 1)
+    bits = jax.random.bits(key, (3,), jnp.uint32)
+    p = parts(positions, rotations, bounds)
+    movable = module_mask_of(p)
+    i = pick_legal(bits[0], movable)
+    t = pick_legal(bits[1], target_mask_of(p, i).reshape(-1))
+    r = lax.rem(bits[2], jnp.uint32(n_rolls)).astype(jnp.int32)
+    return (i, t // 6, t % 6, r), jnp.any(movable) & (n > 1)

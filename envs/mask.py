@@ -75,7 +75,7 @@ def _direction_bits(flags: jax.Array) -> jax.Array:
     return jnp.sum(jnp.where(flags, 1 << jnp.arange(6, dtype=jnp.int32), 0), axis=-1, dtype=jnp.int32)
 
 
-def _target_bits(positions: jax.Array, hood: jax.Array, bounds: jax.Array):
+def target_bits(positions: jax.Array, hood: jax.Array, bounds: jax.Array):
     """``open_`` and ``free`` words of ``target_words`` for any leading shape: positions (..., 3),
     their neighbourhood words ``hood`` (...)."""
     cells = positions[..., None, :] + jnp.asarray(tables.NORMALS)
@@ -91,7 +91,7 @@ def target_words(positions: jax.Array, bounds: jax.Array, words: jax.Array):
     ``open_`` when it is in bounds and empty (R3, R4), ``free`` when it also has an empty
     neighbour with everyone in place (R7 for any mover)."""
     hood = jnp.sum(words & tables.NEIGHBOURHOOD_MASK, axis=1, dtype=jnp.int32)  # distinct bits
-    return (*_target_bits(positions, hood, bounds), hood)
+    return (*target_bits(positions, hood, bounds), hood)
 
 
 def legal_world(positions: jax.Array, bounds: jax.Array) -> jax.Array:
@@ -131,7 +131,7 @@ def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, 
     near_j = _offset_bits(positions - positions[j])
     hood_i = jnp.sum(near_i & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
     hood_j = jnp.sum(near_j & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
-    open_, free = _target_bits(positions[j], hood_j, bounds)
+    open_, free = target_bits(positions[j], hood_j, bounds)
     direction = moves.docking(rotations[j], k)
     removed = _u32(1) << jnp.asarray(i, jnp.uint32)
     grip = (hood_i & tables.FACE_MASK) != tables.FACE_MASK

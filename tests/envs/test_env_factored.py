@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import networkx as nx
 import numpy as np
 import pytest
 
@@ -32,7 +33,7 @@ def _arrays(task, state):
 
 @pytest.mark.parametrize("n,roll", [(4, False), (9, True), (16, False)])
 def test_composed_masks_equal_reference_and_dense(n, roll):
-    dense = jax.jit(factored.dense_mask, static_argnums=3)
+    dense = jax.jit(factored.legal_mask, static_argnums=3)
     jax_dense = jax.jit(envs.legal_mask, static_argnums=3)
     modules = jax.jit(factored.module_mask)
     for task, state in _states(n, roll):
@@ -56,6 +57,39 @@ def test_cut_vertices_equal_tarjan_at_64_modules():
         expected = articulation_points(adjacency)
         got = np.flatnonzero(np.asarray(cut(jnp.asarray(task.positions, jnp.int32))))
         assert set(got.tolist()) == expected
+
+
+def _grid_structures(n: int, count: int, seed: int = 1):
+    """``count`` random face-connected sets of ``n`` cells (breadth-first from a random cell of
+    a dense random box: many cycles and cross edges), in random module order, with their face
+    graph."""
+    rng = np.random.default_rng(seed + n)
+    out = []
+    while len(out) < count:
+        side = int(rng.integers(3, 7))
+        cells = [tuple(int(v) for v in c) for c in np.argwhere(rng.random((side,) * 3) < rng.uniform(0.4, 0.9))]
+        graph = nx.Graph()
+        graph.add_nodes_from(cells)
+        graph.add_edges_from((a, b) for a in cells for b in cells if sum(abs(x - y) for x, y in zip(a, b)) == 1)
+        if len(cells) < n:
+            continue
+        start = cells[int(rng.integers(len(cells)))]
+        part = [start] + [b for _, b in nx.bfs_edges(graph, start)]
+        if len(part) < n:
+            continue
+        order = [part[m] for m in rng.permutation(n)]
+        out.append((order, graph.subgraph(order)))
+    return out
+
+
+def test_cut_vertices_equal_networkx():
+    """R5 (Tarjan-Vishkin fixed points) against networkx's articulation points on dense random
+    structures, where breadth-first trees have many cross edges."""
+    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p)))
+    for order, graph in [s for n in (2, 7, 24) for s in _grid_structures(n, 60)]:
+        expected = {order.index(c) for c in nx.articulation_points(graph)}
+        got = np.flatnonzero(np.asarray(cut(jnp.asarray(order, jnp.int32))))
+        assert set(got.tolist()) == expected, order
 
 
 def test_random_move_is_legal_at_40_modules():
