@@ -10,11 +10,12 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
-from envs import mask as masks
+from envs import factored
 from envs import state as st
-from envs.bank import TaskBank, bank_from_tasks, check_compatible, tasks_of
+from envs.bank import bank_from_tasks, check_compatible, tasks_of
 from envs.observation import Observation, observe
 from reconfig.core import lattice, moves
 from reconfig.core.task import SuiteEntry, Task, load_suite, load_task
@@ -58,7 +59,9 @@ class TimeStep:
 class Env(struct.PyTreeNode):
     """Environment over a task source (a ``TaskBank`` or a ``generator.WalkGenerator``: anything
     with ``sample(key) -> TaskArrays``). A pytree: pass it as a jit argument to keep a large bank
-    out of the compiled constants."""
+    out of the compiled constants. ``actions`` (``envs.factored.ACTION_FORMS``) picks how the
+    rules are evaluated: ``"dense"`` (``envs.mask``, N <= 32) or ``"factored"`` (module mask and
+    target masks, any N); the flat actions, the masks and every step are the same."""
 
     source: Any
     params: EnvParams
@@ -66,6 +69,7 @@ class Env(struct.PyTreeNode):
     roll_actions: bool = struct.field(pytree_node=False)
     type_names: tuple[str, ...] = struct.field(pytree_node=False)
     arm_mask_fn: ArmMaskFn | None = struct.field(pytree_node=False, default=None)
+    actions: str = struct.field(pytree_node=False, default="dense")
 
     @property
     def n_rolls(self) -> int:
@@ -91,7 +95,7 @@ class Env(struct.PyTreeNode):
         arm = None if self.arm_mask_fn is None else self.arm_mask_fn(task, positions, rotations)
         return observe(
             task, positions, rotations, n_types=self.n_types, n_rolls=self.n_rolls,
-            steps=steps, max_steps=self.params.max_steps, arm_mask=arm,
+            steps=steps, max_steps=self.params.max_steps, arm_mask=arm, actions=self.actions,
         )
 
     def observe(self, state: st.EnvState) -> Observation:
@@ -126,7 +130,7 @@ class Env(struct.PyTreeNode):
         legal, an illegal one changes nothing); with one it is recomputed from the next mask."""
         n, p = self.n_modules, self.params
         i, j, k, r, in_range = moves.decode(action, n, self.n_rolls)
-        legal = in_range & masks.action_legal(state.positions, state.rotations, state.task.bounds, i, j, k)
+        legal = in_range & factored.action_rules(self.actions)[1](state.positions, state.rotations, state.task.bounds, i, j, k)
         moved_p, moved_q = moves.apply(state.positions, state.rotations, i, j, k, r)
         positions = jnp.where(legal, moved_p, state.positions)
         rotations = jnp.where(legal, moved_q, state.rotations)
@@ -159,26 +163,24 @@ class Env(struct.PyTreeNode):
         return nxt, TimeStep(obs, reward, discount, terminated, truncated, extras)
 
 
-def _check_size(n: int) -> None:
-    if n > masks.MAX_MODULES:
-        raise ValueError(f"the JAX environment holds at most {masks.MAX_MODULES} modules, got {n}")
-
-
 def from_bank(
-    bank: TaskBank, *, n_modules: int, roll_actions: bool, type_names: Sequence[str],
-    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None,
+    bank, *, n_modules: int, roll_actions: bool, type_names: Sequence[str],
+    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None, actions: str = "dense",
 ) -> Env:
-    """An environment that draws each episode's task from ``bank``."""
-    _check_size(n_modules)
-    return Env(bank, params or EnvParams(), n_modules, roll_actions, tuple(type_names), arm_mask_fn)
+    """An environment that draws each episode's task from ``bank`` (a ``TaskBank``, or any
+    source whose ``tasks`` or ``goals`` stack its task arrays)."""
+    stacked = bank.tasks if hasattr(bank, "tasks") else bank.goals
+    factored.check_size(n_modules, int(np.max(np.asarray(stacked.bounds))), actions)
+    return Env(bank, params or EnvParams(), n_modules, roll_actions, tuple(type_names), arm_mask_fn, actions)
 
 
 def from_suite(
     path_or_tasks: str | os.PathLike | Sequence[Task | SuiteEntry], *,
-    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None,
+    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None, actions: str = "dense",
 ) -> Env:
     """An environment that draws a task of a suite (a ``reconfig-suite/1`` file, or a list of
-    tasks or suite entries) uniformly at every reset. All tasks must share N and roll setting."""
+    tasks or suite entries) uniformly at every reset. All tasks must share N and roll setting;
+    ``actions`` as in ``Env``."""
     if isinstance(path_or_tasks, (str, os.PathLike)):
         _name, entries = load_suite(path_or_tasks)
         path_or_tasks = entries
@@ -187,14 +189,15 @@ def from_suite(
     names = st.type_vocabulary(tasks)
     return from_bank(
         bank_from_tasks(tasks, names), n_modules=n, roll_actions=roll, type_names=names,
-        params=params, arm_mask_fn=arm_mask_fn,
+        params=params, arm_mask_fn=arm_mask_fn, actions=actions,
     )
 
 
 def from_task(
-    task: Task | str | os.PathLike, *, params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None
+    task: Task | str | os.PathLike, *, params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None,
+    actions: str = "dense",
 ) -> Env:
     """An environment whose every reset starts ``task`` (a ``Task`` or a task file path)."""
     if not isinstance(task, Task):
         task = load_task(task)
-    return from_suite([task], params=params, arm_mask_fn=arm_mask_fn)
+    return from_suite([task], params=params, arm_mask_fn=arm_mask_fn, actions=actions)

@@ -31,6 +31,8 @@ from envs import mask as masks
 from envs import tables
 from reconfig.core import moves
 
+#: ``Env.actions`` (``[env] actions``): the dense rules of ``envs.mask`` (N <= 32) or these (any N).
+ACTION_FORMS = ("dense", "factored")
 #: Largest task bound the cell keys hold (10 bits per axis, cells up to ``bounds + 2`` away).
 MAX_BOUNDS = 509
 _KEY_OFFSET = 512
@@ -244,15 +246,34 @@ def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_
 
 def random_move(key: jax.Array, positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int):
     """A uniformly random legal module, then a uniformly random legal target of it and roll:
-    ``(i, j, k, r)`` int32, and whether any move was legal (``envs.wrappers.pick_legal`` on each
-    mask: O(N) per draw, never the dense mask)."""
-    from envs.wrappers import pick_legal  # envs.wrappers imports envs.env, which imports this module
-
+    ``(i, j, k, r)`` int32, and whether any move was legal (Gumbel-max over each mask, finite
+    ``finfo.min`` logits off it: O(N) per draw, never the dense mask)."""
     n = positions.shape[0]
-    bits = jax.random.bits(key, (3,), jnp.uint32)
+    pick_module, pick_target, pick_roll = jax.random.split(key, 3)
     p = parts(positions, rotations, bounds)
     movable = module_mask_of(p)
-    i = pick_legal(bits[0], movable)
-    t = pick_legal(bits[1], target_mask_of(p, i).reshape(-1))
-    r = lax.rem(bits[2], jnp.uint32(n_rolls)).astype(jnp.int32)
+    low = jnp.finfo(jnp.float32).min
+    i = jax.random.categorical(pick_module, jnp.where(movable, 0.0, low)).astype(jnp.int32)
+    t = jax.random.categorical(pick_target, jnp.where(target_mask_of(p, i).reshape(-1), 0.0, low)).astype(jnp.int32)
+    r = jax.random.randint(pick_roll, (), 0, n_rolls)
     return (i, t // 6, t % 6, r), jnp.any(movable) & (n > 1)
+
+
+def action_rules(actions: str):
+    """``(legal_mask, action_legal)`` of an action form (``ACTION_FORMS``), both with the
+    signatures of ``envs.mask``'s; the same rules, so the same masks, either way."""
+    if actions == "dense":
+        return masks.legal_mask, masks.action_legal
+    if actions == "factored":
+        return legal_mask, action_legal
+    raise ValueError(f"actions: expected one of {ACTION_FORMS}, got {actions!r}")
+
+
+def check_size(n_modules: int, bounds: int, actions: str) -> None:
+    """ValueError when an action form cannot hold ``n_modules`` modules or ``bounds``."""
+    action_rules(actions)
+    if actions == "dense" and n_modules > masks.MAX_MODULES:
+        raise ValueError(f"the dense action form holds at most {masks.MAX_MODULES} modules, got {n_modules} "
+                         "(actions = \"factored\" holds any N)")
+    if actions == "factored" and bounds > MAX_BOUNDS:
+        raise ValueError(f"the factorised action form holds bounds up to {MAX_BOUNDS}, got {bounds}")

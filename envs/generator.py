@@ -15,9 +15,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from envs import factored, tables
 from envs import mask as masks
 from envs import state as st
-from envs import tables
 from envs.bank import TaskBank, check_compatible, tasks_of
 from envs.env import ArmMaskFn, Env, EnvParams, from_bank
 from envs.wrappers import pick_legal
@@ -51,12 +51,14 @@ def invertible(positions: jax.Array, rotations: jax.Array, n_rolls: int) -> jax.
 
 class WalkGenerator(struct.PyTreeNode):
     """Task source (``sample(key) -> TaskArrays``) of reversed random walks from ``goals``: a
-    stack of task arrays whose start configuration satisfies their goal."""
+    stack of task arrays whose start configuration satisfies their goal; ``actions`` as in
+    ``envs.Env`` (how the legal mask of each walk step is computed)."""
 
     goals: st.TaskArrays
     min_depth: int = struct.field(pytree_node=False)
     max_depth: int = struct.field(pytree_node=False)
     n_rolls: int = struct.field(pytree_node=False)
+    actions: str = struct.field(pytree_node=False, default="dense")
 
     def walk(self, key: jax.Array) -> Walk:
         """One task: f in [min_depth, max_depth] random legal invertible moves, never the same
@@ -65,11 +67,12 @@ class WalkGenerator(struct.PyTreeNode):
         goal = jax.tree.map(lambda x: x[jax.random.randint(goal_key, (), 0, x.shape[0])], self.goals)
         depth = jax.random.randint(depth_key, (), self.min_depth, self.max_depth + 1)
         n, rolls = goal.positions.shape[0], self.n_rolls
+        legal_mask = factored.action_rules(self.actions)[0]
 
         def body(carry, xs):
             p, q, last, end_p, end_q, end_len = carry
             t, u = xs
-            allowed = masks.legal_mask(p, q, goal.bounds, rolls) & invertible(p, q, rolls)
+            allowed = legal_mask(p, q, goal.bounds, rolls) & invertible(p, q, rolls)
             other = allowed & (jnp.arange(n) != last)[:, None, None, None]
             allowed = jnp.where(jnp.any(other), other, allowed).reshape(-1)
             action = pick_legal(u, allowed)
@@ -114,18 +117,20 @@ def solved_configuration(item: Task | SuiteEntry) -> Task:
 
 def from_generator(
     goals: Sequence[Task | SuiteEntry], min_depth: int, max_depth: int, *,
-    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None,
+    params: EnvParams | None = None, arm_mask_fn: ArmMaskFn | None = None, actions: str = "dense",
 ) -> Env:
     """An environment whose every reset is a fresh reversed random walk of f in
-    [min_depth, max_depth] moves from one of ``goals`` (solved tasks, or entries with plans)."""
+    [min_depth, max_depth] moves from one of ``goals`` (solved tasks, or entries with plans);
+    ``actions`` as in ``envs.Env``."""
     if not 1 <= min_depth <= max_depth:
         raise ValueError(f"need 1 <= min_depth <= max_depth, got {min_depth}, {max_depth}")
     tasks = [solved_configuration(g) for g in goals]
     n, roll = check_compatible(tasks_of(tasks))
     names = st.type_vocabulary(tasks)
     source = WalkGenerator(st.stack([st.task_arrays(t, names) for t in tasks]), min_depth, max_depth,
-                           lattice.n_rolls(roll))
-    return from_bank(source, n_modules=n, roll_actions=roll, type_names=names, params=params, arm_mask_fn=arm_mask_fn)
+                           lattice.n_rolls(roll), actions)
+    return from_bank(source, n_modules=n, roll_actions=roll, type_names=names, params=params,
+                     arm_mask_fn=arm_mask_fn, actions=actions)
 
 
 def make_bank(generator: WalkGenerator, key: jax.Array, count: int) -> tuple[TaskBank, Walk]:

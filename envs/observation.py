@@ -8,9 +8,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from envs import mask as masks
+from envs import factored, tables
 from envs import state as st
-from envs import tables
 
 #: Columns of ``Observation.matrix``: module position (3), pose 6-vector (6), type id (1), goal
 #: entry position (3), one-hot goal facing (6, all zero for "any"), goal entry type id (1).
@@ -54,15 +53,17 @@ def observe(
     steps: jax.Array | int = 0,
     max_steps: jax.Array | int = 1,
     arm_mask: jax.Array | None = None,
+    actions: str = "dense",
 ) -> Observation:
     """The observation of configuration ``(positions, rotations)`` of ``task``.
 
     ``arm_mask`` (A,) bool, optional, is AND-ed into the action mask (moves the arm cannot
-    execute); ``None`` keeps the rules' mask. Usable on its own to turn expert (state, action)
+    execute); ``None`` keeps the rules' mask. ``actions`` (``envs.factored.ACTION_FORMS``) picks
+    how the mask is computed (the same mask either way). Usable on its own to turn expert (state, action)
     pairs into observations.
     """
     n = positions.shape[0]
-    legal = masks.legal_mask(positions, rotations, task.bounds, n_rolls).reshape(-1)
+    legal = factored.action_rules(actions)[0](positions, rotations, task.bounds, n_rolls).reshape(-1)
     if arm_mask is not None:
         legal = legal & arm_mask
     rel = positions - positions[0]

@@ -1,19 +1,28 @@
 """Env cost against the module count N: random legal steps per second (mask every step) and
-bytes per state, dense action form (N <= 32, ``envs.mask``) and factorised form (any N,
-``envs.factored``), and the log-log plots of every layer's scaling.
+bytes per state, side by side in one run for each action form (``--forms``):
 
-    python experiments/bench_scaling_n.py [--n 8 16 32 64 128 256] [--batch 16] [--steps 20]
-        [--out PATH] [--plot docs/figures/scaling_env.png]
+- ``dense``: ``envs.mask.legal_mask`` (N <= 32), one draw from the flat mask;
+- ``factored``: ``envs.factored`` (any N): a module from ``module_mask``, then a target from
+  its ``target_mask``; R5 by the data-parallel Tarjan-Vishkin fixed points;
+- ``composed``: ``envs.factored.legal_mask``, the flat mask of ``[env] actions = "factored"``
+  observations (N * N * 6 <= 2**16, the flat draw's limit), one draw from it;
+- ``factored-dfs``: the factorised form before issue 15's rewrite
+  (``experiments/baseline_factored_dfs.py``: sequential depth-first R5, N x N pair words);
+
+and the log-log plots of every layer's scaling.
+
+    python experiments/bench_scaling_n.py [--n 8 16 32 64 128 256] [--batch 16 ...] [--steps 20]
+        [--forms dense factored composed factored-dfs] [--out PATH] [--plot docs/figures/scaling_env.png]
     python experiments/bench_scaling_n.py --preset gpu [--out PATH]
     python experiments/bench_scaling_n.py --plot-planners out/bench/planners-*.json \\
         --plot docs/figures/scaling_planners.png
 
 A step is: the mask(s) of the current state, a uniformly random legal move drawn from them, the
-move, and the goal distance (``envs.state.distance``), for ``--batch`` envs at once (vmap) over
+move, and the goal distance (``envs.state.distance``), for each ``--batch`` envs at once (vmap) over
 ``--steps`` steps of a ``lax.scan``, compiled once and timed over ``--repeats`` runs (best).
 Structures are random typed polycubes (``reconfig.core.generate.random_goal_task``). Bytes per state:
-the env state (task arrays and configuration) and the action mask of its observation (dense:
-N*N*6*R booleans; factorised: N + 6N). Prints a table and writes JSON (default
+the env state (task arrays and configuration) and the action mask of its observation (dense and
+composed: N*N*6*R booleans; factorised: N + 6N). Prints a table and writes JSON (default
 out/bench/scaling_n.json).
 """
 
@@ -32,6 +41,7 @@ import jax.numpy as jnp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import baseline_factored_dfs as factored_dfs  # noqa: E402
 from benchlib import git_commit  # noqa: E402
 
 from envs import factored  # noqa: E402
@@ -45,7 +55,19 @@ from reconfig.core import (
 from reconfig.core.io import write_json_atomic  # noqa: E402
 
 #: ``--preset gpu``: one GPU, batches large enough to fill it, every N.
-PRESETS = {"gpu": {"n": [8, 16, 32, 64, 128, 256], "batch": 4096, "steps": 50, "repeats": 3}}
+PRESETS = {"gpu": {"n": [8, 16, 32, 64, 128, 256], "batch": [4096, 65536], "steps": 50, "repeats": 3}}
+FORMS = ("dense", "factored", "composed", "factored-dfs")
+#: Largest flat mask ``pick_legal`` draws from.
+MAX_FLAT = 2**16
+
+
+def applies(form: str, n: int) -> bool:
+    """Whether ``form`` runs at N = n."""
+    if form == "dense":
+        return n <= masks.MAX_MODULES
+    if form == "composed":
+        return n * n * 6 <= MAX_FLAT
+    return True
 
 
 def _task(n: int):
@@ -56,17 +78,21 @@ def _task(n: int):
 def _rollout(form: str, n_rolls: int, steps: int):
     """``run(keys, task_batch) -> final distances`` for one action form, jitted."""
 
-    def dense_move(key, task, p, q):
-        legal = masks.legal_mask(p, q, task.bounds, n_rolls).reshape(-1)
-        flat = pick_legal(jax.random.bits(key, (), jnp.uint32), legal)
-        i, j, k, r, _ok = moves.decode(flat, p.shape[0], n_rolls)
-        return i, j, k, r
-
-    def factored_move(key, task, p, q):
-        move, _any = factored.random_move(key, p, q, task.bounds, n_rolls)
+    def flat_move(legal_mask):
+        def move(key, task, p, q):
+            legal = legal_mask(p, q, task.bounds, n_rolls).reshape(-1)
+            flat = pick_legal(jax.random.bits(key, (), jnp.uint32), legal)
+            i, j, k, r, _ok = moves.decode(flat, p.shape[0], n_rolls)
+            return i, j, k, r
         return move
 
-    draw = dense_move if form == "dense" else factored_move
+    def two_step_move(module):
+        def move(key, task, p, q):
+            return module.random_move(key, p, q, task.bounds, n_rolls)[0]
+        return move
+
+    draw = {"dense": flat_move(masks.legal_mask), "composed": flat_move(factored.legal_mask),
+            "factored": two_step_move(factored), "factored-dfs": two_step_move(factored_dfs)}[form]
 
     def one(key, task):
         def step(carry, key):
@@ -100,15 +126,15 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
         run(keys, tasks).block_until_ready()
         best = min(best, time.perf_counter() - start)
     state = _nbytes(task) + task.positions.nbytes + task.rotations.nbytes + 4 * 3  # task, config, steps etc.
-    mask = n * n * 6 if form == "dense" else n + 6 * n
+    mask = n * n * 6 if form in ("dense", "composed") else n + 6 * n
     return {"n": n, "form": form, "batch": batch, "steps": steps, "steps_per_s": batch * steps / best,
             "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
 
 
 def print_table(rows) -> None:
-    print(f"{'N':>4} {'form':9} {'batch':>6} {'steps/s':>11} {'compile s':>9} {'state B':>8} {'mask B':>8}")
+    print(f"{'N':>4} {'form':12} {'batch':>6} {'steps/s':>11} {'compile s':>9} {'state B':>8} {'mask B':>8}")
     for r in rows:
-        print(f"{r['n']:4d} {r['form']:9} {r['batch']:6d} {r['steps_per_s']:11.0f} {r['compile_s']:9.1f} "
+        print(f"{r['n']:4d} {r['form']:12} {r['batch']:6d} {r['steps_per_s']:11.0f} {r['compile_s']:9.1f} "
               f"{r['state_bytes']:8d} {r['mask_bytes']:8d}")
 
 
@@ -119,17 +145,20 @@ def plot_env(rows, path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for form in ("dense", "factored"):
-        sel = [r for r in rows if r["form"] == form]
-        if sel:
-            ax1.loglog([r["n"] for r in sel], [r["steps_per_s"] for r in sel], "o-", label=form)
+    for form in FORMS:
+        for batch in sorted({r["batch"] for r in rows}):
+            sel = [r for r in rows if r["form"] == form and r["batch"] == batch]
+            if sel:
+                ax1.loglog([r["n"] for r in sel], [r["steps_per_s"] for r in sel], "o-", label=f"{form}, B={batch}")
+        sel = [r for r in rows if r["form"] == form and r["batch"] == rows[0]["batch"]]
+        if sel and form in ("dense", "factored"):
             ax2.loglog([r["n"] for r in sel], [r["mask_bytes"] for r in sel], "o-", label=f"{form} mask")
-    sel = [r for r in rows if r["form"] == "factored"] or rows
+    sel = [r for r in rows if r["form"] == "factored" and r["batch"] == rows[0]["batch"]] or rows
     ax2.loglog([r["n"] for r in sel], [r["state_bytes"] for r in sel], "s--", label="env state")
     ax1.set(xlabel="modules N", ylabel="env steps / s", title="random legal steps (mask every step)")
     ax2.set(xlabel="modules N", ylabel="bytes per env", title="memory per env")
     for ax in (ax1, ax2):
-        ax.legend()
+        ax.legend(fontsize=7)
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -168,9 +197,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--preset", choices=tuple(PRESETS), default=None)
     parser.add_argument("--n", type=int, nargs="+", default=[8, 16, 32, 64, 128, 256])
-    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--batch", type=int, nargs="+", default=[16])
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--forms", nargs="+", choices=FORMS, default=list(FORMS))
     parser.add_argument("--out", default="out/bench/scaling_n.json")
     parser.add_argument("--plot", default=None, help="figure to write (PNG)")
     parser.add_argument("--plot-planners", nargs="+", default=None, help="plot bench_planners.py JSONs instead")
@@ -183,10 +213,11 @@ def main(argv=None) -> int:
             setattr(args, key, value)
     rows = []
     for n in args.n:
-        for form in ("dense", "factored") if n <= masks.MAX_MODULES else ("factored",):
-            rows.append(measure(n, form, args.batch, args.steps, args.repeats))
-            print_table(rows[-1:])
-            sys.stdout.flush()
+        for batch in args.batch:
+            for form in [f for f in args.forms if applies(f, n)]:
+                rows.append(measure(n, form, batch, args.steps, args.repeats))
+                print_table(rows[-1:])
+                sys.stdout.flush()
     print_table(rows)
     write_json_atomic(args.out, {
         "benchmark": "scaling_n", "commit": git_commit(), "backend": jax.default_backend(),

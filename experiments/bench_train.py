@@ -15,6 +15,11 @@ and A2C/PPO gradients are accumulated over microbatches of at most ``--max-micro
     python experiments/bench_train.py                       # this CPU: two small rows
     python experiments/bench_train.py --preset gpu          # one GPU, N = 16, in priority order
     python experiments/bench_train.py --preset grid         # the whole algorithm x network x envs x seeds grid
+    python experiments/bench_train.py --preset scale-cpu    # N = 32, 64: pairwise vs factored head (issue 15)
+    python experiments/bench_train.py --preset scale-gpu    # the same at GPU size
+
+Every row also reports XLA's memory analysis of the compiled program (``temp_mb``: scratch
+memory; ``args_mb``: inputs) and the process's peak resident memory (``max_rss_mb``).
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import json
 import math
 import os
 import platform
+import resource
 import subprocess
 import sys
 import time
@@ -70,6 +76,17 @@ PRESETS = {
         ("a2c", "paper", 32, 1, "loops as CUDA graphs", [], CUDA_GRAPH_LOOPS),
         ("a2c", "paper", 32, 1, "both", ["train.unroll=24"], CUDA_GRAPH_LOOPS),
     ],
+    "scale-cpu": [
+        ("ppo", "attention", 8, 1, f"N={n} {actions} {head}", [
+            f"env.suite=\"experiments/suites/heldout-n{n}.json\"", "env.max_steps=64", f"env.actions=\"{actions}\"",
+            f"network.head=\"{head}\""], "")
+        for n, actions, head in ((32, "dense", "pairwise"), (32, "factored", "pairwise"), (32, "factored", "factored"),
+                                 (64, "factored", "pairwise"), (64, "factored", "factored"))],
+    "scale-gpu": [
+        ("ppo", "attention", envs, 1, f"N={n} factored {head}", [
+            f"env.suite=\"experiments/suites/heldout-n{n}.json\"", "env.max_steps=128", "env.actions=\"factored\"",
+            f"network.head=\"{head}\""], "")
+        for n in (32, 64) for head in ("pairwise", "factored") for envs in (256, 1024)],
     "grid": list(itertools.product(("a2c", "ppo", "gail", "gail-ppo", "sac", "bc"), ("paper", "attention"),
                                    (32, 1024, 8192), (1, 16, 128))),
 }
@@ -119,6 +136,7 @@ def bench_row(algo: str, network: str, envs: int, seeds: int, updates: int, max_
     t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(trainer)).lower(keys).compile()
     compile_s = time.perf_counter() - t0
+    memory = compiled.memory_analysis()
     t0 = time.perf_counter()
     runner, metrics = jax.block_until_ready(compiled(keys))
     run_s = time.perf_counter() - t0
@@ -133,6 +151,9 @@ def bench_row(algo: str, network: str, envs: int, seeds: int, updates: int, max_
         "setup_s": round(setup_s, 2), "compile_s": round(compile_s, 2), "run_s": round(run_s, 4),
         "env_steps_per_s": steps * seeds / run_s, "updates_per_s": n_updates / run_s, "success_rate": success,
         "unit": "expert samples" if algo == "bc" else "env steps",
+        "temp_mb": round(getattr(memory, "temp_size_in_bytes", float("nan")) / 2**20, 1),
+        "args_mb": round(getattr(memory, "argument_size_in_bytes", float("nan")) / 2**20, 1),
+        "max_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
     }
 
 
@@ -162,7 +183,8 @@ def _print_row(row: dict) -> None:
         print(f"{head}  {row['status']}", flush=True)
         return
     print(f"{head} {row['steps_per_seed']:>11,d} {row['compile_s']:>9.1f} {row['run_s']:>8.3f} "
-          f"{row['env_steps_per_s']:>13,.0f} {row['updates_per_s']:>9.1f} {100 * row['success_rate']:>8.1f}%", flush=True)
+          f"{row['env_steps_per_s']:>13,.0f} {row['updates_per_s']:>9.1f} {100 * row['success_rate']:>8.1f}% "
+          f"{row['temp_mb']:>8.1f} {row['max_rss_mb']:>8.1f}", flush=True)
 
 
 def main(argv=None) -> int:
@@ -189,7 +211,7 @@ def main(argv=None) -> int:
     machine = f"{device.platform}: {getattr(device, 'device_kind', '')} ({platform.node()})"
     print(f"bench_train ({args.preset}) on {machine}, jax {jax.__version__}, {args.updates} updates per row")
     print(f"{'algo':<9} {'network':<9} {'envs':>6} {'seeds':>5} {'steps/seed':>11} {'compile s':>9} {'run s':>8} "
-          f"{'env steps/s':>13} {'updates/s':>9} {'success':>9}", flush=True)
+          f"{'env steps/s':>13} {'updates/s':>9} {'success':>9} {'temp MB':>8} {'RSS MB':>8}", flush=True)
     rows, start = [], time.perf_counter()
     for spec in PRESETS[args.preset]:
         if time.perf_counter() - start > args.budget:

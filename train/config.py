@@ -55,6 +55,7 @@ class EnvConfig:
     step_cost: float = 0.01
     illegal_penalty: float = 1.0  # charged for an illegal action (a no-op)
     arm_mask: bool = False  # AND the arm-feasibility mask (reconfig.arm.feasibility) into the action mask
+    actions: str = "dense"  # how the env evaluates the rules: "dense" (N <= 32) or "factored" (any N; envs.factored)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +70,7 @@ class NetworkConfig:
     layers: int = 2  # attention: transformer blocks
     heads: int = 4  # attention: heads per block
     shared: bool = False  # actor and critic share the torso
+    head: str = "pairwise"  # attention: "pairwise" (an MLP per action) or "factored" (module logits, then target logits)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,6 +154,8 @@ _CHOICES = {
     ("algo", "name"): ALGORITHMS,
     ("algo", "policy"): ("ppo", "a2c"),
     ("network", "kind"): NETWORKS,
+    ("network", "head"): ("pairwise", "factored"),
+    ("env", "actions"): ("dense", "factored"),
     ("imitation", "kind"): IMITATION,
     ("train", "shard"): ("auto", "seeds", "envs", "none"),
 }
@@ -269,6 +273,9 @@ def _check_consistent(config: Config) -> None:
         )
     if a.name == "sac" and config.network.shared:
         raise ConfigError("network.shared: SAC keeps its actor and twin critics separate; set it to false")
+    if config.network.head == "factored" and (config.network.kind != "attention" or a.name == "sac"):
+        raise ConfigError("network.head: \"factored\" is a policy head of the attention network "
+                          "(not the paper network's, not SAC's per-action critics)")
     if a.name in ("bc", "gail") and config.imitation.kind != "none":
         raise ConfigError(f"imitation.kind: {a.name} is itself imitation; use imitation.kind = \"none\"")
     per_update = a.num_envs * a.num_steps

@@ -35,19 +35,20 @@ def make_env(config: Config, entries: list[SuiteEntry] | None = None) -> Env:
     from ``env.suite`` if not given) at every reset or, with ``env.goals > 0``, from reversed
     random walks (``envs.generator``) of random goal structures with the suite's module count
     and type catalogue (``trainer.train_env`` turns those into a bank per chunk); with
-    ``env.arm_mask`` the arm-feasibility mask is ANDed into the action mask."""
+    ``env.arm_mask`` the arm-feasibility mask is ANDed into the action mask; ``env.actions``
+    picks the dense or factorised evaluation of the rules (``envs.factored``)."""
     e = config.env
     entries = load_entries(config) if entries is None else entries
     params = env_params(e)
     try:
         if not e.goals:
-            env = from_suite(entries, params=params)
+            env = from_suite(entries, params=params, actions=e.actions)
         else:
             first = entries[0].task
             goals = [generate.random_goal_task(e.goal_seed + g, first.n_modules, bounds=first.bounds,
                                                roll_actions=first.roll_actions, types=first.types)
                      for g in range(e.goals)]
-            env = from_generator(goals, e.min_depth, e.max_depth, params=params)
+            env = from_generator(goals, e.min_depth, e.max_depth, params=params, actions=e.actions)
     except ValueError as err:
         raise ConfigError(f"env.suite: {e.suite}: {err}") from None
     return with_arm_mask(env, e.arm_mask)

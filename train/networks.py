@@ -9,7 +9,8 @@ batch. Two families:
 - ``attention``: ours. Module and goal tokens through self-attention; a pairwise head scores every
   action (i, j, k, r) from the tokens of i and j, the face k, the roll r and the action's geometry
   (does the target cell hold a goal entry for i's type, how much closer does it bring i). It is
-  permutation-equivariant in the modules and works for any N.
+  permutation-equivariant in the modules and works for any N. ``head = "factored"`` replaces the
+  pairwise head by ``FactoredHead`` (module logits, then target logits, composed exactly).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import jax.numpy as jnp
 from envs import tables
 from reconfig.core import moves
 from train.config import NetworkConfig
+from train.distributions import masked_logits
 
 _FACE_DIRECTION = jnp.asarray(tables.FACE_DIRECTION)
 _BODY_FACE = jnp.asarray(tables.BODY_FACE)
@@ -205,16 +207,46 @@ class PairwiseHead(nn.Module):
         return nn.Dense(1)(x)[..., 0].reshape(-1)
 
 
+class FactoredHead(nn.Module):
+    """The factorised policy (``[network] head = "factored"``): logits of the module i to move
+    from h_i, and of its target (j, k, r) by a bilinear form of h_i with h_j plus face and roll
+    embeddings, plus a linear term in the action's geometry. Composed exactly: the output is
+    ``log p(i) + log p(j, k, r | i)``, each softmax restricted to its mask (modules with a legal
+    move; module i's legal targets, both read from the flat ``mask``), so it is the log-probability
+    of the factorised distribution over the legal actions (``finfo.min`` elsewhere). No hidden
+    layer per action: (N, N, 6, R) scalars where ``PairwiseHead`` holds (N, N, 6, R, width)."""
+
+    width: int
+
+    @nn.compact
+    def __call__(self, h, geometry, mask):
+        n, n_rolls = h.shape[0], geometry["goal"].shape[-1]
+        module = nn.Dense(1)(nn.relu(nn.Dense(self.width)(h)))[:, 0]  # (N,)
+        query = nn.Dense(self.width)(h)  # (N_i, width)
+        face = self.param("face", nn.initializers.normal(0.1), (6, self.width))
+        roll = self.param("roll", nn.initializers.normal(0.1), (4, self.width))[:n_rolls]
+        key = nn.Dense(self.width)(h)[:, None, None, :] + face[None, :, None, :] + roll[None, None, :, :]
+        geo = jnp.stack([geometry[k] for k in ("goal", "closer", "satisfied", "blocking")], axis=-1)
+        target = jnp.einsum("iw,jkrw->ijkr", query, key) / jnp.sqrt(self.width) + nn.Dense(1)(geo)[..., 0]
+        rows = mask.reshape(n, -1)  # [i]: module i's targets
+        log_module = jax.nn.log_softmax(masked_logits(module, jnp.any(rows, axis=1)))
+        log_target = jax.nn.log_softmax(masked_logits(target.reshape(n, -1), rows), axis=1)
+        return masked_logits((log_module[:, None] + log_target).reshape(-1), mask)
+
+
 class AttentionActor(nn.Module):
     spec: EnvSpec
     width: int
     layers: int
     heads: int
+    head: str = "pairwise"
 
     @nn.compact
     def __call__(self, obs):
         geometry = action_geometry(obs, self.spec.n_rolls)
         h, _ = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
+        if self.head == "factored":
+            return FactoredHead(self.width)(h, geometry, obs.action_mask)
         return PairwiseHead(self.width)(h, geometry)
 
 
@@ -238,12 +270,17 @@ class AttentionShared(nn.Module):
     layers: int
     heads: int
     hidden: tuple[int, ...]
+    head: str = "pairwise"
 
     @nn.compact
     def __call__(self, obs):
         geometry = action_geometry(obs, self.spec.n_rolls)
         h, pooled = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
-        return PairwiseHead(self.width)(h, geometry), nn.Dense(1)(MLP(self.hidden)(pooled))[0]
+        if self.head == "factored":
+            logits = FactoredHead(self.width)(h, geometry, obs.action_mask)
+        else:
+            logits = PairwiseHead(self.width)(h, geometry)
+        return logits, nn.Dense(1)(MLP(self.hidden)(pooled))[0]
 
 
 def _batched(module: nn.Module) -> Callable:
@@ -267,9 +304,9 @@ def _modules(cfg: NetworkConfig, spec: EnvSpec):
     if cfg.kind == "paper":
         args = (spec, cfg.channels, cfg.hidden)
         return PaperActor(*args), PaperCritic(*args), PaperShared(*args)
-    actor = AttentionActor(spec, cfg.width, cfg.layers, cfg.heads)
+    actor = AttentionActor(spec, cfg.width, cfg.layers, cfg.heads, cfg.head)
     args = (spec, cfg.width, cfg.layers, cfg.heads, cfg.hidden)
-    return actor, AttentionCritic(*args), AttentionShared(*args)
+    return actor, AttentionCritic(*args), AttentionShared(*args, cfg.head)
 
 
 def make_actor_critic(cfg: NetworkConfig, spec: EnvSpec) -> ActorCritic:

@@ -15,6 +15,7 @@ import numpy as np
 
 from envs.bank import bank_from_tasks
 from envs.env import Env, EnvParams, from_bank
+from envs.mask import MAX_MODULES
 from reconfig.arm.feasibility import with_arm_mask
 from reconfig.core import rules
 from reconfig.core.io import FormatError
@@ -90,11 +91,15 @@ class Policy:
 
     def env(self, tasks: Sequence[Task], max_steps: int | None = None) -> Env:
         """An env over ``tasks`` (same N) in the policy's type vocabulary, with its training
-        episode length unless ``max_steps`` is given, and its arm mask when trained with one."""
+        episode length unless ``max_steps`` is given, its arm mask when trained with one, and its
+        action form (``env.actions``; the factorised one beyond the dense form's 32 modules: the
+        same rules and masks)."""
         self.check(tasks)
         params = EnvParams(max_steps=max_steps or self.config.env.max_steps)
-        env = from_bank(bank_from_tasks(tasks, self.type_names), n_modules=tasks[0].n_modules,
-                        roll_actions=self.n_rolls == 4, type_names=self.type_names, params=params)
+        n = tasks[0].n_modules
+        actions = "factored" if n > MAX_MODULES else self.config.env.actions
+        env = from_bank(bank_from_tasks(tasks, self.type_names), n_modules=n,
+                        roll_actions=self.n_rolls == 4, type_names=self.type_names, params=params, actions=actions)
         return with_arm_mask(env, self.config.env.arm_mask)
 
     def evaluate(self, tasks: Sequence[Task | SuiteEntry], max_steps: int | None = None, *, seed: int = 0,

@@ -1,0 +1,48 @@
+"""The factorised policy head (``[network] head = "factored"``) on the factorised env: an exact
+distribution over the legal (module, target) pairs, trained by BC then PPO and checkpointed."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+from train_helpers import tiny_config, tiny_suite
+
+import envs
+from reconfig.core import generate
+from reconfig.core.task import load_suite
+from train import loop
+from train.config import NetworkConfig
+from train.networks import env_spec, make_actor_critic
+from train.policy import Policy
+
+
+def test_factored_head_is_a_distribution_over_the_legal_actions():
+    """Its logits are log p(i) + log p(target | i): they sum to one over the legal actions,
+    every module with a legal move keeps mass, and each conditional spans the module's mask row."""
+    env = envs.from_suite(generate.make_suite("scramble", 6, 4, seed=2, depth=4, bounds=3), actions="factored")
+    _, ts = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), 4))
+    net = make_actor_critic(NetworkConfig(kind="attention", width=8, layers=1, heads=1, hidden=(8,), head="factored"),
+                            env_spec(env))
+    one = jax.tree.map(lambda x: x[0], ts.observation)
+    params = jax.jit(net.init)(jax.random.key(1), one)
+    logits = np.asarray(jax.jit(net.logits)(params, ts.observation), np.float64)
+    mask = np.asarray(ts.observation.action_mask)
+    for b in range(mask.shape[0]):
+        legal = logits[b][mask[b]]
+        assert abs(np.log(np.exp(legal).sum())) < 1e-5
+        rows = np.where(mask[b], np.exp(logits[b]), 0.0).reshape(6, -1)
+        movable = mask[b].reshape(6, -1).any(axis=1)
+        assert np.all(rows.sum(axis=1)[movable] > 0) and np.all(rows.sum(axis=1)[~movable] == 0)
+        assert np.all((rows > 0) == mask[b].reshape(6, -1))
+
+
+def test_a_tiny_factored_ppo_run_trains_and_checkpoints(tmp_path):
+    suite = tiny_suite(tmp_path)
+    config = tiny_config(suite, tmp_path / "run", env={"actions": "factored"},
+                         network={"kind": "attention", "head": "factored", "hidden": [8]},
+                         train={"total_steps": 16, "chunks": 1})
+    loop.run(config, out=tmp_path / "run", print_fn=lambda *_: None)
+    policy = Policy.load(tmp_path / "run")
+    assert policy.config.env.actions == "factored" and policy.config.network.head == "factored"
+    assert policy.env([e.task for e in load_suite(suite)[1]]).actions == "factored"
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(policy.params))
