@@ -122,11 +122,21 @@ class _Greedy:
         model, h = self.model, self.h
         self.expansions += 1
         scored = []
+        # A child's h depends on the mover's type and facing, whether it leaves a goal cell of its
+        # type (and which), and its new identity: many movers share one value (exact).
+        values: dict[tuple[int, int, int], float] = {}
+        goal, types = model.goal, model.type_ids
         # Without sideways moves only the moves that may lower h are needed (_may_lower).
         for action, cell, rot in model.successors(cells, rots, None if self.sideways else self._may_lower(cells)):
             i = action[0]
-            old, new = model.element(i, cells[i], rots[i]), model.element(i, cell, rot)
-            scored.append((h.child_value(key, value, old, new), action, old, new))
+            here = cells[i]
+            old, new = model.element(i, here, rots[i]), model.element(i, cell, rot)
+            entry = goal.get(here)
+            tag = (old - here, here if entry is not None and entry[0] == types[i] else -1, new)
+            hc = values.get(tag)
+            if hc is None:
+                hc = values[tag] = h.child_value(key, value, old, new)
+            scored.append((hc, action, old, new))
         self.generated += len(scored)
         children = [(hc, action) for hc, action, old, new in scored
                     if (hc < value or self.sideways) and MoveModel.replace_element(key, old, new) not in self.visited]
