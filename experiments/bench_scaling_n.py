@@ -175,8 +175,14 @@ def plot_planners(bench_jsons, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = [r for f in bench_jsons for r in json.loads(Path(f).read_text())["runs"]]
-    fig, ax = plt.subplots(figsize=(5, 3.6))
+    files = [(Path(f).stem, json.loads(Path(f).read_text())["runs"]) for f in bench_jsons]
+    shared = {p for p in {r["planner"] for _s, rs in files for r in rs}
+              if sum(any(r["planner"] == p for r in rs) for _s, rs in files) > 1}
+    # A planner in several files (code before and after a change) is told apart by the last part
+    # of the file name (planners-greedy-before.json: "greedy (before)").
+    runs = [{**r, "planner": f"{r['planner']} ({stem.split('-')[-1]})" if r["planner"] in shared else r["planner"]}
+            for stem, rs in files for r in rs]
+    fig, ax = plt.subplots(figsize=(7.2, 3.6))
     for planner in sorted({r["planner"] for r in runs}):
         ns = sorted({r["n"] for r in runs if r["planner"] == planner})
         solved = [[r for r in runs if r["n"] == n and r["planner"] == planner and r["moves"]] for n in ns]
@@ -187,7 +193,7 @@ def plot_planners(bench_jsons, path) -> None:
                   "s--", label=f"{planner}: s per move")
     ax.set(xlabel="modules N", ylabel="seconds", title="planning time (this CPU)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
