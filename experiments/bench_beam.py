@@ -78,7 +78,7 @@ def policy_row(tasks, checkpoint: str, optimal, cost_checkpoint: str | None = No
         nodes.append(int(out["nodes"][0]))
     return _row(f"policy {describe(opt)}", lengths, seconds, optimal, compile_s=compile_s,
                 mean_nodes=statistics.fmean(nodes), width=opt.width, samples=opt.samples, rank=opt.rank,
-                refill=opt.refill)
+                refill=opt.refill, temperature=opt.temperature)
 
 
 def with_gaps(rows: list[dict], lower: list[int]) -> list[dict]:

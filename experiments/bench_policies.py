@@ -1,12 +1,13 @@
 """Several policy checkpoints side by side on the same held-out suites, in one run: the rows of
 experiments/bench_beam.py (greedy rollout, beam widths, best-of-K sampling) for each checkpoint,
-plus beams ranked by a learned cost-to-go and (``--no-refill``) the beams without refilling, as
-they were before the refill fix, next to exact A* and the greedy planner (computed once per
-suite).
+plus beams ranked by a learned cost-to-go, beams at other temperatures (``--temperatures``) and
+(``--no-refill``) the beams without refilling, as they were before the refill fix, next to exact
+A* and the greedy planner (computed once per suite).
 
     python experiments/bench_policies.py --checkpoints experiments/checkpoints/n16 runs/X
         [--suites experiments/suites/heldout-n16.json ...] [--widths 1 4 16 64] [--samples 16]
-        [--cost experiments/cost_to_go/n16 --cost-widths 16] [--no-refill] [--astar 20000]
+        [--cost experiments/cost_to_go/n16 --cost-widths 16] [--temperatures 1 2] [--no-refill]
+        [--astar 20000]
         [--out out/bench/policies.json]
 """
 
@@ -28,14 +29,15 @@ from reconfig.plan.search import astar  # noqa: E402
 
 
 def policy_rows(tasks, checkpoint: str, optimal, widths, samples: int, cost: str | None, cost_widths,
-                no_refill: bool = False) -> list[dict]:
-    """bench_beam's policy rows of one checkpoint (each beam also without refill when
-    ``no_refill``), then its cost-ranked beams."""
+                no_refill: bool = False, temperatures=(1.0,)) -> list[dict]:
+    """bench_beam's policy rows of one checkpoint (each beam at each of ``temperatures``, and
+    without refill when ``no_refill``), then its cost-ranked beams."""
     rows = []
     for w in widths:
-        rows.append(policy_row(tasks, checkpoint, optimal, width=w))
-        if no_refill and w > 1:
-            rows.append(policy_row(tasks, checkpoint, optimal, width=w, refill=False))
+        for t in temperatures if w > 1 else (1.0,):
+            rows.append(policy_row(tasks, checkpoint, optimal, width=w, temperature=t))
+            if no_refill and w > 1:
+                rows.append(policy_row(tasks, checkpoint, optimal, width=w, temperature=t, refill=False))
     if samples:
         rows.append(policy_row(tasks, checkpoint, optimal, samples=samples))
     if cost:
@@ -52,6 +54,8 @@ def main(argv=None) -> int:
     parser.add_argument("--samples", type=int, default=16, help="best-of-K sampling row (0: none)")
     parser.add_argument("--cost", default=None, help="cost-to-go run directory for the cost-ranked beams")
     parser.add_argument("--cost-widths", type=int, nargs="+", default=[16])
+    parser.add_argument("--temperatures", type=float, nargs="+", default=[1.0],
+                        help="temperatures of the beams' log-probabilities (a row each)")
     parser.add_argument("--no-refill", action="store_true",
                         help="also each beam without refill (the first preselection only), side by side")
     parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task (0: no A*)")
@@ -71,7 +75,7 @@ def main(argv=None) -> int:
         lower = [astar(t, node_budget=0).lower_bound for t in tasks]
         for checkpoint in args.checkpoints:
             rows = base + policy_rows(tasks, checkpoint, optimal, args.widths, args.samples, args.cost, args.cost_widths,
-                                      args.no_refill)
+                                      args.no_refill, args.temperatures)
             results.append({"suite": name, "path": path, "n_modules": tasks[0].n_modules, "checkpoint": checkpoint,
                             "lower_bound": statistics.fmean(lower), "rows": with_gaps(rows, lower)})
             print_suite(results[-1])

@@ -9,8 +9,8 @@ Width 1 is the policy's greedy rollout. Moves / optimal is the mean over the tas
 planner and A* solved (A* is 1 by definition); where A* did not solve every task of a suite (N =
 32: it runs out of budget) the lower panel is moves / assignment lower bound instead (mean over
 the tasks each planner solved; the optimum lies between the bound and every plan). Beams ranked by a
-learned cost-to-go are left out; beams without refill (``bench_policies.py --no-refill``) are a
-second, dashed line. ``--suites`` picks suites by name, in that order (a suite measured in
+learned cost-to-go are left out; beams at another temperature (``bench_policies.py
+--temperatures``) or without refill (``--no-refill``) are lines of their own. ``--suites`` picks suites by name, in that order (a suite measured in
 several files: the last one read).
 """
 
@@ -43,10 +43,22 @@ def _suites(paths, names) -> list[tuple[dict, str]]:
     return list(out.values())
 
 
-def _beams(suite: dict, refill: bool) -> list[dict]:
-    rows = (r for r in suite["rows"] if r.get("width") and not r.get("samples") and r.get("rank", "logp") == "logp"
-            and (r.get("refill", True) == refill or r["width"] == 1))
-    return sorted(rows, key=lambda r: r["width"])
+def _beam_lines(suite: dict) -> dict[tuple[float, bool], list[dict]]:
+    """The beams of log-probability ranking by (temperature, refill), each with the greedy rollout
+    as width 1, sorted by width."""
+    rows = [r for r in suite["rows"] if r.get("width") and not r.get("samples") and r.get("rank", "logp") == "logp"]
+    greedy = [r for r in rows if r["width"] == 1]
+    lines: dict[tuple[float, bool], list[dict]] = {}
+    for r in rows:
+        if r["width"] > 1:
+            lines.setdefault((r.get("temperature", 1.0), r.get("refill", True)), list(greedy)).append(r)
+    return {k: sorted(v, key=lambda r: r["width"]) for k, v in sorted(lines.items(), key=lambda kv: (not kv[0][1],
+                                                                                                     kv[0][0]))}
+
+
+def _label(temperature: float, refill: bool) -> str:
+    notes = [n for n in (temperature != 1 and f"T {temperature:g}", not refill and "no refill") if n]
+    return "policy beam" + (f" ({', '.join(notes)})" if notes else " (1 = greedy rollout)")
 
 
 def _quality(row: dict, vs_optimal: bool):
@@ -61,16 +73,14 @@ def plot(paths, out: str, names=None) -> None:
     for col, (suite, _device) in enumerate(suites):
         vs_optimal = any(r["planner"] == "A*" and r["success_rate"] == 1 for r in suite["rows"])
         top, bottom = axes[0, col], axes[1, col]
-        for refill, style, label in ((True, "o-", "policy beam (1 = greedy rollout)"), (False, "s--", "beam, no refill")):
-            beams = _beams(suite, refill)
-            if refill is False and not any(r["width"] > 1 for r in beams):
-                continue
-            widths = [r["width"] for r in beams]
-            top.plot(widths, [100 * r["success_rate"] for r in beams], style, color="C0" if refill else "C1",
+        for line, ((temperature, refill), beams) in enumerate(_beam_lines(suite).items()):
+            style = "o-" if refill else "s--"
+            color, label = f"C{line}", _label(temperature, refill)
+            top.plot([r["width"] for r in beams], [100 * r["success_rate"] for r in beams], style, color=color,
                      label=label)
             points = [(r["width"], _quality(r, vs_optimal)) for r in beams if _quality(r, vs_optimal) is not None]
             if points:
-                bottom.plot(*zip(*points), style, color="C0" if refill else "C1", label=label)
+                bottom.plot(*zip(*points), style, color=color, label=label)
         for r in suite["rows"]:
             if r["planner"] in _BASELINES or r.get("samples"):
                 color, line = _BASELINES.get(r["planner"], ("g", "-."))

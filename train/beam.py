@@ -2,7 +2,9 @@
 vmapped lane, every step of the search ONE vmapped expansion of all its states on the device.
 
 Beam search (``width`` W): at each depth the policy scores every legal action of every beam state;
-a candidate's score is the cumulative log-probability of its path (``rank="logp+value"`` adds
+a candidate's score is the cumulative log-probability of its path, the policy's logits divided by
+``temperature`` (above 1 a low-probability move, such as a detour, costs a path less;
+``rank="logp+value"`` adds
 ``value_weight`` times the critic's value of the successor; ``rank="cost"`` ranks by a learned
 cost-to-go of the successor, ``train.cost_to_go``, ties by log-probability, and ``"logp+cost"``
 by the log-probability minus ``value_weight`` times it). ``jax.lax.top_k`` over the W x A
@@ -190,7 +192,8 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
             allowed = mask & fresh
             mask = jnp.where(jnp.any(allowed, axis=1, keepdims=True), allowed, mask)
             beam = beam.replace(hist_p=hist_p, hist_q=hist_q)
-        logp = jax.nn.log_softmax(masked_logits(logits, mask), axis=-1)
+        # a beam ranks paths by log-probabilities at ``opt.temperature``; sampling tempers its draws instead
+        logp = jax.nn.log_softmax(masked_logits(logits, mask) / (1.0 if sampling else opt.temperature), axis=-1)
         if sampling:
             parent, action, valid, score = _sample_moves(beam, task, logits, logp, mask, draw, t, opt, hash_many,
                                                          n, rolls)
@@ -354,6 +357,7 @@ def describe(opt: SearchOptions) -> str:
         return f"best of {opt.samples} samples"
     if opt.width == 1:
         return "greedy"
-    notes = [n for n in (opt.rank != "logp" and opt.rank, not opt.refill and "no refill") if n]
+    notes = [n for n in (opt.rank != "logp" and opt.rank, opt.temperature != 1 and f"T {opt.temperature:g}",
+                         not opt.refill and "no refill") if n]
     return f"beam {opt.width}" + (f" ({', '.join(notes)})" if notes else "")
 

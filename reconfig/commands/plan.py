@@ -46,7 +46,9 @@ def add_search_arguments(parser) -> None:
     parser.add_argument("--cost-checkpoint", default=None, metavar="DIR",
                         help="policy: cost-to-go run folder (train.cost_to_go) for --rank cost / logp+cost")
     parser.add_argument("--value-weight", type=float, default=None, help="policy: weight of the value (default 1)")
-    parser.add_argument("--temperature", type=float, default=None, help="policy: sampling temperature (default 1)")
+    parser.add_argument("--temperature", type=float, default=None,
+                        help="policy: sampling temperature, and the temperature of the log-probabilities a beam "
+                             "ranks paths by (default 1)")
 
 
 def search_options(args) -> dict:

@@ -11,7 +11,7 @@ from envs import state as st
 from reconfig.commands import planners
 from reconfig.core import generate, rules
 from reconfig.plan.search import astar
-from train.beam import SearchOptions, state_hash
+from train.beam import SearchOptions, describe, state_hash
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +101,7 @@ def test_the_beam_is_refilled_when_its_preselection_holds_only_duplicates(checkp
 
 
 @pytest.mark.parametrize("options", [{"beam": 1}, {"beam": 8}, {"beam": 8, "rank": "logp+value"},
-                                     {"samples": 8}])
+                                     {"beam": 8, "temperature": 2.0}, {"samples": 8}])
 def test_every_plan_passes_check_plan_and_reports_like_astar(checkpoint, options):
     for task in _tasks(4, count=3, depth=4, seed=20):
         result = planners.plan(task, "policy", checkpoint=checkpoint, **options)
@@ -144,6 +144,7 @@ def test_bad_options_are_errors():
         SearchOptions(width=0)
     with pytest.raises(ValueError, match="preselect"):
         SearchOptions(width=4, preselect=0)
+    assert describe(SearchOptions(width=4, temperature=2, refill=False)) == "beam 4 (T 2, no refill)"
 
 
 def test_unknown_type_names_are_one_clear_error(checkpoint):
