@@ -13,7 +13,7 @@ and the log-log plots of every layer's scaling.
 
     python experiments/bench_scaling_n.py [--n 8 16 32 64 128 256] [--batch 16 ...] [--steps 20]
         [--forms dense factored composed factored-dfs] [--out PATH] [--plot docs/figures/scaling_env.png]
-    python experiments/bench_scaling_n.py --preset gpu [--out PATH]
+    python experiments/bench_scaling_n.py --preset gpu [--n 64 128 256] [--out PATH]
     python experiments/bench_scaling_n.py --plot-planners out/bench/planners-*.json \\
         --plot docs/figures/scaling_planners.png
 
@@ -211,12 +211,12 @@ def main(argv=None) -> int:
     parser.add_argument("--plot", default=None, help="figure to write (PNG)")
     parser.add_argument("--plot-planners", nargs="+", default=None, help="plot bench_planners.py JSONs instead")
     args = parser.parse_args(argv)
+    if args.preset:  # the preset's values are defaults: flags given on the command line win
+        parser.set_defaults(**PRESETS[args.preset])
+        args = parser.parse_args(argv)
     if args.plot_planners:
         plot_planners(args.plot_planners, args.plot or "docs/figures/scaling_planners.png")
         return 0
-    if args.preset:
-        for key, value in PRESETS[args.preset].items():
-            setattr(args, key, value)
     rows = []
     for n in args.n:
         for batch in args.batch:

@@ -79,13 +79,13 @@ PRESETS = {
     "scale-cpu": [
         ("ppo", "attention", 8, 1, f"N={n} {actions} {head}", [
             f"env.suite=\"experiments/suites/heldout-n{n}.json\"", "env.max_steps=64", f"env.actions=\"{actions}\"",
-            f"network.head=\"{head}\""], "")
-        for n, actions, head in ((32, "dense", "pairwise"), (32, "factored", "pairwise"), (32, "factored", "factored"),
+            "network.kind=\"attention\"", f"network.head=\"{head}\""], "")
+        for n, actions, head in ((32, "factored", "pairwise"), (32, "factored", "factored"),
                                  (64, "factored", "pairwise"), (64, "factored", "factored"))],
     "scale-gpu": [
         ("ppo", "attention", envs, 1, f"N={n} factored {head}", [
             f"env.suite=\"experiments/suites/heldout-n{n}.json\"", "env.max_steps=128", "env.actions=\"factored\"",
-            f"network.head=\"{head}\""], "")
+            "network.kind=\"attention\"", f"network.head=\"{head}\""], "")
         for n in (32, 64) for head in ("pairwise", "factored") for envs in (256, 1024)],
     "grid": list(itertools.product(("a2c", "ppo", "gail", "gail-ppo", "sac", "bc"), ("paper", "attention"),
                                    (32, 1024, 8192), (1, 16, 128))),

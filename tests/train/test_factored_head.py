@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import jax
 import numpy as np
+import pytest
 from train_helpers import tiny_config, tiny_suite
 
 import envs
 from reconfig.core import generate
 from reconfig.core.task import load_suite
 from train import loop
-from train.config import NetworkConfig
+from train.config import ConfigError, NetworkConfig
 from train.networks import env_spec, make_actor_critic
 from train.policy import Policy
 
@@ -46,3 +47,13 @@ def test_a_tiny_factored_ppo_run_trains_and_checkpoints(tmp_path):
     assert policy.config.env.actions == "factored" and policy.config.network.head == "factored"
     assert policy.env([e.task for e in load_suite(suite)[1]]).actions == "factored"
     assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(policy.params))
+
+
+def test_the_factored_head_needs_the_attention_network_and_a_policy_algorithm(tmp_path):
+    suite = tiny_suite(tmp_path)
+    for network, algo in (({"kind": "paper", "head": "factored"}, {}),
+                          ({"kind": "attention", "head": "factored"}, {"name": "sac"})):
+        with pytest.raises(ConfigError, match="network.head"):
+            tiny_config(suite, tmp_path, network=network, algo=algo)
+    with pytest.raises(ConfigError, match="env.actions: must be one of dense, factored"):
+        tiny_config(suite, tmp_path, env={"actions": "sparse"})
