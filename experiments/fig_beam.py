@@ -83,7 +83,7 @@ def plot(paths, out: str, names=None) -> None:
                 bottom.plot(*zip(*points), style, color=color, label=label)
         for r in suite["rows"]:
             if r["planner"] in _BASELINES or r.get("samples"):
-                color, line = _BASELINES.get(r["planner"], ("g", "-."))
+                color, line = _BASELINES.get(r["planner"], ("m", "-."))
                 top.axhline(100 * r["success_rate"], linestyle=line, color=color, label=r["planner"])
                 if _quality(r, vs_optimal) is not None:
                     bottom.axhline(_quality(r, vs_optimal), linestyle=line, color=color, label=r["planner"])
@@ -94,7 +94,7 @@ def plot(paths, out: str, names=None) -> None:
         bottom.set_xlabel("beam width")
         top.grid(alpha=0.3)
         bottom.grid(alpha=0.3)
-        bottom.legend(fontsize=7)
+        bottom.legend(fontsize=6)
     device = suites[0][1] if suites else ""
     fig.suptitle("Policy beam search vs greedy planner and A*" + (f" ({device})" if device else ""), fontsize=10)
     fig.tight_layout()
