@@ -198,7 +198,7 @@ def greedy(
     task: Task,
     *,
     lookahead: int = 6,
-    local_budget: int = 300,
+    local_budget: int | None = None,
     restarts: int = 4,
     sideways: int = 0,
     escapes: int = 3,
@@ -214,12 +214,15 @@ def greedy(
     fails, up to ``restarts`` more attempts break them at random (``seed``), each with at most
     ``10 * local_budget`` expansions, the last one also allowed one sideways move per state. ``move_budget`` defaults to ``4 * N + 2 * h(start)``;
     ``node_budget`` (all attempts, lookahead included) to ``10 * local_budget * (restarts + 1)``.
-    ``rank_limit`` (default ``max(32, 8192 // N)``) caps the improving moves that get tiebreak
+    ``local_budget`` defaults to ``max(300, 4 * N)`` (a lookahead on a larger structure has more
+    modules and cells to try). ``rank_limit`` (default ``max(32, 8192 // N)``) caps the improving moves that get tiebreak
     scores; structures of more than ``focus_above`` modules get the focused lookahead
     (docs/planners.md "Greedy at large N"). A solved plan is shortened (``shorten``) unless
     ``model`` is a subclass that restricts moves (arm-aware), whose plan is kept as found."""
     if rank_limit is None:  # about the same tiebreak work per state at every N
         rank_limit = max(32, 8192 // task.n_modules)
+    if local_budget is None:
+        local_budget = max(300, 4 * task.n_modules)
     if lookahead < 1 or sideways < 0 or restarts < 0 or rank_limit < 1:
         raise ValueError("lookahead must be >= 1, sideways >= 0, restarts >= 0 and rank_limit >= 1")
     start = time.perf_counter()
