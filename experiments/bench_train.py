@@ -86,7 +86,7 @@ PRESETS = {
         ("ppo", "attention", envs, 1, f"N={n} factored {head}", [
             f"env.suite=\"experiments/suites/heldout-n{n}.json\"", "env.max_steps=128", "env.actions=\"factored\"",
             "network.kind=\"attention\"", f"network.head=\"{head}\""], "")
-        for n in (32, 64) for head in ("pairwise", "factored") for envs in (256, 1024)],
+        for n in (64, 32) for head in ("factored", "pairwise") for envs in (1024, 256)],
     "grid": list(itertools.product(("a2c", "ppo", "gail", "gail-ppo", "sac", "bc"), ("paper", "attention"),
                                    (32, 1024, 8192), (1, 16, 128))),
 }
