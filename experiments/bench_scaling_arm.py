@@ -2,11 +2,11 @@
 (``reconfig.arm.handling.execute_plan``) and validated in C MuJoCo (``reconfig.physics.validate``).
 
     python experiments/bench_scaling_arm.py [--suites heldout-n8 heldout-n16 heldout-n32 heldout-n64]
-        [--limit 2] [--plan-seconds 60] [--dt 0.05] [--out out/bench/scaling_arm.json]
+        [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--out out/bench/scaling_arm.json]
 
 Per suite (first ``--limit`` tasks greedy solves): moves executable (of all, and of those
-attempted: execution stops at a plan's first move the arm cannot do), arm planning time per
-move, structure slots of the MuJoCo model (``mjmodel.structure_model``) and its size, and
+attempted: execution stops at a plan's first move the arm cannot do), arm time per move (of all,
+of those attempted) and planning time per executed move (``handle_move``'s clock), structure slots of the MuJoCo model (``mjmodel.structure_model``) and its size, and
 validation steps per second (simulated time steps of all trajectories over the wall time of
 ``validate.validate``, CPU back end). Prints a table and writes JSON.
 """
@@ -33,11 +33,11 @@ from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel, validate
 
 
-def bench_suite(name: str, limit: int, plan_seconds: float, dt: float) -> dict:
+def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0) -> dict:
     _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s = [], 0.0, 0, 0, 0.0
-    for entry in entries:
+    for entry in entries[start:]:
         if done >= limit:
             break
         result = planners.plan(entry.task, "greedy", time_budget=plan_seconds)
@@ -57,10 +57,15 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float) -> dict:
             sim_steps += sum(len(t.q) for t in trajectories)
     model = mjmodel.structure_model(n)
     executed = [r for r in reports if r["executable"]]
+    attempted = [r for r in reports if not (r.get("reason") or "").startswith("not attempted")]
     return {
         "suite": name, "n": n, "tasks": done, "moves": len(reports), "executable": len(executed),
+        "attempted": len(attempted),
         "executable_fraction": len(executed) / len(reports) if reports else None,
         "arm_s_per_move": arm_s / len(reports) if reports else None,
+        "arm_s_per_attempted_move": arm_s / len(attempted) if attempted else None,
+        "planning_s_per_executed_move": (sum(r["planning_time"] for r in executed) / len(executed)
+                                         if executed else None),
         "slots": n, "mj_bodies": model.nbody, "mj_geoms": model.ngeom,
         "validation_steps_per_s": sim_steps / sim_s if sim_s else None, "validation_steps": sim_steps,
     }
@@ -70,20 +75,23 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--suites", nargs="+", default=["heldout-n8", "heldout-n16", "heldout-n32", "heldout-n64"])
     parser.add_argument("--limit", type=int, default=2)
+    parser.add_argument("--start", type=int, default=0, help="skip the first S tasks of each suite")
     parser.add_argument("--plan-seconds", type=float, default=60.0)
     parser.add_argument("--dt", type=float, default=0.05)
     parser.add_argument("--out", default="out/bench/scaling_arm.json")
     args = parser.parse_args(argv)
     rows = []
-    print(f"{'suite':14} {'N':>3} {'tasks':>5} {'moves':>5} {'exec':>6} {'arm s/move':>10} {'geoms':>6} {'sim steps/s':>11}")
+    print(f"{'suite':14} {'N':>3} {'tasks':>5} {'moves':>5} {'tried':>5} {'exec':>6} {'arm s/move':>10} "
+          f"{'s/executed':>10} {'geoms':>6} {'sim steps/s':>11}")
     for name in args.suites:
-        r = bench_suite(name, args.limit, args.plan_seconds, args.dt)
+        r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start)
         rows.append(r)
         frac = "-" if r["executable_fraction"] is None else f"{r['executable_fraction']:.0%}"
         per = "-" if r["arm_s_per_move"] is None else f"{r['arm_s_per_move']:.3f}"
         sim = "-" if r["validation_steps_per_s"] is None else f"{r['validation_steps_per_s']:.0f}"
-        print(f"{name:14} {r['n']:3d} {r['tasks']:5d} {r['moves']:5d} {frac:>6} {per:>10} {r['mj_geoms']:6d} {sim:>11}",
-              flush=True)
+        done = "-" if r["planning_s_per_executed_move"] is None else f"{r['planning_s_per_executed_move']:.3f}"
+        print(f"{name:14} {r['n']:3d} {r['tasks']:5d} {r['moves']:5d} {r['attempted']:5d} {frac:>6} {per:>10} {done:>10} "
+              f"{r['mj_geoms']:6d} {sim:>11}", flush=True)
         write_json_atomic(args.out, {
             "benchmark": "scaling_arm", "commit": git_commit(), "machine": f"{platform.processor() or platform.machine()}, "
             f"{os.cpu_count()} CPUs", "args": vars(args), "rows": rows,
