@@ -248,6 +248,8 @@ class Demo:
             saved = f"after {chunks[-1]} saved chunk(s)" if chunks else "before its first chunk"
             self.facts["policy_training"] = f"cut off {saved} ({err})"
             raise StageError(f"training cut off {saved}: {err}") from None
+        chunks = _saved_chunks(run_dir)
+        self.facts["policy_training"] = f"finished, {len(chunks)} chunk(s) saved in {run_dir}"
         h = load_heldout(run_dir)
         if h is None:
             return last
