@@ -181,10 +181,10 @@ def test_closed_output_pipe_ends_quietly(files):
     """``reconfig task show TASK | head -1``: no BrokenPipeError traceback."""
     from tests.core.test_task_show import block_task
 
-    save_task(block_task(8, 20), files / "block.json")  # a long output: more than a pipe holds
+    save_task(block_task(16, 20), files / "block.json")  # ~300 KB of output: more than a pipe holds (64 KB)
     proc = subprocess.Popen([sys.executable, "-m", "reconfig", "task", "show", str(files / "block.json")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    assert proc.stdout.readline().startswith(b"task block-8")
+    assert proc.stdout.readline().startswith(b"task block-16")
     proc.stdout.close()
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == cli.BROKEN_PIPE_STATUS and err == "", err
