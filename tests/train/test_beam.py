@@ -113,6 +113,29 @@ def test_every_plan_passes_check_plan_and_reports_like_astar(checkpoint, options
         assert result.plan is None or result.plan.extra["nodes"] == result.nodes
 
 
+def test_the_factored_action_form_plans_exactly_like_the_dense_one(checkpoint):
+    from envs.mask import MAX_MODULES
+    from train.beam import run_search
+    from train.policy import loaded
+
+    # above 32 modules Policy.env switches to envs.factored, whose mask has the dense flat
+    # (i, j, k, r) layout the beam decodes: forced at N = 4 it must plan move for move alike
+    # (the dense program is the one the test above compiled: same policy object, options, shapes)
+    policy = loaded(checkpoint)
+    assert policy.env(_tasks(MAX_MODULES + 1, count=1, depth=1)).actions == "factored"
+    opt = policy.search_options(width=8)
+    solved = 0
+    for task in _tasks(4, count=3, depth=4, seed=120):
+        dense = policy.env([task], opt.max_steps).replace(source=None)
+        assert dense.actions == "dense"
+        outs = [run_search(env, policy.network(4), policy.params, [task], opt)
+                for env in (dense, dense.replace(actions="factored"))]
+        for key in ("solved", "moves", "actions", "nodes"):
+            np.testing.assert_array_equal(outs[1][key], outs[0][key], err_msg=f"{task.name}: {key}")
+        solved += int(outs[0]["solved"][0])
+    assert solved
+
+
 @pytest.mark.parametrize("n", [3, 4, 5])
 def test_a_wide_beam_finds_the_optimal_length(checkpoint, n):
     tasks = _tasks(n, count=3, depth=4, seed=40)
