@@ -1,11 +1,12 @@
 """Behaviour cloning on different expert data, same budget each: the paper's reversed random
 walks against optimal A* plans of the same scrambles, A* plans with independent start/goal
-pairs added, and DAgger (A* plans, then A* relabelling of the states the policy visits); each
-policy then planned greedily and with a beam on held-out suites.
+pairs added, DAgger (A* plans, then A* relabelling of the states the policy visits), and a
+curriculum over scramble depth 2..30 then independent pairs against the same data shuffled;
+each policy then planned greedily and with a beam on held-out suites.
 
     python experiments/bench_data.py [--n-modules 8] [--scrambles 400] [--independent 100]
         [--steps 1500] [--batch-size 256] [--widths 1 16] [--variants walks astar ...]
-        [--dagger-states 8] [--out out/bench/data.json]
+        [--dagger-states 8] [--seed 0] [--out out/bench/data.json]
 
 The training tasks are fresh scrambles of depths drawn in [2, 12] (seeds 300000+) and
 independent pairs (seeds after them). Every variant trains the network of
@@ -19,6 +20,13 @@ greedy rollouts of the training scrambles; up to ``--dagger-states`` distinct un
 each rollout visited (after its start) become tasks of their own, solved by exact A*; BC then
 goes on from the half-way parameters (a fresh Adam state) for the other half of the steps on
 the A* plans plus those relabelled plans (every state along them labelled with its optimal move).
+
+Depth curriculum (``curriculum``), same total budget, on other data: A* plans of ``--scrambles``
+fresh scrambles of depths drawn in [2, 30] (seeds 320000+) and of the independent pairs. Stage s
+of ``CURRICULUM_DEPTHS`` trains on the scrambles of depth up to its bound, a last stage on all
+of them plus the pairs; each stage has ``--steps`` / 5 steps and goes on from the previous
+stage's parameters (a fresh Adam state). ``deep`` is its control: the same data, shuffled, for
+``--steps`` steps at once.
 """
 
 from __future__ import annotations
@@ -43,7 +51,11 @@ from reconfig.plan.search import astar  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parent / "ship-n8.toml"
 VARIANTS = {"walks": "reversed walks", "astar": "A* plans", "independent": "A* plans + independent pairs",
-            "dagger": "DAgger (A* plans, then A* on the policy's states)"}
+            "dagger": "DAgger (A* plans, then A* on the policy's states)",
+            "deep": "A* plans, depths 2..30 + independent pairs",
+            "curriculum": "curriculum: depth <= 6, 12, 20, 30, then + independent pairs"}
+#: Scramble depth bounds of the curriculum's stages (inclusive); a last stage adds the independent pairs.
+CURRICULUM_DEPTHS = (6, 12, 20, 30)
 
 
 def training_entries(n: int, scrambles: int, independent: int, seed: int = 300_000):
@@ -53,6 +65,18 @@ def training_entries(n: int, scrambles: int, independent: int, seed: int = 300_0
     walks = [scrambled_task(seed + s, n, int(rng.integers(2, 13)), types=CATALOGUE) for s in range(scrambles)]
     pairs = [independent_task(seed + scrambles + s, n, types=CATALOGUE) for s in range(independent)]
     return walks, pairs
+
+
+def deep_entries(n: int, scrambles: int, seed: int = 320_000) -> list[list[SuiteEntry]]:
+    """Fresh scrambles of depths drawn in [2, 30], one list per ``CURRICULUM_DEPTHS`` bin."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    bins = [[] for _ in CURRICULUM_DEPTHS]
+    for s in range(scrambles):
+        depth = int(rng.integers(2, CURRICULUM_DEPTHS[-1] + 1))
+        bins[int(np.searchsorted(CURRICULUM_DEPTHS, depth))].append(scrambled_task(seed + s, n, depth, types=CATALOGUE))
+    return bins
 
 
 def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int, lr: float, seed: int,
@@ -146,6 +170,26 @@ def dagger_variant(data, walks, run: Path, steps: int, batch_size: int, lr: floa
     return result
 
 
+def curriculum_variant(bins, pairs, run: Path, steps: int, batch_size: int, lr: float, seed: int) -> dict:
+    """The depth curriculum of the module docstring (``bins``: A* expert data per depth bin,
+    ``pairs``: that of the independent pairs): its result, with each stage's data."""
+    from train.policy import Policy
+
+    stages = [list(bins[: s + 1]) for s in range(len(bins))] + [[*bins, pairs]]
+    per_stage = steps // len(stages)
+    params, seconds, sizes = None, 0.0, []
+    for s, parts in enumerate(stages):
+        last = s == len(stages) - 1
+        stage_steps = steps - per_stage * s if last else per_stage
+        result = train_variant(VARIANTS["curriculum"], parts, run if last else run.with_name(f"{run.name}-stage{s}"),
+                               stage_steps, batch_size, lr, seed, start=params)
+        params = None if last else Policy.load(result["run"]).params
+        seconds += result["train_s"]
+        sizes.append({"steps": stage_steps, "pairs": result["pairs"], "tasks": result["tasks"]})
+    result.update(train_s=seconds, stages=sizes)
+    return result
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n-modules", type=int, default=8)
@@ -168,9 +212,15 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     data = {"walks": build_experts("walks", walks, "reversed_walk"), "astar": build_experts("astar", walks, "astar"),
             "independent": build_experts("independent", pairs, "astar")}
+    deep = []
+    if {"deep", "curriculum"} & set(args.variants):
+        deep = [build_experts(f"depth-le{d}", b, "astar", {"node_budget": 20000})
+                for d, b in zip(CURRICULUM_DEPTHS, deep_entries(args.n_modules, args.scrambles), strict=True)]
+        data.update({f"depth <= {d}": b for d, b in zip(CURRICULUM_DEPTHS, deep, strict=True)})
     print(f"expert data in {time.perf_counter() - t0:.1f} s: " + ", ".join(f"{k} {v.n_steps} pairs"
                                                                         for k, v in data.items()))
-    parts = {"walks": [data["walks"]], "astar": [data["astar"]], "independent": [data["astar"], data["independent"]]}
+    parts = {"walks": [data["walks"]], "astar": [data["astar"]], "independent": [data["astar"], data["independent"]],
+             "deep": [*deep, data["independent"]]}
     heldout = []
     for path in args.suites:
         name, entries = load_suite(path)
@@ -185,6 +235,8 @@ def main(argv=None) -> int:
         if variant == "dagger":
             result = dagger_variant(data, walks, run, args.steps, args.batch_size, args.lr, args.seed,
                                     args.dagger_states)
+        elif variant == "curriculum":
+            result = curriculum_variant(deep, data["independent"], run, args.steps, args.batch_size, args.lr, args.seed)
         else:
             result = train_variant(label, parts[variant], run, args.steps, args.batch_size, args.lr, args.seed)
         result["suites"] = {name: [policy_row(tasks, str(run), optimal, width=w) for w in args.widths]
