@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -38,7 +37,7 @@ from reconfig.core.task import Task
 from train.checkpoint import unreadable
 from train.config import NetworkConfig
 from train.cost_data import VOCABULARIES, LabelledStates, label_states, training_tasks
-from train.networks import MLP, EnvSpec, TokenTorso, action_geometry
+from train.networks import AttentionCritic, EnvSpec
 
 COST_FORMAT = "reconfig-cost/1"
 _NETWORK = NetworkConfig(kind="attention", width=32, layers=2, heads=2, hidden=(64,))
@@ -129,22 +128,12 @@ def reach_features(obs, geometry) -> jax.Array:
     return jnp.stack([jnp.sum(c) for c in counts]).astype(jnp.float32) / 4.0
 
 
-class CostCritic(nn.Module):
-    """The attention critic's encoder (``train.networks.TokenTorso``) with ``reach_features``
-    beside its pooled token, through an MLP to one scalar: the predicted gap."""
+class CostCritic(AttentionCritic):
+    """The attention critic (``train.networks.AttentionCritic``) with ``reach_features`` beside
+    its pooled token: one scalar, the predicted gap."""
 
-    spec: EnvSpec
-    width: int
-    layers: int
-    heads: int
-    hidden: tuple[int, ...]
-
-    @nn.compact
-    def __call__(self, obs):
-        geometry = action_geometry(obs, self.spec.n_rolls)
-        _, pooled = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
-        features = jnp.concatenate([pooled, reach_features(obs, geometry)])
-        return nn.Dense(1)(MLP(self.hidden)(features))[0]
+    def features(self, obs, geometry, pooled):
+        return jnp.concatenate([pooled, reach_features(obs, geometry)])
 
 
 @dataclasses.dataclass(frozen=True)

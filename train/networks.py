@@ -257,11 +257,15 @@ class AttentionCritic(nn.Module):
     heads: int
     hidden: tuple[int, ...]
 
+    def features(self, obs, geometry, pooled):
+        """What the value MLP reads: the pooled token (``train.cost_to_go.CostCritic`` adds more)."""
+        return pooled
+
     @nn.compact
     def __call__(self, obs):
         geometry = action_geometry(obs, self.spec.n_rolls)
         _, pooled = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
-        return nn.Dense(1)(MLP(self.hidden)(pooled))[0]
+        return nn.Dense(1)(MLP(self.hidden)(self.features(obs, geometry, pooled)))[0]
 
 
 class AttentionShared(nn.Module):
