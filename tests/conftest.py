@@ -5,11 +5,20 @@ collected, so the back end that renders here (EGL, else OSMesa) is chosen now, i
 process (``reconfig.view.gl``), and passed on to pytest-xdist workers through the environment.
 Tests that need a part this machine lacks (GL, OSMesa, Chromium) skip with the reason, or
 fail where ``RECONFIG_REQUIRE_SYSTEM_DEPS`` is set (CI, which installs them all).
+
+Many tests compile the same JAX programs (the tiny training run above all, in-process and in
+``reconfig`` subprocesses), so each test process (the session, or each pytest-xdist worker) gets
+JAX's persistent compilation cache in a new, empty folder of its own, removed when it exits: a
+program is compiled once per process and its CLI children instead of once per test, and nothing
+outlives the session (a clean clone starts cold, as CI does).
 """
 
+import atexit
 import functools
 import os
 import shutil
+import sys
+import tempfile
 
 import pytest
 
@@ -25,6 +34,27 @@ if gl.PROBED_ENV not in os.environ and GL_UNAVAILABLE_ENV not in os.environ:
         os.environ[GL_UNAVAILABLE_ENV] = gl.explain(_failures)
     else:
         os.environ.update({"MUJOCO_GL": _backend, "PYOPENGL_PLATFORM": _backend, gl.PROBED_ENV: _backend})
+
+#: The test process whose compilation cache JAX_COMPILATION_CACHE_DIR is (xdist workers inherit it).
+CACHE_OWNER_ENV = "RECONFIG_TEST_JAX_CACHE_OWNER"
+
+
+def _private_compilation_cache() -> None:
+    """A new persistent compilation cache for this test process; its subprocesses inherit it. One
+    per process: JAX writes entries in place, so two workers sharing one could read a partial one."""
+    owner = os.environ.get("PYTEST_XDIST_WORKER", f"pid {os.getpid()}")
+    if os.environ.get(CACHE_OWNER_ENV) == owner:
+        return
+    folder = tempfile.mkdtemp(prefix="reconfig-test-jax-cache-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    settings = {"jax_compilation_cache_dir": folder, "jax_persistent_cache_min_compile_time_secs": 0}
+    os.environ.update({name.upper(): str(value) for name, value in settings.items()} | {CACHE_OWNER_ENV: owner})
+    if "jax" in sys.modules:  # imported before this file: its config read the environment already
+        for name, value in settings.items():
+            sys.modules["jax"].config.update(name, value)
+
+
+_private_compilation_cache()
 
 
 def missing_part(reason: str):
