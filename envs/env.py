@@ -118,7 +118,7 @@ class Env(struct.PyTreeNode):
     def reset(self, key: jax.Array) -> tuple[st.EnvState, TimeStep]:
         state = self.init_state(key)
         obs = self.observe(state)
-        state = state.replace(stuck=~jnp.any(obs.action_mask))
+        state = state.replace(stuck=~obs.any_legal())
         zero = jnp.float32(0.0)
         no = jnp.bool_(False)
         extras = {"illegal": no, "solved": state.distance == 0, "distance": state.distance, "dead_end": state.stuck}
@@ -140,7 +140,7 @@ class Env(struct.PyTreeNode):
         if self.arm_mask_fn is None:
             stuck = state.stuck  # a stuck state allows no move; any other keeps one (reversibility)
         else:
-            stuck = ~jnp.any(self.observation_of(state.task, positions, rotations).action_mask)
+            stuck = ~self.observation_of(state.task, positions, rotations).any_legal()
         terminated = solved | stuck
         truncated = (steps >= p.max_steps) & ~terminated
         reward = (

@@ -168,7 +168,7 @@ class Parts:
     """The per-module words both masks are composed from (DESIGN "Moves", world directions):
     ``open_`` (N,) 6-bit: the cell next to j along d is in bounds and empty (R3, R4); ``free``:
     it also has an empty neighbour with everyone in place (R7 for any mover); ``movable`` (N,)
-    bool: R1, R5, R6; ``positions``, ``rotations``."""
+    bool: R1, R5, R6; ``positions``, ``rotations``; ``neighbours`` (N, 6), ``module_neighbours``."""
 
     positions: jax.Array
     rotations: jax.Array
@@ -176,6 +176,7 @@ class Parts:
     free: jax.Array
     movable: jax.Array
     reaches: jax.Array  # (N,) bool: some target of module i passes R2, R3, R4 and R7
+    neighbours: jax.Array
 
 
 def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> Parts:
@@ -190,7 +191,7 @@ def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> Part
     other_free = jnp.sum(has_free, dtype=jnp.int32) - has_free.astype(jnp.int32) > 0
     anchored = (hood[:, None] & _FREE_MASK[None, :]) != 0  # (N, 6): the cell next to i along e touches another module
     beside = jnp.any(((open_[:, None] >> jnp.arange(6)) & 1).astype(bool) & anchored, axis=1)
-    return Parts(positions, rotations, open_, free, movable, other_free | beside)
+    return Parts(positions, rotations, open_, free, movable, other_free | beside, faces)
 
 
 def module_mask_of(p: Parts) -> jax.Array:
@@ -198,22 +199,63 @@ def module_mask_of(p: Parts) -> jax.Array:
     return p.movable & p.reaches
 
 
-def target_words(p: Parts, i) -> jax.Array:
+@struct.dataclass
+class MoveWords:
+    """A configuration's legal moves in 3N bytes (what an ``actions = "factored"`` observation
+    carries instead of the flat mask): ``module`` (N,) bool, the module mask; ``open_`` and
+    ``free`` (N,) uint8, the 6-bit words of ``Parts``. With the configuration's positions (any
+    common offset) and rotations they give every target mask in O(N) (``words_target_mask``)."""
+
+    module: jax.Array
+    open_: jax.Array
+    free: jax.Array
+
+
+def move_words(p: Parts) -> MoveWords:
+    """The ``MoveWords`` of ``Parts``."""
+    return MoveWords(module_mask_of(p), p.open_.astype(jnp.uint8), p.free.astype(jnp.uint8))
+
+
+def _target_words(positions: jax.Array, open_: jax.Array, free: jax.Array, i) -> jax.Array:
     """(N,) 6-bit words over world directions of the targets next to each j that module i may
     move to (R2, R3, R4, R7): free ones, and open ones next to i's own cell (it leaves it)."""
-    n = p.positions.shape[0]
-    cells = p.positions[:, None, :] + _NORMALS[None]  # (N, 6, 3)
-    touches_i = jnp.sum(jnp.abs(cells - p.positions[i]), axis=-1) == 1
+    n = positions.shape[0]
+    cells = positions[:, None, :] + _NORMALS[None]  # (N, 6, 3)
+    touches_i = jnp.sum(jnp.abs(cells - positions[i]), axis=-1) == 1
     beside = jnp.sum(jnp.where(touches_i, 1 << jnp.arange(6, dtype=jnp.int32), 0), axis=1, dtype=jnp.int32)
-    return jnp.where(jnp.arange(n) != i, p.free | (p.open_ & beside), 0)
+    return jnp.where(jnp.arange(n) != i, free.astype(jnp.int32) | (open_.astype(jnp.int32) & beside), 0)
+
+
+def target_words(p: Parts, i) -> jax.Array:
+    """``_target_words`` of ``Parts``: (N,) 6-bit words of module i's targets next to each j."""
+    return _target_words(p.positions, p.open_, p.free, i)
+
+
+def words_target_mask(words: MoveWords, positions: jax.Array, rotations: jax.Array, i) -> jax.Array:
+    """(N, 6) bool: ``[j, k]`` when module ``i`` may dock onto body face ``k`` of module ``j``
+    (all False when ``i`` has no legal move); O(N)."""
+    direction = moves.all_docking(rotations)  # (N, 6): [j, k] -> d
+    ok = _target_words(positions, words.open_, words.free, i)
+    return words.module[i] & (((ok[:, None] >> direction) & 1) != 0)
+
+
+def words_legal_mask(words: MoveWords, positions: jax.Array, rotations: jax.Array, n_rolls: int) -> jax.Array:
+    """The dense (N, N, 6, R) mask composed from ``MoveWords`` (O(N^2))."""
+    n = positions.shape[0]
+    rows = jax.vmap(lambda i: words_target_mask(words, positions, rotations, i))(jnp.arange(n))
+    return jnp.broadcast_to(rows[..., None], (n, n, 6, n_rolls))
+
+
+def words_allow(words: MoveWords, positions: jax.Array, rotations: jax.Array, i, j, k) -> jax.Array:
+    """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, in O(N)."""
+    ok = _target_words(positions, words.open_, words.free, i)[j]
+    return words.module[i] & (((ok >> moves.docking(rotations[j], k)) & 1) != 0)
 
 
 def target_mask_of(p: Parts, i) -> jax.Array:
     """(N, 6) bool: ``[j, k]`` when module ``i`` may dock onto body face ``k`` of module ``j``
     (all False when ``i`` cannot move)."""
-    direction = moves.all_docking(p.rotations)  # (N, 6): [j, k] -> d
-    ok = target_words(p, i)
-    return p.movable[i] & (((ok[:, None] >> direction) & 1) != 0)
+    return words_target_mask(move_words(p), p.positions, p.rotations, i)
 
 
 def module_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> jax.Array:
@@ -226,22 +268,34 @@ def target_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i
     return target_mask_of(parts(positions, rotations, bounds), i)
 
 
+def separates(neighbours: jax.Array, i) -> jax.Array:
+    """R5 for one module: () bool, True when the face-connected structure without module ``i``
+    (``i != 0``) falls apart (equal to ``cut_vertices(neighbours)[i]``). One breadth-first fixed
+    point from module 0 (rounds: its distance to the farthest module), not the five of
+    ``cut_vertices``."""
+    ids = jnp.arange(neighbours.shape[0], dtype=jnp.int32)
+    step = (neighbours >= 0) & (neighbours != i)
+    nb = jnp.maximum(neighbours, 0)
+    keep = ids != i
+    reached = _fixed_point(lambda r: r | (keep & jnp.any(step & r[nb], axis=1)), ids == 0)
+    return ~jnp.all(reached | ~keep)
+
+
 def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:
-    """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N."""
-    p = parts(positions, rotations, bounds)
-    ok = target_words(p, i)[j]
-    d = moves.docking(rotations[j], k)
-    return p.movable[i] & (((ok >> d) & 1) != 0)
+    """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N: the cell words of
+    every module (O(N log N)) and R5 for module ``i`` alone (``separates``)."""
+    faces, hood = neighbourhood(positions)
+    open_, free = masks.target_bits(positions, hood, bounds)
+    grip = (hood[i] & tables.FACE_MASK) != tables.FACE_MASK
+    movable = (i != 0) & grip & ~separates(faces, i)
+    ok = _target_words(positions, open_, free, i)[j]
+    return movable & (((ok >> moves.docking(rotations[j], k)) & 1) != 0)
 
 
 def legal_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int) -> jax.Array:
     """The two masks composed into the dense (N, N, 6, R) form, equal to ``envs.mask.legal_mask``
     (and ``reconfig.core.rules.legal_mask``) for any N."""
-    n = positions.shape[0]
-    p = parts(positions, rotations, bounds)
-    rows = jax.vmap(lambda i: target_mask_of(p, i))(jnp.arange(n))
-    full = module_mask_of(p)[:, None, None] & rows
-    return jnp.broadcast_to(full[..., None], (n, n, 6, n_rolls))
+    return words_legal_mask(move_words(parts(positions, rotations, bounds)), positions, rotations, n_rolls)
 
 
 def random_move(key: jax.Array, positions: jax.Array, rotations: jax.Array, bounds: jax.Array, n_rolls: int):

@@ -10,6 +10,7 @@ from flax import struct
 
 from envs import factored, tables
 from envs import state as st
+from reconfig.core import moves
 
 #: Columns of ``Observation.matrix``: module position (3), pose 6-vector (6), type id (1), goal
 #: entry position (3), one-hot goal facing (6, all zero for "any"), goal entry type id (1).
@@ -18,10 +19,9 @@ ROTATION_CLASSES = 24
 
 
 @struct.dataclass
-class Observation:
-    """What a policy sees; N modules, G = N goal entries, A actions, T types (see docs/env.md)."""
+class Features:
+    """The fields every observation has; N modules, G = N goal entries, T types (docs/env.md)."""
 
-    action_mask: jax.Array  # (A,) bool
     positions: jax.Array  # (N, 3) int32, relative to module 0
     poses: jax.Array  # (N, 6) int32
     rotations: jax.Array  # (N,) int32
@@ -31,11 +31,79 @@ class Observation:
     goal_types: jax.Array  # (G,) int32
     goal_facing: jax.Array  # (G,) int32, -1 any
     satisfied: jax.Array  # (G,) bool
-    adjacency: jax.Array  # (N, N) bool
     matrix: jax.Array  # (N, 20) float32
     module_features: jax.Array  # (N, 3 + 24 + 7 + T + 2) float32
     goal_features: jax.Array  # (G, 3 + 7 + T + 1) float32
     time_left: jax.Array  # () float32, fraction of max_steps left
+
+
+@struct.dataclass
+class Observation(Features):
+    """What a policy sees (the dense form, and any env with an arm mask): ``Features`` plus the
+    flat legal-action mask (A,) and the (N, N) face adjacency."""
+
+    action_mask: jax.Array  # (A,) bool
+    adjacency: jax.Array  # (N, N) bool
+
+    def any_legal(self) -> jax.Array:
+        """Whether some action is legal, over any leading batch axes."""
+        return jnp.any(self.action_mask, axis=-1)
+
+    def allows(self, actions: jax.Array) -> jax.Array:
+        """Whether each flat action (one per observation of the batch) is legal."""
+        return jnp.take_along_axis(self.action_mask, jnp.asarray(actions)[..., None], axis=-1)[..., 0]
+
+
+@struct.dataclass
+class FactoredObservation(Features):
+    """The observation of an ``actions = "factored"`` env, O(N) per state: ``Features`` plus the
+    legal moves as ``envs.factored.MoveWords`` (3N bytes) and each module's face neighbours
+    (N, 6) int32, -1 none. ``action_mask`` and ``adjacency`` are composed from them on demand
+    (the same arrays as ``Observation``'s; O(N^2), transient under jit); ``target_mask(i)`` is
+    one module's row in O(N). Leading batch axes are allowed everywhere."""
+
+    moves: factored.MoveWords
+    neighbours: jax.Array  # (N, 6) int32
+    n_rolls: int = struct.field(pytree_node=False, default=1)
+
+    def _per_state(self, fn, *args):
+        """``fn(obs, *args)`` on each unbatched observation, over the leading batch axes."""
+        lead = self.rotations.shape[:-1]
+        if not lead:
+            return fn(self, *args)
+        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[len(lead):]), (self, *args))
+        out = jax.vmap(fn)(*flat)
+        return out.reshape(lead + out.shape[1:])
+
+    @property
+    def action_mask(self) -> jax.Array:
+        """(..., A) bool: the flat mask, composed (``envs.factored.words_legal_mask``)."""
+        return self._per_state(
+            lambda o: factored.words_legal_mask(o.moves, o.positions, o.rotations, o.n_rolls).reshape(-1))
+
+    @property
+    def adjacency(self) -> jax.Array:
+        """(..., N, N) bool: face adjacency, from ``neighbours``."""
+        n = self.rotations.shape[-1]
+        return jnp.any(self.neighbours[..., :, None, :] == jnp.arange(n)[:, None], axis=-1)
+
+    def target_mask(self, i) -> jax.Array:
+        """(..., N, 6) bool: module ``i``'s legal targets (all False if it cannot move)."""
+        i = jnp.broadcast_to(jnp.asarray(i, jnp.int32), self.rotations.shape[:-1])
+        return self._per_state(lambda o, m: factored.words_target_mask(o.moves, o.positions, o.rotations, m), i)
+
+    def any_legal(self) -> jax.Array:
+        """Whether some action is legal, over any leading batch axes."""
+        return jnp.any(self.moves.module, axis=-1)
+
+    def allows(self, actions: jax.Array) -> jax.Array:
+        """Whether each flat action (one per observation of the batch) is legal, O(N) each."""
+        def one(o, a):
+            n = o.rotations.shape[0]
+            i, j, k, _r, in_range = moves.decode(a, n, o.n_rolls)
+            return in_range & factored.words_allow(o.moves, o.positions, o.rotations, i, j, k)
+
+        return self._per_state(one, jnp.asarray(actions, jnp.int32))
 
 
 def _one_hot_direction(direction: jax.Array) -> jax.Array:
@@ -54,23 +122,21 @@ def observe(
     max_steps: jax.Array | int = 1,
     arm_mask: jax.Array | None = None,
     actions: str = "dense",
-) -> Observation:
+) -> Observation | FactoredObservation:
     """The observation of configuration ``(positions, rotations)`` of ``task``.
 
     ``arm_mask`` (A,) bool, optional, is AND-ed into the action mask (moves the arm cannot
     execute); ``None`` keeps the rules' mask. ``actions`` (``envs.factored.ACTION_FORMS``) picks
-    how the mask is computed (the same mask either way). Usable on its own to turn expert (state, action)
-    pairs into observations.
+    how the mask is computed (the same mask either way): ``"factored"`` without an arm mask gives
+    a ``FactoredObservation`` (O(N) per state; its ``action_mask`` is composed on demand), any
+    other an ``Observation``. Usable on its own to turn expert (state, action) pairs into
+    observations.
     """
     n = positions.shape[0]
-    legal = factored.action_rules(actions)[0](positions, rotations, task.bounds, n_rolls).reshape(-1)
-    if arm_mask is not None:
-        legal = legal & arm_mask
     rel = positions - positions[0]
     pose = jnp.asarray(tables.POSES)[rotations]
     face_dir = st.facing(task, rotations)
     goal_ok = st.satisfied(task, positions, rotations)
-    adjacency = jnp.sum(jnp.abs(positions[:, None, :] - positions[None, :, :]), axis=-1) == 1
     scale = 1.0 / jnp.maximum(task.bounds, 1).astype(jnp.float32)
     goal_facing_hot = jax.nn.one_hot(task.goal_facing, 6, dtype=jnp.float32)  # -1 gives zeros
     matrix = jnp.concatenate(
@@ -111,8 +177,7 @@ def observe(
         axis=1,
     )
     time_left = 1.0 - jnp.asarray(steps, jnp.float32) / jnp.maximum(jnp.asarray(max_steps, jnp.float32), 1.0)
-    return Observation(
-        action_mask=legal,
+    shared = dict(
         positions=rel,
         poses=pose,
         rotations=rotations,
@@ -122,9 +187,16 @@ def observe(
         goal_types=task.goal_types,
         goal_facing=task.goal_facing,
         satisfied=goal_ok,
-        adjacency=adjacency,
         matrix=matrix,
         module_features=module_features,
         goal_features=goal_features,
         time_left=time_left,
     )
+    if actions == "factored" and arm_mask is None:
+        p = factored.parts(positions, rotations, task.bounds)
+        return FactoredObservation(**shared, moves=factored.move_words(p), neighbours=p.neighbours, n_rolls=n_rolls)
+    legal = factored.action_rules(actions)[0](positions, rotations, task.bounds, n_rolls).reshape(-1)
+    if arm_mask is not None:
+        legal = legal & arm_mask
+    adjacency = jnp.sum(jnp.abs(positions[:, None, :] - positions[None, :, :]), axis=-1) == 1
+    return Observation(**shared, action_mask=legal, adjacency=adjacency)

@@ -66,7 +66,7 @@ def observations(env, tasks, index, positions, rotations, steps, actions) -> dic
     obs = jax.jit(jax.vmap(env.observation_of))(
         tasks, jnp.asarray(positions, jnp.int32), jnp.asarray(rotations, jnp.int32), jnp.asarray(steps, jnp.int32)
     )
-    legal = np.asarray(obs.action_mask)[np.arange(len(actions)), actions]
+    legal = np.asarray(obs.allows(jnp.asarray(actions, jnp.int32)))
     if not legal.all():
         raise ValueError(f"{int((~legal).sum())} expert actions are illegal in the JAX env's mask")
     return {"obs": obs, "action": jnp.asarray(actions, jnp.int32)}
@@ -94,6 +94,6 @@ def from_walks(env, key: jax.Array, count: int) -> dict:
     valid = np.flatnonzero(np.asarray(walks.plan).reshape(-1) >= 0)
     flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:])[valid], obs)
     actions = jnp.asarray(np.asarray(walks.plan).reshape(-1)[valid], jnp.int32)
-    if not bool(np.asarray(flat.action_mask)[np.arange(valid.size), np.asarray(actions)].all()):
+    if not bool(np.asarray(flat.allows(actions)).all()):
         raise ValueError("a generated expert action is illegal in the env's mask")
     return {"obs": flat, "action": actions}

@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import chex
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import envs
+from envs import factored
 from envs.generator import from_generator
 from envs.testing import check_env_does_not_smoke
 from envs.wrappers import draw_actions
 from reconfig.arm.feasibility import with_arm_mask
-from reconfig.core import generate
+from reconfig.core import generate, moves
 
 
 @pytest.fixture(scope="module")
@@ -27,13 +29,35 @@ def test_a_factored_action_steps_to_the_dense_next_state(entries):
     resets = [jax.jit(jax.vmap(env.reset)) for env in pair]
     steps = [jax.jit(jax.vmap(env.step)) for env in pair]
     (sd, td), (sf, tf) = (reset(jax.random.split(jax.random.key(0), 4)) for reset in resets)
+    allows = jax.jit(lambda obs, a: obs.allows(a))
     for t, key in enumerate(jax.random.split(jax.random.key(1), 8)):
+        assert isinstance(tf.observation, envs.FactoredObservation)
         np.testing.assert_array_equal(td.observation.action_mask, tf.observation.action_mask, err_msg=f"step {t}")
+        np.testing.assert_array_equal(td.observation.adjacency, tf.observation.adjacency, err_msg=f"step {t}")
+        np.testing.assert_array_equal(td.observation.any_legal(), tf.observation.any_legal())
+        some = jax.random.randint(key, (4,), -1, pair[0].num_actions + 1)  # legal, illegal, out of range
+        np.testing.assert_array_equal(allows(td.observation, some), allows(tf.observation, some))
         for field in ("positions", "rotations", "steps", "distance", "stuck"):
             np.testing.assert_array_equal(getattr(sd, field), getattr(sf, field), err_msg=f"step {t} {field}")
         actions = draw_actions(key, td.observation.action_mask)
         (sd, td), (sf, tf) = steps[0](sd, actions), steps[1](sf, actions)
         assert not np.any(np.asarray(td.extras["illegal"])) and not np.any(np.asarray(tf.extras["illegal"]))
+
+
+def test_the_factored_observation_is_linear_in_n_and_composes_every_row(entries):
+    """No field of the factorised observation has two axes of N; its rows agree with the dense
+    mask, and so does the one-move rule check (R5 for the mover alone) on every action."""
+    env = envs.from_suite(entries, actions="factored")
+    state, ts = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(2), 3))
+    obs, p, q, bounds = ts.observation, state.positions[0], state.rotations[0], state.task.bounds[0]
+    n = env.n_modules
+    assert all(x.shape[1:].count(n) <= 1 for x in jax.tree.leaves(obs))  # (B, N, columns) at most
+    dense = np.asarray(jax.jit(envs.legal_mask, static_argnums=3)(p, q, bounds, 1)).reshape(n, n, 6)
+    rows = jax.jit(jax.vmap(lambda i: obs.target_mask(i)))(jnp.arange(n))  # (N_i, B, N, 6)
+    np.testing.assert_array_equal(np.asarray(rows[:, 0]), dense)
+    i, j, k, _r, _ok = moves.decode(jnp.arange(env.num_actions), n, 1)
+    legal = jax.jit(jax.vmap(factored.action_legal, in_axes=(None, None, None, 0, 0, 0)))(p, q, bounds, i, j, k)
+    np.testing.assert_array_equal(np.asarray(legal), dense.reshape(-1))
 
 
 def test_factored_generator_walks_equal_the_dense_ones(entries):
