@@ -61,23 +61,33 @@ def _facing(faces, rotations):
     return jnp.where(faces >= 0, direction, -1)
 
 
-def action_geometry(obs, n_rolls: int):
+def action_geometry(obs, n_rolls: int, n_types: int):
     """Per-action features of one observation, each (N, N, 6, R) float32.
 
     ``goal``: the target cell of (i, j, k, r) holds a goal entry that i would satisfy there;
     ``closer``: decrease of i's L1 distance to its nearest unsatisfied goal cell of its type
     (scaled by 1/4); plus per-module flags broadcast over (j, k, r): ``satisfied`` (i already
     satisfies an entry) and ``blocking`` (i sits on a goal cell of an entry it does not satisfy).
+
+    Both per-action features depend on the mover only through its type and its new facing, so
+    they are tabulated per type (``n_types``) over the targets (j, k) and looked up: O(T N^2 G)
+    work in fused reductions, no (N, N, 6, R, G) array.
     """
     pos, rot = obs.positions, obs.rotations
     faces = _body_face(rot, obs.facing)
     axis, target = moves.all_targets(pos, rot)  # (N_j, 6) docking direction and (N_j, 6, 3) cell of (j, k)
     new_rot = moves.all_turned(rot, axis, n_rolls)  # (N_i, N_j, 6, R)
-    new_facing = _facing(faces[:, None, None, None], new_rot)  # (N_i, N_j, 6, R)
+    new_facing = _facing(faces[:, None, None, None], new_rot)  # (N_i, N_j, 6, R), -1 none
     same_type = obs.types[:, None] == obs.goal_types[None, :]  # (N_i, G)
+    of_type = jnp.arange(n_types)[:, None] == obs.goal_types[None, :]  # (T, G)
     at_goal = jnp.all(target[:, :, None, :] == obs.goal_positions[None, None], axis=-1)  # (N_j, 6, G)
-    facing_ok = (obs.goal_facing[None, None, None, None, :] < 0) | (new_facing[..., None] == obs.goal_facing)
-    goal = jnp.any(same_type[:, None, None, None, :] & at_goal[None, :, :, None, :] & facing_ok, axis=-1)
+    # [t, j, k, f + 1]: a goal entry of type t at the target cell (j, k) accepts facing f (-1: none)
+    accepts = (obs.goal_facing[:, None] < 0) | (obs.goal_facing[:, None] == jnp.arange(-1, 6)[None, :])  # (G, 7)
+    goal_at = jnp.any(of_type[:, None, None, :, None] & at_goal[None, :, :, :, None] & accepts[None, None, None],
+                      axis=3)  # (T, N_j, 6, 7)
+    n = pos.shape[0]
+    jk = (jnp.arange(n)[:, None, None], jnp.arange(6)[None, :, None])
+    goal = goal_at[obs.types[:, None, None, None], jk[0][None], jk[1][None], new_facing + 1]  # (N_i, N_j, 6, R)
 
     here = jnp.all(pos[:, None, :] == obs.goal_positions[None], axis=-1)  # (N_i, G)
     faced_now = (obs.goal_facing[None, :] < 0) | (obs.facing[:, None] == obs.goal_facing[None, :])
@@ -88,8 +98,10 @@ def action_geometry(obs, n_rolls: int):
     open_goal = same_type & ~entry_done[None, :]  # (N_i, G): entries i could still fill
     big = 1_000
     d_now = jnp.min(jnp.where(open_goal, jnp.abs(pos[:, None, :] - obs.goal_positions[None]).sum(-1), big), axis=1)
-    d_new = jnp.abs(target[:, :, None, :] - obs.goal_positions[None, None]).sum(-1)  # (N_j, 6, G)
-    d_new = jnp.min(jnp.where(open_goal[:, None, None, :], d_new[None], big), axis=-1)  # (N_i, N_j, 6)
+    d_cell = jnp.abs(target[:, :, None, :] - obs.goal_positions[None, None]).sum(-1)  # (N_j, 6, G)
+    open_of_type = of_type & ~entry_done[None, :]  # (T, G)
+    d_type = jnp.min(jnp.where(open_of_type[:, None, None, :], d_cell[None], big), axis=-1)  # (T, N_j, 6)
+    d_new = d_type[obs.types]  # (N_i, N_j, 6)
     closer = jnp.clip(d_now[:, None, None] - d_new, -4, 4).astype(jnp.float32) / 4.0
     shape = goal.shape
     return {
@@ -243,7 +255,7 @@ class AttentionActor(nn.Module):
 
     @nn.compact
     def __call__(self, obs):
-        geometry = action_geometry(obs, self.spec.n_rolls)
+        geometry = action_geometry(obs, self.spec.n_rolls, self.spec.n_types)
         h, _ = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
         if self.head == "factored":
             return FactoredHead(self.width)(h, geometry, obs.action_mask)
@@ -263,7 +275,7 @@ class AttentionCritic(nn.Module):
 
     @nn.compact
     def __call__(self, obs):
-        geometry = action_geometry(obs, self.spec.n_rolls)
+        geometry = action_geometry(obs, self.spec.n_rolls, self.spec.n_types)
         _, pooled = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
         return nn.Dense(1)(MLP(self.hidden)(self.features(obs, geometry, pooled)))[0]
 
@@ -278,7 +290,7 @@ class AttentionShared(nn.Module):
 
     @nn.compact
     def __call__(self, obs):
-        geometry = action_geometry(obs, self.spec.n_rolls)
+        geometry = action_geometry(obs, self.spec.n_rolls, self.spec.n_types)
         h, pooled = TokenTorso(self.spec, self.width, self.layers, self.heads)(obs, geometry)
         if self.head == "factored":
             logits = FactoredHead(self.width)(h, geometry, obs.action_mask)
@@ -358,7 +370,7 @@ class Discriminator(nn.Module):
         rows = obs.module_features
         n, r = self.spec.n_modules, self.spec.n_rolls
         i, j, k, roll = action // (n * 6 * r), action // (6 * r) % n, action // r % 6, action % r
-        geometry = action_geometry(obs, r)
+        geometry = action_geometry(obs, r, self.spec.n_types)
         geo = jnp.stack([geometry[g][i, j, k, roll] for g in ("goal", "closer", "satisfied", "blocking")])
         state = MLP(self.hidden)(jnp.concatenate([rows.reshape(-1), obs.goal_features.reshape(-1)]))
         act = jnp.concatenate(
