@@ -2,13 +2,17 @@
 (``reconfig.arm.handling.execute_plan``) and validated in C MuJoCo (``reconfig.physics.validate``).
 
     python experiments/bench_scaling_arm.py [--suites heldout-n8 heldout-n16 heldout-n32 heldout-n64]
-        [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--out out/bench/scaling_arm.json]
+        [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--replan greedy]
+        [--out out/bench/scaling_arm.json]
 
 Per suite (first ``--limit`` tasks greedy solves): moves executable (of all, and of those
 attempted: execution stops at a plan's first move the arm cannot do), arm time per move (of all,
 of those attempted) and planning time per executed move (``handle_move``'s clock), structure slots of the MuJoCo model (``mjmodel.structure_model``) and its size, and
 validation steps per second (simulated time steps of all trajectories over the wall time of
-``validate.validate``, CPU back end). Prints a table and writes JSON.
+``validate.validate``, CPU back end). With ``--replan PLANNER`` a move the arm cannot do is
+replanned around (``execute_plan``'s ``replan``: ``PLANNER`` over the arm-feasible moves from
+where it failed, ``--plan-seconds`` each); the rows then count replans and goals reached.
+Prints a table and writes JSON.
 """
 
 from __future__ import annotations
@@ -26,17 +30,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchlib import git_commit  # noqa: E402
 
 from reconfig.arm import handling  # noqa: E402
+from reconfig.arm.motion import executed_actions  # noqa: E402
+from reconfig.arm.motion import replans as motion_replans  # noqa: E402
 from reconfig.commands import planners
+from reconfig.core import rules  # noqa: E402
 from reconfig.core.io import write_json_atomic  # noqa: E402
 from reconfig.core.task import load_suite  # noqa: E402
 from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel, validate
 
 
-def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0) -> dict:
+def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None) -> dict:
     _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
     n = entries[0].task.n_modules
-    reports, arm_s, done, sim_steps, sim_s = [], 0.0, 0, 0, 0.0
+    reports, arm_s, done, sim_steps, sim_s, n_replans, goals = [], 0.0, 0, 0, 0.0, 0, 0
+    replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds))
     for entry in entries[start:]:
         if done >= limit:
             break
@@ -45,9 +53,14 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
             continue
         done += 1
         start = time.perf_counter()
-        motion = handling.execute_plan(entry.task, result.actions, dt=dt)
+        motion = handling.execute_plan(entry.task, result.actions, dt=dt, replan=replanner)
         arm_s += time.perf_counter() - start
         reports += motion.report
+        n_replans += len(motion_replans(motion))
+        executed_plan = executed_actions(motion)
+        goals += len(executed_plan) == len(motion.report) and rules.check_plan(entry.task, executed_plan).ok
+        print(f"  {entry.task.name}: {len(executed_plan)}/{len(motion.report)} moves executed, "
+              f"{len(motion_replans(motion))} replans, {time.perf_counter() - start:.0f} s", flush=True)
         trajectories = physics_batch.trajectories_from_motion(motion)
         if trajectories:
             batch = physics_batch.make_batch(trajectories)
@@ -59,7 +72,8 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if not (r.get("reason") or "").startswith("not attempted")]
     return {
-        "suite": name, "n": n, "tasks": done, "moves": len(reports), "executable": len(executed),
+        "suite": name, "n": n, "tasks": done, "replan": replan, "replans": n_replans, "goals_reached": goals,
+        "moves": len(reports), "executable": len(executed),
         "attempted": len(attempted),
         "executable_fraction": len(executed) / len(reports) if reports else None,
         "arm_s_per_move": arm_s / len(reports) if reports else None,
@@ -78,20 +92,22 @@ def main(argv=None) -> int:
     parser.add_argument("--start", type=int, default=0, help="skip the first S tasks of each suite")
     parser.add_argument("--plan-seconds", type=float, default=60.0)
     parser.add_argument("--dt", type=float, default=0.05)
+    parser.add_argument("--replan", choices=("astar", "wastar", "greedy"), default=None,
+                        help="replan around unexecutable moves with this planner")
     parser.add_argument("--out", default="out/bench/scaling_arm.json")
     args = parser.parse_args(argv)
     rows = []
     print(f"{'suite':14} {'N':>3} {'tasks':>5} {'moves':>5} {'tried':>5} {'exec':>6} {'arm s/move':>10} "
-          f"{'s/executed':>10} {'geoms':>6} {'sim steps/s':>11}")
+          f"{'s/executed':>10} {'geoms':>6} {'sim steps/s':>11} {'replans':>7} {'goals':>5}")
     for name in args.suites:
-        r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start)
+        r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start, args.replan)
         rows.append(r)
         frac = "-" if r["executable_fraction"] is None else f"{r['executable_fraction']:.0%}"
         per = "-" if r["arm_s_per_move"] is None else f"{r['arm_s_per_move']:.3f}"
         sim = "-" if r["validation_steps_per_s"] is None else f"{r['validation_steps_per_s']:.0f}"
         done = "-" if r["planning_s_per_executed_move"] is None else f"{r['planning_s_per_executed_move']:.3f}"
         print(f"{name:14} {r['n']:3d} {r['tasks']:5d} {r['moves']:5d} {r['attempted']:5d} {frac:>6} {per:>10} {done:>10} "
-              f"{r['mj_geoms']:6d} {sim:>11}", flush=True)
+              f"{r['mj_geoms']:6d} {sim:>11} {r['replans']:7d} {r['goals_reached']:5d}", flush=True)
         write_json_atomic(args.out, {
             "benchmark": "scaling_arm", "commit": git_commit(), "machine": f"{platform.processor() or platform.machine()}, "
             f"{os.cpu_count()} CPUs", "args": vars(args), "rows": rows,

@@ -8,6 +8,13 @@ bytes per state, side by side in one run for each action form (``--forms``):
   observations (N * N * 6 <= 2**16, the flat draw's limit), one draw from it;
 - ``factored-dfs``: the factorised form before issue 15's rewrite
   (``experiments/baseline_factored_dfs.py``: sequential depth-first R5, N x N pair words);
+- ``env``: whole ``Env.step`` calls of an ``actions = "factored"`` env (the move's rule check,
+  the move, reward, the next observation), the action drawn from the observation: from its
+  ``MoveWords`` (a module, then a target from ``target_mask``) where it has them, else from its
+  flat ``action_mask`` (``argmax_legal``; run this script inside an older checkout to measure
+  the env as it was); ``env-flat``: the same, but the flat mask built from the observation and
+  the action drawn from it (what an observation carrying the flat mask costs);
+  ``env-dense``: ``Env.step`` of the default dense env (N <= 32), flat draw;
 
 and the log-log plots of every layer's scaling.
 
@@ -22,8 +29,9 @@ move, and the goal distance (``envs.state.distance``), for each ``--batch`` envs
 ``--steps`` steps of a ``lax.scan``, compiled once and timed over ``--repeats`` runs (best).
 Structures are random typed polycubes (``reconfig.core.generate.random_goal_task``). Bytes per state:
 the env state (task arrays and configuration) and the action mask of its observation (dense and
-composed: N*N*6*R booleans; factorised: N + 6N). Prints a table and writes JSON (default
-out/bench/scaling_n.json).
+composed: N*N*6*R booleans; factorised: N + 6N) and, for the ``env`` forms, the observation's
+bytes (``obs B``: its arrays; ``env-flat`` adds the flat mask and the (N, N) adjacency it would
+hold). Prints a table and writes JSON (default out/bench/scaling_n.json).
 """
 
 from __future__ import annotations
@@ -44,10 +52,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import baseline_factored_dfs as factored_dfs  # noqa: E402
 from benchlib import git_commit  # noqa: E402
 
+import envs  # noqa: E402
 from envs import factored  # noqa: E402
 from envs import mask as masks  # noqa: E402
 from envs import state as st  # noqa: E402
-from envs.wrappers import pick_legal  # noqa: E402
+from envs.wrappers import argmax_legal, pick_legal  # noqa: E402
 from reconfig.core import (
     generate,  # noqa: E402
     moves,  # noqa: E402
@@ -56,23 +65,61 @@ from reconfig.core.io import write_json_atomic  # noqa: E402
 
 #: ``--preset gpu``: one GPU, batches large enough to fill it, every N.
 PRESETS = {"gpu": {"n": [8, 16, 32, 64, 128, 256], "batch": [4096, 65536], "steps": 50, "repeats": 3}}
-FORMS = ("dense", "factored", "composed", "factored-dfs")
+FORMS = ("dense", "factored", "composed", "factored-dfs", "env-dense", "env", "env-flat")
+ENV_FORMS = ("env-dense", "env", "env-flat")
 #: Largest flat mask ``pick_legal`` draws from.
 MAX_FLAT = 2**16
 
 
 def applies(form: str, n: int) -> bool:
     """Whether ``form`` runs at N = n."""
-    if form == "dense":
+    if form in ("dense", "env-dense"):
         return n <= masks.MAX_MODULES
     if form == "composed":
         return n * n * 6 <= MAX_FLAT
     return True
 
 
+def _reconfig_task(n: int):
+    return generate.random_goal_task(n, n, bounds=max(4, round(2 * n ** (1 / 3)) + 2))
+
+
 def _task(n: int):
-    bounds = max(4, round(2 * n ** (1 / 3)) + 2)
-    return st.task_arrays(generate.random_goal_task(n, n, bounds=bounds))
+    return st.task_arrays(_reconfig_task(n))
+
+
+def _env_draw(flat: bool):
+    """``draw(key, obs) -> flat action``: from the observation's move words unless ``flat`` or
+    it has none (an older checkout), else from its flat mask."""
+
+    def draw(key, obs):
+        if flat or not hasattr(obs, "moves"):
+            return argmax_legal(key, obs.action_mask)
+        pick_module, pick_target = jax.random.split(key)
+        low = jnp.finfo(jnp.float32).min
+        n = obs.rotations.shape[0]
+        i = jax.random.categorical(pick_module, jnp.where(obs.moves.module, 0.0, low)).astype(jnp.int32)
+        t = jax.random.categorical(pick_target, jnp.where(obs.target_mask(i).reshape(-1), 0.0, low)).astype(jnp.int32)
+        return moves.encode(i, t // 6, t % 6, 0, n, 1)
+
+    return draw
+
+
+def _env_rollout(env, draw, steps: int):
+    """``run(keys) -> final distances``: ``Env.step`` for ``steps`` steps from fresh resets, jitted."""
+
+    def one(key):
+        state, ts = env.reset(key)
+
+        def step(carry, key):
+            state, obs = carry
+            state, ts = env.step(state, draw(key, obs))
+            return (state, ts.observation), None
+
+        (state, _), _ = jax.lax.scan(step, (state, ts.observation), jax.random.split(key, steps))
+        return state.distance
+
+    return jax.jit(jax.vmap(one))
 
 
 def _rollout(form: str, n_rolls: int, steps: int):
@@ -113,29 +160,37 @@ def _nbytes(tree) -> int:
 
 def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
     task = _task(n)
-    tasks = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), task)
-    run = _rollout(form, 1, steps)
+    row = {"n": n, "form": form, "batch": batch, "steps": steps}
+    if form in ENV_FORMS:
+        env = envs.from_task(_reconfig_task(n), actions="dense" if form == "env-dense" else "factored")
+        run = _env_rollout(env, _env_draw(form != "env"), steps)
+        obs = jax.eval_shape(env.reset, jax.random.key(0))[1].observation
+        obs_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(obs))
+        row["obs_bytes"] = obs_bytes + (env.num_actions + n * n if form == "env-flat" else 0)
+        args = ()
+    else:
+        run = _rollout(form, 1, steps)
+        args = (jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), task),)
     keys = jax.random.split(jax.random.key(n), batch)
     start = time.perf_counter()
-    run(keys, tasks).block_until_ready()
+    run(keys, *args).block_until_ready()
     compile_s = time.perf_counter() - start
     best = float("inf")
     for rep in range(repeats):
         keys = jax.random.split(jax.random.key(n + 1000 * (rep + 1)), batch)
         start = time.perf_counter()
-        run(keys, tasks).block_until_ready()
+        run(keys, *args).block_until_ready()
         best = min(best, time.perf_counter() - start)
     state = _nbytes(task) + task.positions.nbytes + task.rotations.nbytes + 4 * 3  # task, config, steps etc.
-    mask = n * n * 6 if form in ("dense", "composed") else n + 6 * n
-    return {"n": n, "form": form, "batch": batch, "steps": steps, "steps_per_s": batch * steps / best,
-            "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
+    mask = n * n * 6 if form in ("dense", "composed", "env-dense", "env-flat") else n + 6 * n
+    return {**row, "steps_per_s": batch * steps / best, "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
 
 
 def print_table(rows) -> None:
-    print(f"{'N':>4} {'form':12} {'batch':>6} {'steps/s':>11} {'compile s':>9} {'state B':>8} {'mask B':>8}")
+    print(f"{'N':>4} {'form':12} {'batch':>6} {'steps/s':>11} {'compile s':>9} {'state B':>8} {'mask B':>8} {'obs B':>8}")
     for r in rows:
         print(f"{r['n']:4d} {r['form']:12} {r['batch']:6d} {r['steps_per_s']:11.0f} {r['compile_s']:9.1f} "
-              f"{r['state_bytes']:8d} {r['mask_bytes']:8d}")
+              f"{r['state_bytes']:8d} {r['mask_bytes']:8d} {r.get('obs_bytes', '-'):>8}")
 
 
 def plot_env(rows, path) -> None:
