@@ -13,13 +13,15 @@ bytes per state, side by side in one run for each action form (``--forms``):
   ``MoveWords`` (a module, then a target from ``target_mask``) where it has them, else from its
   flat ``action_mask`` (``argmax_legal``; run this script inside an older checkout to measure
   the env as it was); ``env-flat``: the same, but the flat mask built from the observation and
-  the action drawn from it (what an observation carrying the flat mask costs);
+  the action drawn from it (what an observation carrying the flat mask costs; N <= 104, as
+  ``composed``);
   ``env-dense``: ``Env.step`` of the default dense env (N <= 32), flat draw;
 
 and the log-log plots of every layer's scaling.
 
     python experiments/bench_scaling_n.py [--n 8 16 32 64 128 256] [--batch 16 ...] [--steps 20]
-        [--forms dense factored composed factored-dfs] [--out PATH] [--plot docs/figures/scaling_env.png]
+        [--forms dense factored composed factored-dfs env env-flat env-dense] [--out PATH]
+        [--baseline OLD.json] [--plot docs/figures/scaling_env.png]
     python experiments/bench_scaling_n.py --preset gpu [--n 64 128 256] [--out PATH]
     python experiments/bench_scaling_n.py --plot-planners out/bench/planners-*.json \\
         --plot docs/figures/scaling_planners.png
@@ -37,6 +39,7 @@ hold). Prints a table and writes JSON (default out/bench/scaling_n.json).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -75,7 +78,7 @@ def applies(form: str, n: int) -> bool:
     """Whether ``form`` runs at N = n."""
     if form in ("dense", "env-dense"):
         return n <= masks.MAX_MODULES
-    if form == "composed":
+    if form in ("composed", "env-flat"):  # flat draws; B flat masks of a GPU preset must fit
         return n * n * 6 <= MAX_FLAT
     return True
 
@@ -200,7 +203,8 @@ def plot_env(rows, path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for form in FORMS:
+    forms = list(dict.fromkeys(r["form"] for r in rows))
+    for form in forms:
         for batch in sorted({r["batch"] for r in rows}):
             sel = [r for r in rows if r["form"] == form and r["batch"] == batch]
             if sel:
@@ -208,12 +212,14 @@ def plot_env(rows, path) -> None:
         sel = [r for r in rows if r["form"] == form and r["batch"] == rows[0]["batch"]]
         if sel and form in ("dense", "factored"):
             ax2.loglog([r["n"] for r in sel], [r["mask_bytes"] for r in sel], "o-", label=f"{form} mask")
+        if sel and "obs_bytes" in sel[0] and not form.startswith("env-dense"):
+            ax2.loglog([r["n"] for r in sel], [r["obs_bytes"] for r in sel], "^:", label=f"{form} observation")
     sel = [r for r in rows if r["form"] == "factored" and r["batch"] == rows[0]["batch"]] or rows
     ax2.loglog([r["n"] for r in sel], [r["state_bytes"] for r in sel], "s--", label="env state")
     ax1.set(xlabel="modules N", ylabel="env steps / s", title="random legal steps (mask every step)")
     ax2.set(xlabel="modules N", ylabel="bytes per env", title="memory per env")
     for ax in (ax1, ax2):
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6)
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -223,8 +229,6 @@ def plot_env(rows, path) -> None:
 
 def plot_planners(bench_jsons, path) -> None:
     """Planning time per solved task and per move against N from bench_planners.py JSONs."""
-    import json
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -265,6 +269,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="out/bench/scaling_n.json")
     parser.add_argument("--plot", default=None, help="figure to write (PNG)")
     parser.add_argument("--plot-planners", nargs="+", default=None, help="plot bench_planners.py JSONs instead")
+    parser.add_argument("--baseline", default=None,
+                        help="a JSON of this script run in an older checkout: its rows join the table and plot as "
+                        "'FORM (before)'")
     args = parser.parse_args(argv)
     if args.preset:  # the preset's values are defaults: flags given on the command line win
         parser.set_defaults(**PRESETS[args.preset])
@@ -279,6 +286,8 @@ def main(argv=None) -> int:
                 rows.append(measure(n, form, batch, args.steps, args.repeats))
                 print_table(rows[-1:])
                 sys.stdout.flush()
+    if args.baseline:
+        rows += [{**r, "form": f"{r['form']} (before)"} for r in json.loads(Path(args.baseline).read_text())["rows"]]
     print_table(rows)
     write_json_atomic(args.out, {
         "benchmark": "scaling_n", "commit": git_commit(), "backend": jax.default_backend(),
