@@ -20,7 +20,7 @@ from reconfig.arm.constants import LATCH_CLEARANCE, PULL_DISTANCE
 from reconfig.arm.geometry import canonical_x, foothold_frame, frame, module_pose, shifted, to_local, unit
 from reconfig.arm.reach import StateReach
 from reconfig.arm.recorder import ArmState, MoveReport, Recorder
-from reconfig.arm.walking import walk
+from reconfig.arm.walking import StepSearch, walk
 from reconfig.core import lattice, rules
 from reconfig.core.task import Task
 
@@ -216,6 +216,7 @@ def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: R
     carry_cells = carry_waypoints(surf_without, before, i, j, k)
     reasons: dict[str, int] = {}
     grasps: dict = {}
+    step_search = StepSearch(arm, surf_before, world["before"], rec.dt)  # searched only where a walk fails
     for t in _transfer_options(before, after, i, axis):
         for f in _candidate_footholds(before, surf_before, arm, t):
             base = foothold_frame(surf_before, f)
@@ -230,7 +231,7 @@ def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: R
                 continue
             mark = rec.mark()
             try:
-                arm_there, steps = walk(arm, surf_before, world["before"], f, rec, move)
+                arm_there, steps = walk(arm, surf_before, world["before"], f, rec, move, search=step_search)
                 to_pre = free_move(arm_there.frame, arm_there.q, q_pre, world["before"], rec.dt)
             except HandlingError as err:
                 rec.rollback(mark)

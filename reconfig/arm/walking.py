@@ -2,10 +2,14 @@
 the farthest face of the path within reach, then swapping base and tool. Where no face of the
 path beyond the current one can be latched, the arm steps off the path to another face within
 reach, nearest the goal on the surface map first (a farther foothold), and walks on from there
-along a new path; it gives up after ``MAX_DETOURS`` such steps."""
+along a new path, at most ``MAX_DETOURS`` times. Where that fails too (the arm can be cornered:
+every face near the path out of reach from where it stands), a breadth-first search over
+walking steps (``StepSearch``: fewest steps first, any face within reach) finds a way if one
+exists."""
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 
 import numpy as np
@@ -25,13 +29,36 @@ DETOUR_FACES = 8
 
 
 def walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, rec: Recorder,
-         move: int, max_detours: int = MAX_DETOURS) -> tuple[ArmState, int]:
+         move: int, max_detours: int = MAX_DETOURS, search: StepSearch | None = None,
+         breadth_first: bool = True) -> tuple[ArmState, int]:
     """Walk end over end to foothold ``goal`` along the A* face path on the structure at
     ``cells`` (whose map is ``surf``); returns the new arm state and the number of steps. Each
     step latches on the farthest path face the arm reaches without hitting the structure; where
-    there is none, on another face within reach nearer the goal (``max_detours`` times)."""
+    there is none, on another face within reach nearer the goal (``max_detours`` times). Where
+    that fails (and ``breadth_first``), the steps of a ``StepSearch`` from ``arm`` (``search``,
+    kept by the caller for other goals from the same arm state, or a new one) reach the goal if
+    any sequence does."""
     if arm.face == goal:
         return arm, 0
+    mark = rec.mark()
+    try:
+        return _walk_path(arm, surf, cells, goal, rec, move, max_detours)
+    except HandlingError as err:
+        rec.rollback(mark)
+        if not breadth_first:
+            raise
+        search = StepSearch(arm, surf, cells, rec.dt) if search is None else search
+        steps = search.steps_to(goal)
+        if steps is None:
+            raise HandlingError(f"{err}; no sequence of steps reaches it ({len(search.reached)} faces reachable, "
+                                f"{search.tests} steps tried)") from None
+    for here, face, step in steps:
+        arm = _record_step(here, face, step, rec, move)
+    return arm, len(steps)
+
+
+def _walk_path(arm: ArmState, surf, cells, goal: int, rec: Recorder, move: int, max_detours: int):
+    """``walk`` along the face path and its detours only."""
     path = surface.shortest_path(surf, arm.face, goal)
     if path is None:
         raise HandlingError(f"walking: no surface path from face {arm.face} to face {goal}")
@@ -56,16 +83,62 @@ def walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, 
             detours += 1
             path, at = surface.shortest_path(surf, face, goal), 0
         visited.add(path[at])
-        to_pre, latch, swapped, lift = step
-        rec.add(to_pre, "walk", arm, -1, move)
-        rec.add(latch, "walk", arm, -1, move)
-        rec.event("walk", move, -1, **{"from": arm.face, "to": path[at]})
-        rec.hold(dataclasses.replace(arm, q=latch[-1]), "walk", -1, move)  # the free end latches
-        rec.hold(swapped, "walk", -1, move)  # the old base unlatches: the ends have swapped
-        rec.add(lift, "walk", swapped, -1, move)
-        arm = dataclasses.replace(swapped, q=lift[-1])
+        arm = _record_step(arm, path[at], step, rec, move)
         steps += 1
     return arm, steps
+
+
+def _record_step(arm: ArmState, face: int, step, rec: Recorder, move: int) -> ArmState:
+    """Record one step of ``_try_step`` from ``arm`` onto ``face``; the arm standing there."""
+    to_pre, latch, swapped, lift = step
+    rec.add(to_pre, "walk", arm, -1, move)
+    rec.add(latch, "walk", arm, -1, move)
+    rec.event("walk", move, -1, **{"from": arm.face, "to": face})
+    rec.hold(dataclasses.replace(arm, q=latch[-1]), "walk", -1, move)  # the free end latches
+    rec.hold(swapped, "walk", -1, move)  # the old base unlatches: the ends have swapped
+    rec.add(lift, "walk", swapped, -1, move)
+    return dataclasses.replace(swapped, q=lift[-1])
+
+
+class StepSearch:
+    """Breadth-first search over walking steps from one arm state on one structure: each face
+    within reach of a face stood on, nearest first, that ``_try_step`` can latch is reached in
+    one more step. ``steps_to`` searches only as far as a goal needs and keeps what it found,
+    so one search serves every foothold that a transfer tries from the same arm state."""
+
+    def __init__(self, arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, dt: float):
+        self.surf, self.cells, self.dt = surf, cells, dt
+        self.reached = {arm.face: (arm, None)}  # face -> (arm standing there, (previous face, step))
+        self.frontier = collections.deque([arm.face])
+        self.tests = 0
+
+    def steps_to(self, goal: int) -> list | None:
+        """``[(arm before, face, step), ...]`` from the start to ``goal``, fewest steps; None if
+        no sequence of steps reaches it."""
+        while goal not in self.reached and self.frontier:
+            self._expand(self.frontier.popleft())
+        if goal not in self.reached:
+            return None
+        out, face = [], goal
+        while self.reached[face][1] is not None:
+            previous, step = self.reached[face][1]
+            out.append((self.reached[previous][0], face, step))
+            face = previous
+        return out[::-1]
+
+    def _expand(self, face: int) -> None:
+        arm = self.reached[face][0]
+        here = arm.frame[:3, 3]
+        near = [(float(np.linalg.norm(self.surf.centre[f] - here)), f) for f in self.surf.nodes
+                if f not in self.reached]
+        for distance, f in sorted(near):
+            if distance > kin.REACH:
+                break
+            self.tests += 1
+            step = _try_step(arm, self.surf, self.cells, f, self.dt)
+            if step is not None:
+                self.reached[f] = (dataclasses.replace(step[2], q=step[3][-1]), (face, step))
+                self.frontier.append(f)
 
 
 def _detour(arm: ArmState, surf, cells, stuck: int, to_goal: dict, visited: set, dt: float):

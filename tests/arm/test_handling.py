@@ -285,7 +285,7 @@ def test_walk_steps_off_the_face_path_to_a_farther_foothold():
     arm = handling.initial_arm(state)
     cells = state.positions.astype(np.float64)
     with pytest.raises(collision.HandlingError, match="walking: no face of the path"):
-        walking.walk(arm, surf, cells, 16, recorder.Recorder(0.05), 0, max_detours=0)
+        walking.walk(arm, surf, cells, 16, recorder.Recorder(0.05), 0, max_detours=0, breadth_first=False)
     rec = recorder.Recorder(0.05)
     end, steps = walking.walk(arm, surf, cells, 16, rec, 0)
     assert end.face == 16 and steps >= 2
