@@ -298,3 +298,33 @@ def test_walk_steps_off_the_face_path_to_a_farther_foothold():
     for frame_index in set(rec.foothold):  # the links stay out of the structure on every stretch
         on = np.array(rec.foothold) == frame_index
         assert not collision.arm_hits(rec.frames[frame_index], q[on], cells, self_check=False)
+
+
+def test_a_cornered_arm_walks_out_by_breadth_first_search():
+    # heldout-n16-paper's s20010 after its first arm-aware move: from where the arm stands (face
+    # 90, joints as the dock left them) no face of the path to face 2 nor any detour face can be
+    # latched; a breadth-first search over walking steps gets there in two steps (by face 74)
+    positions = np.array([[0, 0, 0], [-1, 1, -2], [0, 1, -1], [1, 0, 0], [0, -4, 1], [1, -5, 1], [0, 1, -2],
+                          [1, -2, 1], [1, 0, 1], [0, 0, -1], [-1, 1, -3], [1, 1, 1], [0, -1, 1], [1, -4, 1],
+                          [1, -1, 1], [1, -3, 1]])
+    rotations = np.array([0, 5, 9, 20, 13, 1, 5, 19, 13, 8, 5, 22, 19, 8, 17, 21])
+    surf = surface.build_surface_map(positions, rotations)
+    q = np.array([3.141592653589793, -0.3428368497663641, -1.303168512874698, -1.4955872909487313, 0.0])
+    arm = recorder.ArmState(90, geometry.foothold_frame(surf, 90), q)
+    cells = positions.astype(np.float64)
+    with pytest.raises(collision.HandlingError, match="walking: no face of the path beyond face 90"):
+        walking.walk(arm, surf, cells, 2, recorder.Recorder(DT), 0, breadth_first=False)
+    rec = recorder.Recorder(DT)
+    search = walking.StepSearch(arm, surf, cells, DT)
+    end, steps = walking.walk(arm, surf, cells, 2, rec, 0, search=search)
+    assert end.face == 2 and steps == 2
+    np.testing.assert_allclose(end.frame, geometry.foothold_frame(surf, 2))
+    hops = [(e["from"], e["to"]) for e in rec.events if e["kind"] == "walk"]
+    assert hops == [(90, 74), (74, 2)]
+    q_rec = np.array(rec.q)
+    assert kin.within_limits(q_rec).all()
+    for frame_index in set(rec.foothold):
+        on = np.array(rec.foothold) == frame_index
+        assert not collision.arm_hits(rec.frames[frame_index], q_rec[on], cells, self_check=False)
+    tests = search.tests
+    assert search.steps_to(2) is not None and search.tests == tests  # kept for the next goal
