@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from reconfig.arm import handling
 from reconfig.arm.reach import (  # noqa: F401  (re-exported: the tables and StateReach)
     BASE_ROTATIONS,
     LOCAL_DIRECTION,
@@ -43,7 +44,7 @@ from reconfig.arm.reach import (  # noqa: F401  (re-exported: the tables and Sta
     reach_table,
     world_reach_table,
 )
-from reconfig.core import lattice, moves
+from reconfig.core import lattice, moves, rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
 
@@ -172,9 +173,11 @@ class ArmAwareModel(MoveModel):
     #: Configurations whose ``StateReach`` is kept (a search re-expands recent states).
     CACHED_STATES = 256
 
-    def __init__(self, task: Task, forbidden: set | frozenset = frozenset()):
+    def __init__(self, task: Task, forbidden: set | frozenset = frozenset(), relays: bool = True):
         super().__init__(task)
         self.forbidden = forbidden
+        self.relays = relays
+        self._relayed: dict[tuple, bool] = {}
         self._masks: dict[tuple, np.ndarray] = {}
         self._reach: dict[tuple, StateReach] = {}
         self._index: dict[tuple, set] = {}
@@ -237,8 +240,37 @@ class ArmAwareModel(MoveModel):
                         continue
                     yield (i, j, _FACE_TOWARD[rotations[j]][d], r), t, q
 
+    def relayed(self, cells, rotations, action) -> bool:
+        """Whether the move can go by one relay of those the handling tries (``handling.relays``):
+        the relay kept by ``StateReach`` here, the move legal after it and kept there."""
+        key = (cells, rotations, action)
+        verdict = self._relayed.get(key)
+        if verdict is None:
+            if len(self._relayed) >= 16 * self.CACHED_STATES:
+                self._relayed.clear()
+            before = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
+            here = self.state_reach(cells, rotations)
+            verdict = False
+            for relay in (r for side in handling.relays(self.task, before, action) for r in side):
+                if not here.feasible(relay):
+                    continue
+                mid = rules.apply(self.task, before, relay)
+                if rules.broken_rule(self.task, mid, action) is None and \
+                        StateReach(mid.positions, mid.rotations).feasible(action):
+                    verdict = True
+                    break
+            self._relayed[key] = verdict
+        return verdict
+
     def _resolve(self, cells, rotations, item, kept) -> tuple | None:
-        """``item`` of ``candidates`` with the first of its actions that ``kept(action)`` keeps."""
+        """``item`` of ``candidates`` with the first of its actions that ``kept(action)`` keeps;
+        with ``relays``, else the first that goes by a relay (``relayed``)."""
+        found = self._first_kept(cells, rotations, item, kept)
+        if found is None and self.relays:
+            found = self._first_kept(cells, rotations, item, lambda a: self.relayed(cells, rotations, a))
+        return found
+
+    def _first_kept(self, cells, rotations, item, kept) -> tuple | None:
         action, t, q = item
         if self.n_rolls == 1:
             return item if kept(action) else None

@@ -28,7 +28,7 @@ from reconfig.core.task import Task
 MAX_REACH_RELAYS = 6
 
 
-def _relay_actions(task: Task, before: rules.State, action, carry_cells, surf_without) -> tuple[list, list]:
+def relay_actions(task: Task, before: rules.State, action, carry_cells, surf_without) -> tuple[list, list]:
     """Legal moves that put module ``i`` down first: on a free cell of the A* face path, farthest
     first; then (at most ``MAX_REACH_RELAYS``) on other free cells within the arm's reach of its
     cell, nearest the target face on the surface map first."""
@@ -59,6 +59,14 @@ def _relay_actions(task: Task, before: rules.State, action, carry_cells, surf_wi
     return path, [a for *_, a in sorted(reach)[:MAX_REACH_RELAYS]]
 
 
+def relays(task: Task, before: rules.State, action) -> tuple[list, list]:
+    """The relay moves ``handle_move`` tries for ``action`` from ``before``, in its order:
+    ``relay_actions`` on the surface map without the module."""
+    i, j, k, _r = action
+    surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
+    return relay_actions(task, before, action, carry_waypoints(surf_without, before, i, j, k), surf_without)
+
+
 def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int,
                 max_relays: int = 2) -> tuple[ArmState, rules.State, MoveReport]:
     """Record the motion of one move (direct or relayed); HandlingError carries the reason."""
@@ -71,10 +79,9 @@ def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Rec
     except HandlingError as direct:
         if max_relays == 0:
             raise
-        i, j, k, _r = action
-        surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
+        i = action[0]
         mark = rec.mark()
-        path, reach = _relay_actions(task, before, action, carry_waypoints(surf_without, before, i, j, k), surf_without)
+        path, reach = relays(task, before, action)
         for relay in path + reach:
             try:
                 saved = dataclasses.replace(report, footholds=list(report.footholds))

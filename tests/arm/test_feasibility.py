@@ -97,13 +97,18 @@ def test_mask_relation_to_the_handling_on_every_legal_move():
 
 def test_arm_aware_model_keeps_exactly_the_masked_legal_moves_not_forbidden(scrambled):
     task, mask, legal = scrambled
-    model = feasibility.ArmAwareModel(task)
+    model = feasibility.ArmAwareModel(task, relays=False)
     plain = MoveModel(task)
     cells, rots = model.start()
     kept = {(a[0], c) for a, c, _q in model.successors(cells, rots)}
     expected = {(a[0], plain.apply(cells, rots, a)[0][a[0]]) for a in plain.legal_actions(cells, rots)
                 if mask[rules.flat_index(task, a)]}
     assert kept == expected and 0 < len(kept) < len({(a[0], c) for a, c, _ in plain.successors(cells, rots)})
+    # with relays (the default) also the moves one relay of the handling's gets through
+    relaying = feasibility.ArmAwareModel(task)
+    relayed = {(a[0], plain.apply(cells, rots, a)[0][a[0]]) for a in plain.legal_actions(cells, rots)
+               if not mask[rules.flat_index(task, a)] and relaying.relayed(cells, rots, a)}
+    assert relayed and {(a[0], c) for a, c, _q in relaying.successors(cells, rots)} == expected | relayed
     action, cell, rot = next(iter(model.successors(cells, rots)))
     key = model.key(cells, rots)
     child = model.key(*model.apply(cells, rots, action))

@@ -260,7 +260,7 @@ def test_relay_cells_within_reach_get_a_far_move_through_without_the_surface_pat
     surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(move[0],))
     from reconfig.arm import transfer
 
-    path, reach = handling._relay_actions(task, before, move, transfer.carry_waypoints(surf_without, before, *move[:3]),
+    path, reach = handling.relay_actions(task, before, move, transfer.carry_waypoints(surf_without, before, *move[:3]),
                                           surf_without)
     assert path and reach  # both kinds exist on a line
     hops = surface.hop_distances(surf_without, surface.face_id(move[1], move[2]))
