@@ -15,16 +15,19 @@ mask of one configuration in JAX, shaped like the env's action mask, and ``arm_m
 it with the signature ``envs`` takes as its optional extra mask (``with_arm_mask`` puts it on an
 env: TOML ``env.arm_mask``). ``StateReach`` is the same mask in NumPy, one move at a time (for
 searches that check only the moves they push). ``ArmAwareModel`` is the search planners' move
-model restricted to the moves the mask keeps and not forbidden (moves the handling found it
-cannot execute).
+model restricted to the moves the mask keeps, or (``relays``, the default) that one of the
+relays the handling tries gets through (the relay and then the move each kept by the mask), and
+not forbidden (moves the handling found it cannot execute).
 
 Relation to the handling (tested on small tasks, ``tests/arm/test_feasibility.py``): the mask is
 exact about reach (the roll joints J1 and J5 span two turns, so the base and tool frames' turn
 about their z axes does not matter); it is **conservative** in that a move it masks out can
-still be executed by relays (put down elsewhere, regrasp); it is **optimistic** in that a
-move it keeps can fail: the foothold may not be reachable by walking (the mask takes every free
-face as a foothold), and carry paths, IK branches along the lines and link collisions are not
-checked. Every move the handling executes in one transfer is kept.
+still be executed by relays (put down elsewhere, regrasp): ``ArmAwareModel`` keeps those that
+one relay gets through, as the handling would try them (two nested relays it does not
+consider); it is **optimistic** in that a move it keeps can fail: the foothold may not be
+reachable by walking (the mask takes every free face as a foothold), and carry paths, IK
+branches along the lines and link collisions are not checked. Every move the handling executes
+in one transfer is kept, and with ``relays`` every move it executes with one relay.
 """
 
 from __future__ import annotations
@@ -159,7 +162,8 @@ _ROLL = lattice.ROLL.tolist()
 class ArmAwareModel(MoveModel):
     """The search planners' move model with only arm-feasible moves: a successor (module, target
     cell, facing) is kept when ``feasibility_mask`` keeps one of its actions (anchors and rolls
-    tried in order; the first kept one is its action) and the step from the state's identity to
+    tried in order; the first kept one is its action), or else, with ``relays``, when one of its
+    actions goes by a relay (``relayed``; the first such), and the step from the state's identity to
     the successor's is not in ``forbidden``, a set that may grow between searches
     (``handling.execute_plan`` adds the moves the handling could not execute): ``(key, child
     key)`` forbids one move, ``(key, element)`` every move of the module with that identity code

@@ -46,7 +46,8 @@ def run(args) -> int:
     check = rules.check_plan(task, plan.actions)
     if check.bad_step is not None:
         raise InputError(f"{args.plan}: {check.message}")
-    replan = None if args.replan == "none" else planners.arm_replanner(planners.search_of(args.replan))
+    replan = None if args.replan == "none" else planners.arm_replanner(planners.search_of(args.replan),
+                                                                        relays=args.max_relays > 0)
     motion = handling.execute_plan(
         task, plan.actions, dt=args.dt, max_relays=args.max_relays, progress=lambda r: print(_line(r), flush=True),
         replan=replan,

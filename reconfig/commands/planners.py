@@ -38,12 +38,13 @@ def search_of(name: str, **options) -> Callable[..., PlanResult]:
     return functools.partial(_SEARCHES[name], **options)
 
 
-def arm_replanner(search: Callable[..., PlanResult]) -> Callable[[Task, set], PlanResult]:
+def arm_replanner(search: Callable[..., PlanResult], relays: bool = True) -> Callable[[Task, set], PlanResult]:
     """``handling.execute_plan``'s ``replan``: ``search`` over the moves of
-    ``feasibility.ArmAwareModel`` (arm-feasible, not forbidden)."""
+    ``feasibility.ArmAwareModel`` (arm-feasible, not forbidden; ``relays``: also the moves one
+    relay gets through, for a handling that relays)."""
     from reconfig.arm.feasibility import ArmAwareModel
 
-    return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden))
+    return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden, relays))
 
 
 def plan_arm_aware(task: Task, search: Callable[..., PlanResult]) -> PlanResult:

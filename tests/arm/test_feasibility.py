@@ -93,6 +93,31 @@ def test_mask_relation_to_the_handling_on_every_legal_move():
     assert executed <= kept  # necessary condition
     assert len(kept) < len(legal) and executed  # both kinds occur on this task
     assert kept - executed == set()  # and exact on this one (optimistic elsewhere: walking, carry, links)
+    # relays: the arm-aware model keeps a move the mask drops exactly when the handling gets it
+    # through with one relay (on this task: every such move)
+    model = feasibility.ArmAwareModel(task)
+    cells, rots = model.start()
+    relayed = [int(a) for a in legal if not mask[a] and model.relayed(cells, rots, rules.unflatten(task, int(a)))]
+    assert relayed
+    for a in relayed:
+        _arm, _after, report = handling.handle_move(task, state, rules.unflatten(task, a), handling.initial_arm(state),
+                                                    recorder.Recorder(0.05), 0, max_relays=1)
+        assert report.relays == 1
+
+
+def test_arm_aware_model_drops_a_move_no_relay_gets_through():
+    # on a line of 9 the far end cannot go next to the near end in one transfer nor by one relay:
+    # the model drops it and the handling (one relay) fails it
+    task = line_task(9)
+    state = rules.State.of(task)
+    model = feasibility.ArmAwareModel(task)
+    cells, rots = model.start()
+    far = (8, 0, 2, 0)
+    assert rules.broken_rule(task, state, far) is None
+    assert not model.state_reach(cells, rots).feasible(far) and not model.relayed(cells, rots, far)
+    assert not [item for item in model.successors(cells, rots) if item[0] == far]
+    with pytest.raises(collision.HandlingError, match="no relay works"):
+        handling.handle_move(task, state, far, handling.initial_arm(state), recorder.Recorder(0.05), 0, max_relays=1)
 
 
 def test_arm_aware_model_keeps_exactly_the_masked_legal_moves_not_forbidden(scrambled):
@@ -141,7 +166,7 @@ def test_replanning_replaces_an_unexecutable_move_and_reaches_the_goal(tmp_path,
     assert planners.plan(task, "astar").actions == (move,)
     stopped = handling.execute_plan(task, [move], max_relays=0)
     assert not stopped.report[0]["executable"]
-    replan = planners.arm_replanner(planners.search_of("astar"))
+    replan = planners.arm_replanner(planners.search_of("astar"), relays=False)  # as the handling: no relays
     motion = handling.execute_plan(task, [move], max_relays=0, replan=replan)
     events = replans(motion)
     assert len(events) == 1 and events[0]["action"] == list(move) and events[0]["replaced"] == [list(move)]
