@@ -50,8 +50,12 @@ class Observation(Features):
         return jnp.any(self.action_mask, axis=-1)
 
     def allows(self, actions: jax.Array) -> jax.Array:
-        """Whether each flat action (one per observation of the batch) is legal."""
-        return jnp.take_along_axis(self.action_mask, jnp.asarray(actions)[..., None], axis=-1)[..., 0]
+        """Whether each flat action (one per observation of the batch) is legal (False outside
+        ``[0, A)``)."""
+        a = jnp.asarray(actions, jnp.int32)
+        size = self.action_mask.shape[-1]
+        hit = jnp.take_along_axis(self.action_mask, jnp.clip(a, 0, size - 1)[..., None], axis=-1)[..., 0]
+        return hit & (a >= 0) & (a < size)
 
 
 @struct.dataclass

@@ -35,11 +35,14 @@ def test_a_factored_action_steps_to_the_dense_next_state(entries):
         np.testing.assert_array_equal(td.observation.action_mask, tf.observation.action_mask, err_msg=f"step {t}")
         np.testing.assert_array_equal(td.observation.adjacency, tf.observation.adjacency, err_msg=f"step {t}")
         np.testing.assert_array_equal(td.observation.any_legal(), tf.observation.any_legal())
-        some = jax.random.randint(key, (4,), -1, pair[0].num_actions + 1)  # legal, illegal, out of range
+        some = jax.random.randint(key, (4,), 0, pair[0].num_actions)
         np.testing.assert_array_equal(allows(td.observation, some), allows(tf.observation, some))
+        for outside in (-1, pair[0].num_actions):
+            assert not np.any(allows(td.observation, jnp.full(4, outside))) and not np.any(allows(tf.observation, jnp.full(4, outside)))
         for field in ("positions", "rotations", "steps", "distance", "stuck"):
             np.testing.assert_array_equal(getattr(sd, field), getattr(sf, field), err_msg=f"step {t} {field}")
         actions = draw_actions(key, td.observation.action_mask)
+        assert np.all(allows(tf.observation, actions)) and np.all(allows(td.observation, actions))
         (sd, td), (sf, tf) = steps[0](sd, actions), steps[1](sf, actions)
         assert not np.any(np.asarray(td.extras["illegal"])) and not np.any(np.asarray(tf.extras["illegal"]))
 
