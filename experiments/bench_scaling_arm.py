@@ -40,6 +40,13 @@ from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel, validate
 
 
+def _progress(report) -> None:
+    """One line per move as it is handled (a task at N = 64 takes many minutes)."""
+    what = "ok" if report.executable else f"NOT EXECUTABLE: {report.reason}"
+    print(f"    move {report.move} {list(report.action)}: {what}, {report.relays} relays, "
+          f"planned in {report.planning_time:.1f} s", flush=True)
+
+
 def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None) -> dict:
     _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
     n = entries[0].task.n_modules
@@ -53,7 +60,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
             continue
         done += 1
         start = time.perf_counter()
-        motion = handling.execute_plan(entry.task, result.actions, dt=dt, replan=replanner)
+        motion = handling.execute_plan(entry.task, result.actions, dt=dt, replan=replanner, progress=_progress)
         arm_s += time.perf_counter() - start
         reports += motion.report
         n_replans += len(motion_replans(motion))
