@@ -1,12 +1,17 @@
 """MJX and C MuJoCo give the same verdicts and numbers within ``verdict.AGREEMENT`` on the same
-batch. MJX compiles slowly on a CPU: one tiny batch (7 trajectories of 5 steps), one compile
-(about 35 s of CPU time, most of it XLA compiling one MJX step; marked slow)."""
+batch, and MJX split over 4 devices gives the unsharded MJX numbers. MJX compiles slowly on a CPU:
+one tiny batch (7 trajectories of 5 steps), one compile here and one sharded compile in a
+subprocess (tests/physics/mjx_sharded_check.py; about 45 s of CPU time each, most of it XLA
+compiling one MJX step; marked slow)."""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
+from four_devices import run_on_four_devices
 
 from reconfig.physics import batch as physics_batch
-from reconfig.physics import mjmodel, verdict
+from reconfig.physics import mjmodel, validate_mjx, verdict
 from reconfig.physics import validate as val
 
 CELLS = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [1, 0, 2]])
@@ -22,8 +27,9 @@ def edge_pose(distance: float) -> np.ndarray:
     return np.array([0.0, a, -a, 0.0, 0.0])
 
 
-@pytest.fixture(scope="module")
-def both():
+def mjx_batch() -> physics_batch.Batch:
+    """7 trajectories of 5 steps: free space, an edge 0.05 into and clear of the arm, a held module,
+    and the collision model's cases MJX can probe."""
     steps = 5
     cases = [
         (np.array([0.5, -1.2, -0.6, -0.3, 0.4]), False),  # in free space
@@ -40,12 +46,25 @@ def both():
         physics_batch.Trajectory(np.tile([0, 0.16, 1.56, 2.47, 0.0], (steps, 1)), BASE, foothold, True),
         physics_batch.Trajectory(np.zeros((steps, 5)), BASE, np.array([[0, 0, 0], [0, 0, 1]]), False),
     ]
-    batch = physics_batch.make_batch(trajectories)
-    return val.validate(batch, "cpu"), val.validate(batch, "mjx")
+    return physics_batch.make_batch(trajectories)
 
 
-def test_expected_verdicts(both):
-    cpu, _ = both
+@pytest.fixture(scope="module")
+def batch():
+    return mjx_batch()
+
+
+@pytest.fixture(scope="module")
+def cpu(batch):
+    return val.validate(batch, "cpu")
+
+
+@pytest.fixture(scope="module")
+def mjx(batch):
+    return val.validate(batch, "mjx")
+
+
+def test_expected_verdicts(cpu):
     assert [v.passed for v in cpu] == [True, False, True, True, False, False, False]
     assert [v.reason.split(" penetrates")[0] for v in cpu[4:]] == [
         "collision: link1 (self-collision)", "collision: link2 (self-collision)", "collision: link1"]
@@ -54,8 +73,7 @@ def test_expected_verdicts(both):
     assert cpu[2].clearance == pytest.approx(0.05, abs=2e-3)
 
 
-def test_backends_agree(both):
-    cpu, mjx = both
+def test_backends_agree(cpu, mjx):
     for k, (a, b) in enumerate(zip(cpu, mjx)):
         assert a.passed == b.passed
         assert (a.reason or "").split(" by ")[0] == (b.reason or "").split(" by ")[0]
@@ -63,3 +81,14 @@ def test_backends_agree(both):
         # MJX's capsule-box collision; only their verdicts are compared
         for key, tol in verdict.AGREEMENT.items() if k < 4 else ():
             assert getattr(a, key) == pytest.approx(getattr(b, key), abs=tol), key
+
+
+def test_mjx_split_over_four_devices_gives_the_unsharded_numbers(batch, mjx):
+    """``reconfig.core.sharding`` on MJX validation: the 7 rows, padded to 8 over 4 devices, come
+    back as 7 with the unsharded run's metrics (float32 rounding) and verdicts."""
+    split = run_on_four_devices(Path(__file__).parent / "mjx_sharded_check.py")
+    plain = validate_mjx.reduce(batch)  # compiled already, for the `mjx` fixture
+    assert split.keys() == plain.keys() and all(len(v) == 7 for v in split.values())
+    diff = max(float(np.max(np.abs(plain[k].astype(float) - np.asarray(split[k], float)))) for k in plain)
+    assert diff < 1e-4, diff
+    assert [v.passed for v in verdict.verdicts(split)] == [v.passed for v in mjx]
