@@ -8,12 +8,11 @@ fail where ``RECONFIG_REQUIRE_SYSTEM_DEPS`` is set (CI, which installs them all)
 
 Many tests compile the same JAX programs (the tiny training run above all, in-process and in
 ``reconfig`` subprocesses), so each test process (the session, or each pytest-xdist worker) gets
-JAX's persistent compilation cache in a new, empty folder of its own, removed when it exits: a
+JAX's persistent compilation cache in a new, empty folder of its own, removed when it ends: a
 program is compiled once per process and its CLI children instead of once per test, and nothing
 outlives the session (a clean clone starts cold, as CI does).
 """
 
-import atexit
 import functools
 import os
 import shutil
@@ -39,22 +38,29 @@ if gl.PROBED_ENV not in os.environ and GL_UNAVAILABLE_ENV not in os.environ:
 CACHE_OWNER_ENV = "RECONFIG_TEST_JAX_CACHE_OWNER"
 
 
-def _private_compilation_cache() -> None:
-    """A new persistent compilation cache for this test process; its subprocesses inherit it. One
-    per process: JAX writes entries in place, so two workers sharing one could read a partial one."""
+def _private_compilation_cache() -> str | None:
+    """A new persistent compilation cache for this test process (its folder); its subprocesses
+    inherit it. One per process: JAX writes entries in place, so two workers sharing one could read
+    a partial one."""
     owner = os.environ.get("PYTEST_XDIST_WORKER", f"pid {os.getpid()}")
     if os.environ.get(CACHE_OWNER_ENV) == owner:
-        return
+        return None
     folder = tempfile.mkdtemp(prefix="reconfig-test-jax-cache-")
-    atexit.register(shutil.rmtree, folder, ignore_errors=True)
     settings = {"jax_compilation_cache_dir": folder, "jax_persistent_cache_min_compile_time_secs": 0}
     os.environ.update({name.upper(): str(value) for name, value in settings.items()} | {CACHE_OWNER_ENV: owner})
     if "jax" in sys.modules:  # imported before this file: its config read the environment already
         for name, value in settings.items():
             sys.modules["jax"].config.update(name, value)
+    return folder
 
 
-_private_compilation_cache()
+_CACHE_FOLDER = _private_compilation_cache()
+
+
+def pytest_unconfigure(config):
+    # here, not atexit: pytest-xdist workers end without running atexit handlers
+    if _CACHE_FOLDER is not None:
+        shutil.rmtree(_CACHE_FOLDER, ignore_errors=True)
 
 
 def missing_part(reason: str):
