@@ -4,6 +4,8 @@ networks. Every field is documented in docs/env.md."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -57,6 +59,10 @@ class Observation(Features):
         hit = jnp.take_along_axis(self.action_mask, jnp.clip(a, 0, size - 1)[..., None], axis=-1)[..., 0]
         return hit & (a >= 0) & (a < size)
 
+    def dense(self) -> Observation:
+        """This observation (already dense)."""
+        return self
+
 
 @struct.dataclass
 class FactoredObservation(Features):
@@ -108,6 +114,12 @@ class FactoredObservation(Features):
             return in_range & factored.words_allow(o.moves, o.positions, o.rotations, i, j, k)
 
         return self._per_state(one, jnp.asarray(actions, jnp.int32))
+
+    def dense(self) -> Observation:
+        """The same state as an ``Observation`` (flat mask and adjacency composed; O(N^2)), for
+        code that reads the dense fields, such as the library adapters."""
+        shared = {f.name: getattr(self, f.name) for f in dataclasses.fields(Features)}
+        return Observation(**shared, action_mask=self.action_mask, adjacency=self.adjacency)
 
 
 def _one_hot_direction(direction: jax.Array) -> jax.Array:

@@ -9,7 +9,8 @@
 
 Each imports its library, an optional extra (``pip install -e ".[gymnasium]"`` etc.; brax is a
 dependency). The action is the flat action index; the legal-action mask is in the observation
-(``action_mask``), where the library has no place for it.
+(``action_mask``), where the library has no place for it. An ``actions = "factored"`` env's
+observation is given in the dense form (``Observation``, its mask composed each step).
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ from envs.observation import Observation
 
 
 def observation_shapes(env: Env) -> dict[str, jax.ShapeDtypeStruct]:
-    """Shape and dtype of each observation field of ``env``, without running it."""
-    _, ts = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
-    return {f.name: getattr(ts.observation, f.name) for f in dataclasses.fields(Observation)}
+    """Shape and dtype of each observation field of ``env`` (dense form), without running it."""
+    return jax.eval_shape(lambda key: as_dict(env.reset(key)[1].observation), jax.random.PRNGKey(0))
 
 
-def as_dict(obs: Observation) -> dict[str, jax.Array]:
-    """An observation as a plain dict of its fields (for libraries that want mappings)."""
+def as_dict(obs) -> dict[str, jax.Array]:
+    """An observation (either form) as a plain dict of the dense ``Observation``'s fields (for
+    libraries that want mappings)."""
+    obs = obs.dense()
     return {f.name: getattr(obs, f.name) for f in dataclasses.fields(Observation)}

@@ -41,11 +41,11 @@ class GymnaxEnv(environment.Environment):
 
     def reset_env(self, key: jax.Array, params: GymnaxParams):
         state, ts = self._core(params).reset(key)
-        return ts.observation, state
+        return ts.observation.dense(), state
 
     def step_env(self, key: jax.Array, state, action, params: GymnaxParams):
         state, ts = self._core(params).step(state, jnp.asarray(action, jnp.int32))
-        return ts.observation, state, ts.reward, ts.terminated, {"discount": ts.discount, **ts.extras}
+        return ts.observation.dense(), state, ts.reward, ts.terminated, {"discount": ts.discount, **ts.extras}
 
     def is_truncated(self, state, params: GymnaxParams) -> jax.Array:
         return state.steps >= params.max_steps_in_episode

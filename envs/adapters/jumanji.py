@@ -35,7 +35,7 @@ class JumanjiEnv(Environment):
     def _timestep(self, ts, first: bool) -> TimeStep:
         step_type = StepType.FIRST if first else jnp.where(ts.last(), StepType.LAST, StepType.MID)
         return TimeStep(step_type=step_type, reward=ts.reward, discount=ts.discount,
-                        observation=ts.observation, extras=dict(ts.extras))
+                        observation=ts.observation.dense(), extras=dict(ts.extras))
 
     def reset(self, key: jax.Array):
         state, ts = self.env.reset(key)

@@ -132,3 +132,25 @@ def test_gymnasium_checker_and_vector_env(env):
     assert finished >= 3  # every env hit max_steps = 6 within 7 steps
     obs_again, _ = vec.reset(seed=0)
     np.testing.assert_array_equal(obs_again["positions"], vec.reset(seed=0)[0]["positions"])
+
+
+def test_a_factored_env_is_seen_through_the_adapters_in_the_dense_form(env):
+    """The adapters give an ``actions = "factored"`` env's observation as the dense env's:
+    same shapes (``observation_shapes``) and the same arrays after the same legal steps."""
+    pytest.importorskip("gymnax")
+    pytest.importorskip("jumanji")
+    from envs.adapters import observation_shapes
+    from envs.adapters.gymnax import GymnaxEnv
+    from envs.adapters.jumanji import JumanjiEnv
+
+    factored_env = env.replace(actions="factored")
+    assert observation_shapes(factored_env) == observation_shapes(env)
+    pair = [GymnaxEnv(e) for e in (env, factored_env)]
+    params = pair[0].default_params
+    (obs, state), (fobs, fstate) = (g.reset(jax.random.PRNGKey(0), params) for g in pair)
+    for k in jax.random.split(jax.random.PRNGKey(1), 4):
+        jax.tree.map(np.testing.assert_array_equal, fobs, obs)
+        a = _legal(k, obs.action_mask)
+        obs, state, *_ = pair[0].step(k, state, a, params)
+        fobs, fstate, *_ = pair[1].step(k, fstate, a, params)
+    JumanjiEnv(factored_env).observation_spec.validate(fobs)
