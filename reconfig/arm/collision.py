@@ -107,11 +107,11 @@ def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     cells = cells[np.all(box, axis=1)]
     if len(cells) == 0:
         return False
-    rot = poses[:, :3, :3]
     delta = np.asarray(cells, dtype=np.float64)[None] - poses[:, None, :3, 3]  # (S, K, 3)
-    near = np.max(np.abs(delta), axis=2) < 1.0 + np.sqrt(3) / 2
-    if not near.any():
+    pose_index, cell_index = np.nonzero(np.max(np.abs(delta), axis=2) < 1.0 + np.sqrt(3) / 2)
+    if len(pose_index) == 0:
         return False
+    rot = poses[:, :3, :3]
     world = np.broadcast_to(np.eye(3), rot.shape)
     body = np.swapaxes(rot, 1, 2)  # rows: the cube's axes in the world
     crosses = np.cross(world[:, :, None, :], body[:, None, :, :]).reshape(-1, 9, 3)
@@ -119,9 +119,10 @@ def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     norms = np.linalg.norm(axes, axis=2, keepdims=True)
     axes = np.where(norms > 1e-9, axes / np.maximum(norms, 1e-12), [1.0, 0.0, 0.0])  # parallel pairs: repeat x
     radii = 0.5 * (np.abs(axes).sum(2) + np.abs(axes @ rot).sum(2))  # (S, 15)
-    proj = np.abs(np.einsum("skd,sad->ska", delta, axes))  # (S, K, 15)
-    overlap = np.all(proj < radii[:, None, :] - CONTACT_TOLERANCE, axis=2) & near
-    return bool(overlap.any())
+    # the separating-axis test on the near (pose, cell) pairs only (M of them)
+    proj = np.abs(np.einsum("md,mad->ma", delta[pose_index, cell_index], axes[pose_index]))  # (M, 15)
+    radii = radii[pose_index]
+    return bool(np.all(proj < radii - CONTACT_TOLERANCE, axis=1).any())
 
 
 def link_points(base: np.ndarray, q: np.ndarray, spacing: float = 0.05, links=(0, 1, 2, 3)) -> np.ndarray:

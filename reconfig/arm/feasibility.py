@@ -254,15 +254,8 @@ class ArmAwareModel(MoveModel):
                 self._relayed.clear()
             before = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
             here = self.state_reach(cells, rotations)
-            verdict = False
-            for relay in (r for side in handling.relays(self.task, before, action) for r in side):
-                if not here.feasible(relay):
-                    continue
-                mid = rules.apply(self.task, before, relay)
-                if rules.broken_rule(self.task, mid, action) is None and \
-                        StateReach(mid.positions, mid.rotations).feasible(action):
-                    verdict = True
-                    break
+            verdict = any(StateReach(mid.positions, mid.rotations).feasible(action)
+                          for mid in handling.relayed_states(self.task, before, action, here))
             self._relayed[key] = verdict
         return verdict
 

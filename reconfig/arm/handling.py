@@ -18,8 +18,9 @@ from reconfig.arm import surface
 from reconfig.arm.collision import HandlingError, arm_hits
 from reconfig.arm.geometry import foothold_frame
 from reconfig.arm.motion import Motion
+from reconfig.arm.reach import StateReach
 from reconfig.arm.recorder import ArmState, MoveReport, Recorder
-from reconfig.arm.transfer import carry_waypoints, transfer_move
+from reconfig.arm.transfer import Scene, carry_waypoints, transfer_move
 from reconfig.core import rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
@@ -59,35 +60,65 @@ def relay_actions(task: Task, before: rules.State, action, carry_cells, surf_wit
     return path, [a for *_, a in sorted(reach)[:MAX_REACH_RELAYS]]
 
 
-def relays(task: Task, before: rules.State, action) -> tuple[list, list]:
+def relays(task: Task, before: rules.State, action, surf_without=None) -> tuple[list, list]:
     """The relay moves ``handle_move`` tries for ``action`` from ``before``, in its order:
-    ``relay_actions`` on the surface map without the module."""
+    ``relay_actions`` on the surface map without the module (``surf_without``, built if None)."""
     i, j, k, _r = action
-    surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
+    if surf_without is None:
+        surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
     return relay_actions(task, before, action, carry_waypoints(surf_without, before, i, j, k), surf_without)
+
+
+def relayed_states(task: Task, before: rules.State, action, reach: StateReach | None = None):
+    """The structures after the ``relays`` of ``action`` that ``reach`` (``before``'s
+    ``StateReach``, made if None) keeps and after which ``action`` is still legal, in order."""
+    reach = StateReach(before.positions, before.rotations) if reach is None else reach
+    for relay in (r for side in relays(task, before, action) for r in side):
+        if reach.feasible(relay):
+            mid = rules.apply(task, before, relay)
+            if rules.broken_rule(task, mid, action) is None:
+                yield mid
+
+
+def may_work(task: Task, before: rules.State, action, max_relays: int) -> bool:
+    """A necessary condition of ``handle_move`` with ``max_relays`` that plans no arm motion:
+    ``StateReach`` keeps the move, or (``max_relays`` > 0) one of the ``relayed_states`` after
+    which the move may work with one relay fewer. Where it fails, ``handle_move`` fails: each
+    transfer it would try starts with the same ``StateReach`` check."""
+    reach = StateReach(before.positions, before.rotations)
+    if reach.feasible(action):
+        return True
+    return max_relays > 0 and any(may_work(task, mid, action, max_relays - 1)
+                                  for mid in relayed_states(task, before, action, reach))
 
 
 def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int,
                 max_relays: int = 2) -> tuple[ArmState, rules.State, MoveReport]:
-    """Record the motion of one move (direct or relayed); HandlingError carries the reason."""
+    """Record the motion of one move (direct or relayed); HandlingError carries the reason. The
+    direct transfer and the relays share one ``transfer.Scene``; a relay after which the move
+    cannot work (``may_work``: illegal, or out of reach with the relays left) is not tried, as
+    its transfer would lead nowhere."""
     action = tuple(int(x) for x in action)
     report = MoveReport(move, action, True)
     start = time.perf_counter()
     first = rec.n
+    scene = Scene(before, arm, rec.dt)
     try:
-        arm, after = transfer_move(task, before, action, arm, rec, move, report)
+        arm, after = transfer_move(task, before, action, arm, rec, move, report, scene=scene)
     except HandlingError as direct:
         if max_relays == 0:
             raise
         i = action[0]
         mark = rec.mark()
-        path, reach = relays(task, before, action)
+        path, reach = relays(task, before, action, scene.without(i)[0])
         for relay in path + reach:
+            after_relay = rules.apply(task, before, relay)
+            if rules.broken_rule(task, after_relay, action) is not None or \
+                    not may_work(task, after_relay, action, max_relays - 1):
+                continue
             try:
                 saved = dataclasses.replace(report, footholds=list(report.footholds))
-                arm1, mid = transfer_move(task, before, relay, arm, rec, move, report, "relay")
-                if rules.broken_rule(task, mid, action) is not None:
-                    raise HandlingError("the move is not legal after the relay")
+                arm1, mid = transfer_move(task, before, relay, arm, rec, move, report, "relay", scene)
                 rec.event("relay", move, i, cell=[int(x) for x in mid.positions[i]])
                 arm, after, sub = handle_move(task, mid, action, arm1, rec, move, max_relays - 1)
             except HandlingError:

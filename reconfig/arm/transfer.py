@@ -9,6 +9,7 @@ limits and every pose solved by the closed-form IK."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from reconfig.arm.constants import LATCH_CLEARANCE, PULL_DISTANCE
 from reconfig.arm.geometry import canonical_x, foothold_frame, frame, module_pose, shifted, to_local, unit
 from reconfig.arm.reach import StateReach
 from reconfig.arm.recorder import ArmState, MoveReport, Recorder
-from reconfig.arm.walking import StepSearch, walk
+from reconfig.arm.walking import StepSearch, plan_walk, record_walk, walked
 from reconfig.core import lattice, rules
 from reconfig.core.task import Task
 
@@ -106,10 +107,10 @@ def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, dt: float,
     """Joint samples of each phase of transfer ``t`` from the foothold frame ``base``, or
     raise HandlingError. ``world`` holds the occupied cells ``before``, ``without`` (the
     carried module) and ``after``; ``carry_cells`` are the A* waypoint cells of a blocked carry;
-    ``grasps`` keeps ``_grasp_lines`` per foothold and grasp face."""
+    ``grasps`` keeps ``_grasp_lines`` per module, foothold and grasp face."""
     cells = world["without"]
     local = {name: to_local(base, pose) for name, pose in t.poses.items()}
-    key = (base.tobytes(), t.grasp_dir)
+    key = (t.module, base.tobytes(), t.grasp_dir)
     if key not in grasps:
         try:
             grasps[key] = _grasp_lines(base, t, local, world, dt)
@@ -196,50 +197,104 @@ def _candidate_footholds(before: rules.State, surf: surface.SurfaceMap, arm: Arm
     return sorted(out, key=lambda f: (dist[f], f))
 
 
+class Scene:
+    """What the transfers tried from one arm state on one structure share (``handle_move``: the
+    move and its relays): the surface map and occupied cells, per carried module the map and
+    cells without it, the grasp lines (``_grasp_lines``), one ``StepSearch`` and the walk to each
+    foothold (its steps or why there are none). Each is a function of the structure and the arm
+    state, so keeping it changes no answer."""
+
+    def __init__(self, before: rules.State, arm: ArmState, dt: float):
+        self.before, self.arm, self.dt = before, arm, dt
+        self.grasps: dict = {}
+        self._walks: dict = {}
+        self._without: dict = {}
+
+    @functools.cached_property
+    def surf(self) -> surface.SurfaceMap:
+        return surface.build_surface_map(self.before.positions, self.before.rotations)
+
+    @functools.cached_property
+    def cells(self) -> np.ndarray:
+        return self.before.positions.astype(np.float64)
+
+    @functools.cached_property
+    def search(self) -> StepSearch:
+        """The step search from the arm, searched only where a walk along the path fails."""
+        return StepSearch(self.arm, self.surf, self.cells, self.dt)
+
+    def without(self, i: int) -> tuple[surface.SurfaceMap, np.ndarray]:
+        """The surface map and the occupied cells of the structure without module ``i``."""
+        if i not in self._without:
+            positions, rotations = self.before.positions, self.before.rotations
+            self._without[i] = (surface.build_surface_map(positions, rotations, removed=(i,)),
+                                np.delete(positions, i, axis=0).astype(np.float64))
+        return self._without[i]
+
+    def failed_walk(self, goal: int) -> str | None:
+        """Why ``walk(goal)`` fails if it has been asked and failed, else None."""
+        steps = self._walks.get(goal)
+        return steps if isinstance(steps, str) else None
+
+    def walk(self, goal: int) -> list:
+        """``walking.plan_walk`` from the arm to foothold ``goal`` (kept), or HandlingError."""
+        if goal not in self._walks:
+            try:
+                self._walks[goal] = plan_walk(self.arm, self.surf, self.cells, goal, self.dt, search=self.search)
+            except HandlingError as err:
+                self._walks[goal] = str(err)
+        steps = self._walks[goal]
+        if isinstance(steps, str):
+            raise HandlingError(steps)
+        return steps
+
+
 def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
-              release_phase: str = "release"):
+                  release_phase: str = "release", scene: Scene | None = None):
     """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first;
-    the release is recorded as ``release_phase`` (``relay`` when the module is only put down)."""
+    the release is recorded as ``release_phase`` (``relay`` when the module is only put down).
+    ``scene``: the ``Scene`` of ``before`` and ``arm`` (with ``rec.dt``) kept by the caller for
+    other transfers from there, or None for a new one."""
     i, j, k, _r = action
     if not StateReach(before.positions, before.rotations).feasible(action):  # a necessary condition
         raise HandlingError("no single foothold reaches grasp and dock (ends out of reach: no free face reaches "
                             "all six key poses)")
+    scene = Scene(before, arm, rec.dt) if scene is None else scene
     after = rules.apply(task, before, action)
     axis = rules.docking_direction(before, j, k)
-    surf_before = surface.build_surface_map(before.positions, before.rotations)
-    surf_without = surface.build_surface_map(before.positions, before.rotations, removed=(i,))
-    world = {
-        "before": before.positions.astype(np.float64),
-        "without": np.delete(before.positions, i, axis=0).astype(np.float64),
-        "after": after.positions.astype(np.float64),
-    }
+    surf_before = scene.surf
+    surf_without, without = scene.without(i)
+    world = {"before": scene.cells, "without": without, "after": after.positions.astype(np.float64)}
     carry_cells = carry_waypoints(surf_without, before, i, j, k)
     reasons: dict[str, int] = {}
-    grasps: dict = {}
-    step_search = StepSearch(arm, surf_before, world["before"], rec.dt)  # searched only where a walk fails
     for t in _transfer_options(before, after, i, axis):
         for f in _candidate_footholds(before, surf_before, arm, t):
             base = foothold_frame(surf_before, f)
             if not _reaches(base, [t.poses[n] for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")]):
                 reasons["ends out of reach"] = reasons.get("ends out of reach", 0) + 1
                 continue
+            failed_walk = scene.failed_walk(f)
+            if failed_walk is not None:  # the walk there is known to fail: skip planning the transfer
+                key = failed_walk.split(":")[0]
+                reasons[key] = reasons.get(key, 0) + 1
+                continue
             try:
-                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, world, carry_cells, rec.dt, grasps)
+                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, world, carry_cells, rec.dt,
+                                                                             scene.grasps)
             except HandlingError as err:
                 key = str(err).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
                 continue
-            mark = rec.mark()
             try:
-                arm_there, steps = walk(arm, surf_before, world["before"], f, rec, move, search=step_search)
+                steps = scene.walk(f)
+                arm_there = walked(arm, steps)
                 to_pre = free_move(arm_there.frame, arm_there.q, q_pre, world["before"], rec.dt)
             except HandlingError as err:
-                rec.rollback(mark)
                 key = str(err).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
                 continue
-            arm = arm_there
-            report.walking_steps += steps
+            arm = record_walk(arm, steps, rec, move)
+            report.walking_steps += len(steps)
             report.footholds.append(f)
             rec.add(to_pre, "approach", arm, -1, move)
             rec.add(approach, "approach", arm, -1, move)

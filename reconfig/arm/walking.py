@@ -37,37 +37,55 @@ def walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, 
     there is none, on another face within reach nearer the goal (``max_detours`` times). Where
     that fails (and ``breadth_first``), the steps of a ``StepSearch`` from ``arm`` (``search``,
     kept by the caller for other goals from the same arm state, or a new one) reach the goal if
-    any sequence does."""
+    any sequence does. ``plan_walk`` finds the steps, ``record_walk`` records them."""
+    steps = plan_walk(arm, surf, cells, goal, rec.dt, max_detours, search, breadth_first)
+    return record_walk(arm, steps, rec, move), len(steps)
+
+
+def plan_walk(arm: ArmState, surf: surface.SurfaceMap, cells: np.ndarray, goal: int, dt: float,
+              max_detours: int = MAX_DETOURS, search: StepSearch | None = None,
+              breadth_first: bool = True) -> list:
+    """The steps of ``walk`` without recording them: ``[(arm before, face, step), ...]``, or
+    HandlingError. A function of its arguments (``search`` only saves work), so a caller may keep
+    the answer for the same arm state, structure and goal."""
     if arm.face == goal:
-        return arm, 0
-    mark = rec.mark()
+        return []
     try:
-        return _walk_path(arm, surf, cells, goal, rec, move, max_detours)
+        return _walk_path(arm, surf, cells, goal, dt, max_detours)
     except HandlingError as err:
-        rec.rollback(mark)
         if not breadth_first:
             raise
-        search = StepSearch(arm, surf, cells, rec.dt) if search is None else search
+        search = StepSearch(arm, surf, cells, dt) if search is None else search
         steps = search.steps_to(goal)
         if steps is None:
             raise HandlingError(f"{err}; no sequence of steps reaches it ({len(search.reached)} faces reachable, "
                                 f"{search.tests} steps tried)") from None
+    return steps
+
+
+def record_walk(arm: ArmState, steps: list, rec: Recorder, move: int) -> ArmState:
+    """Record the steps of ``plan_walk`` from ``arm``; the arm standing at the end."""
     for here, face, step in steps:
         arm = _record_step(here, face, step, rec, move)
-    return arm, len(steps)
+    return arm
 
 
-def _walk_path(arm: ArmState, surf, cells, goal: int, rec: Recorder, move: int, max_detours: int):
-    """``walk`` along the face path and its detours only."""
+def walked(arm: ArmState, steps: list) -> ArmState:
+    """The arm standing at the end of the steps of ``plan_walk`` from ``arm``."""
+    return _stepped(steps[-1][2]) if steps else arm
+
+
+def _walk_path(arm: ArmState, surf, cells, goal: int, dt: float, max_detours: int) -> list:
+    """``plan_walk`` along the face path and its detours only."""
     path = surface.shortest_path(surf, arm.face, goal)
     if path is None:
         raise HandlingError(f"walking: no surface path from face {arm.face} to face {goal}")
-    at, steps, detours, visited = 0, 0, 0, {arm.face}
+    at, steps, detours, visited = 0, [], 0, {arm.face}
     to_goal = None
     while path[at] != goal:
         step = None
         for nxt in range(len(path) - 1, at, -1):
-            step = _try_step(arm, surf, cells, path[nxt], rec.dt)
+            step = _try_step(arm, surf, cells, path[nxt], dt)
             if step is not None:
                 at = nxt
                 break
@@ -76,16 +94,16 @@ def _walk_path(arm: ArmState, surf, cells, goal: int, rec: Recorder, move: int, 
                 raise HandlingError(f"walking: no face of the path beyond face {path[at]} is within reach "
                                     f"({detours} steps off the path taken)")
             to_goal = surface.hop_distances(surf, goal) if to_goal is None else to_goal
-            face, step = _detour(arm, surf, cells, path[at], to_goal, visited, rec.dt)
+            face, step = _detour(arm, surf, cells, path[at], to_goal, visited, dt)
             if step is None:
                 raise HandlingError(f"walking: no face of the path beyond face {path[at]} is within reach, "
                                     f"nor another face nearer face {goal} ({detours} steps off the path taken)")
             detours += 1
             path, at = surface.shortest_path(surf, face, goal), 0
         visited.add(path[at])
-        arm = _record_step(arm, path[at], step, rec, move)
-        steps += 1
-    return arm, steps
+        steps.append((arm, path[at], step))
+        arm = _stepped(step)
+    return steps
 
 
 def _record_step(arm: ArmState, face: int, step, rec: Recorder, move: int) -> ArmState:
@@ -97,7 +115,12 @@ def _record_step(arm: ArmState, face: int, step, rec: Recorder, move: int) -> Ar
     rec.hold(dataclasses.replace(arm, q=latch[-1]), "walk", -1, move)  # the free end latches
     rec.hold(swapped, "walk", -1, move)  # the old base unlatches: the ends have swapped
     rec.add(lift, "walk", swapped, -1, move)
-    return dataclasses.replace(swapped, q=lift[-1])
+    return _stepped(step)
+
+
+def _stepped(step) -> ArmState:
+    """The arm standing on the new face after a step of ``_try_step``."""
+    return dataclasses.replace(step[2], q=step[3][-1])
 
 
 class StepSearch:
@@ -137,7 +160,7 @@ class StepSearch:
             self.tests += 1
             step = _try_step(arm, self.surf, self.cells, f, self.dt)
             if step is not None:
-                self.reached[f] = (dataclasses.replace(step[2], q=step[3][-1]), (face, step))
+                self.reached[f] = (_stepped(step), (face, step))
                 self.frontier.append(f)
 
 

@@ -328,3 +328,32 @@ def test_a_cornered_arm_walks_out_by_breadth_first_search():
         assert not collision.arm_hits(rec.frames[frame_index], q_rec[on], cells, self_check=False)
     tests = search.tests
     assert search.steps_to(2) is not None and search.tests == tests  # kept for the next goal
+
+
+def test_relays_after_which_the_move_cannot_work_are_skipped_and_the_motion_is_the_same(monkeypatch):
+    # on a line of 9 most relays leave the move illegal or out of reach (may_work): handle_move
+    # does not try them; trying every relay (may_work always true) gives the same verdicts and samples
+    task, far = line_task(9)
+    state = rules.State.of(task)
+    path, reach = handling.relays(task, state, far)
+    skipped = [r for r in path + reach if not handling.may_work(task, rules.apply(task, state, r), far, 0)]
+    assert skipped and len(skipped) < len(path + reach)
+
+    def run(action, max_relays):
+        rec = recorder.Recorder(DT)
+        try:
+            _arm, after, report = handling.handle_move(task, state, action, handling.initial_arm(state), rec, 0,
+                                                       max_relays)
+            verdict = (True, report.relays, tuple(after.positions.ravel()))
+        except collision.HandlingError as err:
+            verdict = (False, str(err))
+        return verdict, np.array(rec.q), rec.events
+
+    cases = [((8, 0, 1, 0), 1), (far, 1)]
+    pruned = [run(*case) for case in cases]
+    assert pruned[0][0][:2] == (True, 1) and not pruned[1][0][0]
+    monkeypatch.setattr(handling, "may_work", lambda *args: True)
+    for (verdict, q, events), case in zip(pruned, cases):
+        everything = run(*case)
+        assert everything[0] == verdict and everything[2] == events
+        np.testing.assert_array_equal(everything[1], q)
