@@ -26,10 +26,11 @@ def _u32(x):
 
 
 def _offset_bits(diff: jax.Array) -> jax.Array:
-    """``OFFSET_BITS`` of offsets (..., 3): 0 beyond lattice distance 2 in any coordinate."""
+    """``OFFSET_BITS`` of offsets (..., 3): 0 beyond lattice distance 2 in any coordinate (not
+    the zero offset's entry, whose bits 24..29 say it is next to every ``n[d]``)."""
     near = jnp.all(jnp.abs(diff) <= 2, axis=-1)
     code = (diff[..., 0] + 2) * 25 + (diff[..., 1] + 2) * 5 + (diff[..., 2] + 2)
-    return jnp.asarray(tables.OFFSET_BITS)[jnp.where(near, code, tables.CODE_CENTRE)]
+    return jnp.where(near, jnp.asarray(tables.OFFSET_BITS)[jnp.where(near, code, tables.CODE_CENTRE)], 0)
 
 
 def offset_words(positions: jax.Array) -> jax.Array:

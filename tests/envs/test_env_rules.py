@@ -106,8 +106,10 @@ def test_compact_structures_exercise_r5_r6_r7(roll):
     # with a tail through a cut vertex (R5)
     slab = [(x, y, 0) for x in range(3) for y in (-1, 0, 1)]
     plus = [(0, 0, 0)] + [c for c in slab if c != (0, 0, 0)] + [(1, 0, 1), (1, 0, -1), (0, 0, 1), (0, 0, -1), (3, 0, 0), (4, 0, 0)]
-    # the 18 cells around the empty (1, 0, 0) that touch it or two of its neighbours
-    ring = [(0, 0, 0)] + [c for c in _ring_around((1, 0, 0)) if c != (0, 0, 0)]
+    # the 18 cells around the empty (1, 0, 0) that touch it or two of its neighbours, and a tail
+    # whose far end is more than two cells from the anchors on the ring's other side (offsets
+    # beyond the neighbourhood words must not count as next to the target)
+    ring = [(0, 0, 0)] + [c for c in _ring_around((1, 0, 0)) if c != (0, 0, 0)] + [(3, 0, 0), (4, 0, 0)]
     cases = [(plus, {"R1", "R2", "R4", "R5", "R6", None}), (ring, {"R1", "R2", "R4", "R7", None})]
     for cells, expected in cases:
         task = _task_of_cells(cells, roll, bounds=4)
