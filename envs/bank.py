@@ -47,4 +47,4 @@ def check_compatible(tasks: Sequence[Task]) -> tuple[int, bool]:
 def bank_from_tasks(tasks: Sequence[Task], type_names: Sequence[str]) -> TaskBank:
     """A bank of same-size tasks, type ids from ``type_names``."""
     check_compatible(tasks)
-    return TaskBank(st.stack([st.task_arrays(t, type_names) for t in tasks]))
+    return TaskBank(st.bank_arrays(tasks, type_names))

@@ -127,7 +127,7 @@ def from_generator(
     tasks = [solved_configuration(g) for g in goals]
     n, roll = check_compatible(tasks_of(tasks))
     names = st.type_vocabulary(tasks)
-    source = WalkGenerator(st.stack([st.task_arrays(t, names) for t in tasks]), min_depth, max_depth,
+    source = WalkGenerator(st.bank_arrays(tasks, names), min_depth, max_depth,
                            lattice.n_rolls(roll), actions)
     return from_bank(source, n_modules=n, roll_actions=roll, type_names=names, params=params,
                      arm_mask_fn=arm_mask_fn, actions=actions)

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from envs import tables
@@ -59,30 +60,46 @@ def type_vocabulary(tasks: Sequence[Task]) -> tuple[str, ...]:
     return tuple(names)
 
 
+def _task_numpy(task: Task, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """The fields of ``TaskArrays`` of ``task`` as NumPy int32 arrays; ValueError naming the task."""
+    missing = [t for t in task.types if t not in names]
+    if missing:
+        raise ValueError(f"task {task.name}: types {missing} are not in the vocabulary {list(names)}")
+    if len(task.goal) != task.n_modules:
+        raise ValueError(f"task {task.name}: {len(task.goal)} goal entries for {task.n_modules} modules")
+    index: dict[str, int] = {}
+    for i, name in enumerate(names):
+        index.setdefault(name, i)
+    fields = {
+        "positions": task.positions,
+        "rotations": task.rotations,
+        "types": [index[t] for t in task.module_types],
+        "faces": [-1 if task.types[t] is None else task.types[t] for t in task.module_types],
+        "goal_positions": np.reshape([g.pos for g in task.goal], (-1, 3)),
+        "goal_types": [index[g.type] for g in task.goal],
+        "goal_facing": [-1 if g.facing is None else g.facing for g in task.goal],
+        "bounds": task.bounds,
+    }
+    return {k: np.asarray(v, np.int32) for k, v in fields.items()}
+
+
 def task_arrays(task: Task, type_names: Sequence[str] | None = None) -> TaskArrays:
     """The array form of ``task``; ``type_names`` (default the task's own) fixes the type ids."""
     names = list(task.type_names if type_names is None else type_names)
-    missing = [t for t in task.types if t not in names]
-    if missing:
-        raise ValueError(f"task {task.name}: types {missing} are not in the vocabulary {names}")
-    if len(task.goal) != task.n_modules:
-        raise ValueError(f"task {task.name}: {len(task.goal)} goal entries for {task.n_modules} modules")
-    faces = [-1 if task.types[t] is None else task.types[t] for t in task.module_types]
-    return TaskArrays(
-        positions=jnp.asarray(task.positions, jnp.int32),
-        rotations=jnp.asarray(task.rotations, jnp.int32),
-        types=jnp.asarray([names.index(t) for t in task.module_types], jnp.int32),
-        faces=jnp.asarray(faces, jnp.int32),
-        goal_positions=jnp.asarray([g.pos for g in task.goal], jnp.int32).reshape(-1, 3),
-        goal_types=jnp.asarray([names.index(g.type) for g in task.goal], jnp.int32),
-        goal_facing=jnp.asarray([-1 if g.facing is None else g.facing for g in task.goal], jnp.int32),
-        bounds=jnp.asarray(task.bounds, jnp.int32),
-    )
+    return TaskArrays(**{k: jnp.asarray(v) for k, v in _task_numpy(task, names).items()})
+
+
+def bank_arrays(tasks: Sequence[Task], type_names: Sequence[str]) -> TaskArrays:
+    """Same-size tasks as one bank (a leading task axis), built on the host and moved to the
+    device once per field: fast for many thousands of tasks."""
+    rows = [_task_numpy(t, list(type_names)) for t in tasks]
+    return TaskArrays(**{k: jnp.asarray(np.stack([r[k] for r in rows])) for k in rows[0]})
 
 
 def stack(items: Sequence[TaskArrays]) -> TaskArrays:
-    """Stack same-size task arrays along a new leading axis (a bank)."""
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *items)
+    """Stack same-size task arrays along a new leading axis (a bank), on the host (one
+    ``jnp.stack`` of thousands of arrays compiles for minutes)."""
+    return jax.tree.map(lambda *xs: jnp.asarray(np.stack([np.asarray(x) for x in xs])), *items)
 
 
 def positions(state: EnvState) -> jax.Array:

@@ -268,7 +268,7 @@ def fit(config: CostConfig, data: LabelledStates, rows: np.ndarray, print_fn=pri
     """Parameters trained on the ``rows`` of ``data`` (Adam, jitted steps of ``log_every`` in one
     ``lax.scan``) and the loss curve ``[(step, mean loss)]``."""
     names = config.type_names
-    bank = st.stack([st.task_arrays(t, names) for t in data.tasks])
+    bank = st.bank_arrays(data.tasks, names)
     n_rolls = data.tasks[0].n_rolls
     net = CostNet(config.network, EnvSpec(data.positions.shape[1], n_rolls, len(names)))
     index = jnp.asarray(data.task_index[rows], jnp.int32)

@@ -61,7 +61,7 @@ def observations(env, tasks, index, positions, rotations, steps, actions) -> dic
     """Observations of (task index, positions, rotations, step) states and their flat actions."""
     if len(actions) == 0:
         raise ValueError("no expert (state, action) pairs")
-    bank = st.stack([st.task_arrays(t, env.type_names) for t in tasks])
+    bank = st.bank_arrays(tasks, env.type_names)
     tasks = jax.tree.map(lambda x: x[index], bank)
     obs = jax.jit(jax.vmap(env.observation_of))(
         tasks, jnp.asarray(positions, jnp.int32), jnp.asarray(rotations, jnp.int32), jnp.asarray(steps, jnp.int32)

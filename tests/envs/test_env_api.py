@@ -178,3 +178,17 @@ def test_arm_mask_is_anded_and_a_full_block_ends_the_episode(entries):
     assert not np.any(np.asarray(ts.observation.action_mask)) and bool(ts.extras["dead_end"])
     _, ts = jax.jit(blocked.step)(state, jnp.int32(int(np.flatnonzero(ref)[0])))  # legal by the rules: executed
     assert not bool(ts.extras["illegal"]) and bool(ts.terminated) and bool(ts.extras["dead_end"])
+
+
+def test_a_bank_built_on_the_host_equals_the_stacked_task_arrays(entries):
+    """``bank_arrays`` (one transfer per field; thousands of goals in seconds) gives the arrays
+    of ``task_arrays`` stacked, and names the task whose types are not in the vocabulary."""
+    from envs import state as st
+
+    tasks = [e.task for e in entries]
+    names = st.type_vocabulary(tasks)
+    bank = st.bank_arrays(tasks, names)
+    jax.tree.map(np.testing.assert_array_equal, bank, st.stack([st.task_arrays(t, names) for t in tasks]))
+    assert bank.positions.shape == (len(tasks), N, 3) and bank.positions.dtype == jnp.int32
+    with pytest.raises(ValueError, match=f"task {tasks[0].name}: types .* are not in the vocabulary"):
+        st.bank_arrays(tasks, names[:1])
