@@ -34,27 +34,29 @@ def relay_actions(task: Task, before: rules.State, action, carry_cells, surf_wit
     first; then (at most ``MAX_REACH_RELAYS``) on other free cells within the arm's reach of its
     cell, nearest the target face on the surface map first."""
     i, j, k, _r = action
+    n = task.n_modules
+    model = MoveModel(task)
+    codes = tuple(model.encode(p) for p in before.positions)
+    # the cells i may move to: a move's legality depends on its target cell, not on its anchor
+    legal = {model.decode(t) for _i, t, _anchors in model.moves(codes, lambda m: None if m == i else ())}
+    targets = [[tuple(int(x) for x in rules.target_cell(before, j2, k2)) for k2 in range(6)] for j2 in range(n)]
     path = []
     for cell in reversed(carry_cells):
-        legal = [
-            (i, j2, k2, 0)
-            for j2 in range(task.n_modules)
-            for k2 in range(6)
-            if j2 != i and tuple(int(x) for x in rules.target_cell(before, j2, k2)) == tuple(cell)
-            and rules.broken_rule(task, before, (i, j2, k2, 0)) is None
-        ]
-        path.extend(legal[:1])
-    seen = {tuple(int(x) for x in rules.target_cell(before, a[1], a[2])) for a in path}
-    seen.add(tuple(int(x) for x in rules.target_cell(before, j, k)))
+        cell = tuple(int(x) for x in cell)
+        if cell in legal:
+            path.append(next((i, j2, k2, 0) for j2 in range(n) for k2 in range(6)
+                             if j2 != i and targets[j2][k2] == cell))
+    seen = {targets[a[1]][a[2]] for a in path}
+    seen.add(targets[j][k])
     goal = surface.face_id(j, k)
     hops = surface.hop_distances(surf_without, goal) if goal in surf_without.direction else {}
     reach = []
-    for j2 in range(task.n_modules):
+    for j2 in range(n):
         for k2 in range(6):
-            cell = tuple(int(x) for x in rules.target_cell(before, j2, k2))
+            cell = targets[j2][k2]
             if j2 == i or cell in seen or np.linalg.norm(np.subtract(cell, before.positions[i])) > kin.REACH:
                 continue
-            if rules.broken_rule(task, before, (i, j2, k2, 0)) is None:
+            if cell in legal:
                 seen.add(cell)
                 reach.append((hops.get(surface.face_id(j2, k2), len(hops) + 1), cell, (i, j2, k2, 0)))
     return path, [a for *_, a in sorted(reach)[:MAX_REACH_RELAYS]]
