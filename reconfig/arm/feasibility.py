@@ -167,7 +167,8 @@ class ArmAwareModel(MoveModel):
     the successor's is not in ``forbidden``, a set that may grow between searches
     (``handling.execute_plan`` adds the moves the handling could not execute): ``(key, child
     key)`` forbids one move, ``(key, element)`` every move of the module with that identity code
-    from that state.
+    from that state, ``(("site", element, new element), site cells)`` (``handling.move_site``)
+    the move between those identity codes from every state with the same ``handling.site_cells``.
 
     ``successors`` checks every successor with the JAX mask of the state; ``candidates`` and
     ``resolve`` split the same thing in two for searches that check a successor only when they
@@ -185,6 +186,7 @@ class ArmAwareModel(MoveModel):
         self._masks: dict[tuple, np.ndarray] = {}
         self._reach: dict[tuple, StateReach] = {}
         self._index: dict[tuple, set] = {}
+        self._sites: dict[tuple, set] = {}
         self._indexed = 0
 
     def arm_mask(self, cells, rotations) -> np.ndarray:
@@ -208,13 +210,27 @@ class ArmAwareModel(MoveModel):
         return reach
 
     def _forbidden_from(self, key) -> set:
-        """What ``forbidden`` holds about moves from the state with identity ``key``."""
+        """What ``forbidden`` holds about moves from the state with identity ``key`` (and the
+        index of its ``handling.move_site`` entries brought up to date)."""
         if len(self.forbidden) != self._indexed:
-            self._index = {}
+            self._index, self._sites = {}, {}
             for at, what in self.forbidden:
-                self._index.setdefault(at, set()).add(what)
+                if handling.is_site((at, what)):
+                    self._sites.setdefault(at[1:], set()).add(what)
+                else:
+                    self._index.setdefault(at, set()).add(what)
             self._indexed = len(self.forbidden)
         return self._index.get(key, ())
+
+    def _excluded(self, cells, key, no, i: int, t: int, old: int, rotation: int) -> bool:
+        """Whether ``forbidden`` excludes moving module ``i`` (identity code ``old``) to cell
+        ``t`` with ``rotation``: that step from this state (``key``, its entries ``no``), or a
+        failed move with the same identity codes and the same site cells."""
+        new = self.element(i, t, rotation)
+        if key is not None and self.replace_element(key, old, new) in no:
+            return True
+        near = self._sites.get((old, new))
+        return bool(near) and handling.site_cells(self, cells, i, t) in near
 
     def candidates(self, cells, rotations, wanted=None):
         """The legal successors that ``forbidden`` does not exclude, before the arm check: one
@@ -222,14 +238,15 @@ class ArmAwareModel(MoveModel):
         appearance, with its first legal action (``wanted`` as in ``moves``)."""
         no = self._forbidden_from(self.key(cells, rotations)) if self.forbidden else ()
         key = self.key(cells, rotations) if no else None
+        check = bool(no or (self.forbidden and self._sites))
         for i, t, anchors in self.moves(cells, wanted):
-            if no:
+            if check:
                 old = self.element(i, cells[i], rotations[i])
                 if old in no:
                     continue
             if self.n_rolls == 1:
                 j, d = anchors[0]
-                if key is None or self.replace_element(key, old, self.element(i, t, rotations[i])) not in no:
+                if not check or not self._excluded(cells, key, no, i, t, old, rotations[i]):
                     yield (i, j, _FACE_TOWARD[rotations[j]][d], 0), t, rotations[i]
                 continue
             seen = set()
@@ -240,7 +257,7 @@ class ArmAwareModel(MoveModel):
                     if facing in seen:
                         continue
                     seen.add(facing)
-                    if key is not None and self.replace_element(key, old, self.element(i, t, q)) in no:
+                    if check and self._excluded(cells, key, no, i, t, old, q):
                         continue
                     yield (i, j, _FACE_TOWARD[rotations[j]][d], r), t, q
 

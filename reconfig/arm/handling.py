@@ -181,6 +181,46 @@ def module_exit(model: MoveModel, state: rules.State, module: int) -> tuple[tupl
     return model.key(cells, rots), model.element(module, cells[module], rots[module])
 
 
+#: Distance (cells, on each axis) from a failed move's source and target within which the
+#: structure must be unchanged for replanning to forbid the move again (``move_site``).
+SITE_RADIUS = 1
+_SITE_OFFSETS = [(dx, dy, dz) for dx in range(-SITE_RADIUS, SITE_RADIUS + 1)
+                 for dy in range(-SITE_RADIUS, SITE_RADIUS + 1) for dz in range(-SITE_RADIUS, SITE_RADIUS + 1)]
+
+
+def site_cells(model: MoveModel, cells, i: int, target: int) -> frozenset:
+    """The cells (``MoveModel`` codes) within ``SITE_RADIUS`` on each axis of module ``i``'s
+    cell or of cell ``target`` that the other modules of the state ``cells`` occupy."""
+    occupied = set(cells)
+    occupied.discard(cells[i])
+    out = set()
+    for centre in (cells[i], target):
+        x, y, z = model.decode(centre)
+        for dx, dy, dz in _SITE_OFFSETS:
+            p = (x + dx, y + dy, z + dz)
+            if max(abs(v) for v in p) <= model.bounds and model.encode(p) in occupied:
+                out.add(model.encode(p))
+    return frozenset(out)
+
+
+def move_site(model: MoveModel, state: rules.State, action) -> tuple[tuple, frozenset]:
+    """A failed move as a forbidden entry that outlives its structure: ``(("site", old, new),
+    near)``, the moved module's identity codes (``MoveModel.element``: type, facing, cell) before
+    and after, and its ``site_cells``. Replanning forbids a move with the same identity codes
+    from every structure whose site cells are the same, whatever the rest of the structure."""
+    cells = tuple(model.encode(p) for p in state.positions)
+    rots = tuple(int(q) for q in state.rotations)
+    i = action[0]
+    cells_after, rots_after = model.apply(cells, rots, action)
+    old, new = model.element(i, cells[i], rots[i]), model.element(i, cells_after[i], rots_after[i])
+    return ("site", old, new), site_cells(model, cells, i, cells_after[i])
+
+
+def is_site(entry) -> bool:
+    """Whether a forbidden entry is a ``move_site``."""
+    return entry[0][:1] == ("site",)
+
+
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
                  replan=None, max_replans: int = 8) -> Motion:
     """Turn a legal plan into a Motion; moves run in order. When one cannot be executed it is
@@ -190,8 +230,14 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     there; ``forbidden`` holds the ``move_edge`` of every move found unexecutable so far), the
     new plan replaces the rest of the moves, a ``replan`` event records both, and execution goes
     on, at most ``max_replans`` times; after two failed moves of one module from one structure,
-    every move of that module from there is forbidden (``module_exit``). ``report`` and ``positions`` follow the executed moves
-    (and, after a stop, the failed one and the rest)."""
+    every move of that module from there is forbidden (``module_exit``). A failed move is also
+    forbidden from later structures with the same cells around its source and target
+    (``move_site``): the arm needs a foothold and a way near both ends, which the rest of the
+    structure changes less, so greedy would otherwise choose the same move again after moving a
+    module elsewhere (a rule of thumb, as is forbidding a move whatever the arm's position: the
+    handling stays the judge); where the planner finds no plan with those entries, it plans again
+    without them. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
+    failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
         raise ValueError(f"the plan is not legal: {check.message}")
@@ -226,8 +272,11 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
             failures[(edge[0], a[0])] = failures.get((edge[0], a[0]), 0) + 1
             if failures[(edge[0], a[0])] >= 2:  # the module itself is out of the arm's way here
                 forbidden.add(module_exit(model, state, a[0]))
+            forbidden.add(move_site(model, state, a))
             here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
             result = replan(here, forbidden)
+            if not result.solved:  # the sites may close every way on
+                result = replan(here, {entry for entry in forbidden if not is_site(entry)})
             by = [list(x) for x in result.actions] if result.solved else None
             rec.event("replan", s, a[0], action=list(a), reason=str(err), replaced=[list(x) for x in pending],
                       by=by, status=result.status, planning_time=result.time_s)

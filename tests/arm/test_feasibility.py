@@ -2,6 +2,8 @@
 transfer (the handling, without relays, executes none of the moves it masks out), usable as the
 env's optional arm mask (TOML ``env.arm_mask``); arm-aware planning and replanning."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -166,8 +168,17 @@ def test_replanning_replaces_an_unexecutable_move_and_reaches_the_goal(tmp_path,
     assert planners.plan(task, "astar").actions == (move,)
     stopped = handling.execute_plan(task, [move], max_relays=0)
     assert not stopped.report[0]["executable"]
-    replan = planners.arm_replanner(planners.search_of("astar"), relays=False)  # as the handling: no relays
+    arm_replan = planners.arm_replanner(planners.search_of("astar"), relays=False)  # as the handling: no relays
+    asked = []
+
+    def replan(here, forbidden):
+        asked.append(set(forbidden))
+        return arm_replan(here, forbidden)
+
     motion = handling.execute_plan(task, [move], max_relays=0, replan=replan)
+    state = rules.State.of(task)
+    model = MoveModel(task)
+    assert asked == [{handling.move_edge(model, state, move), handling.move_site(model, state, move)}]
     events = replans(motion)
     assert len(events) == 1 and events[0]["action"] == list(move) and events[0]["replaced"] == [list(move)]
     assert events[0]["by"] and all(r["executable"] for r in motion.report)
@@ -189,6 +200,38 @@ def test_replanning_replaces_an_unexecutable_move_and_reaches_the_goal(tmp_path,
     assert replans(load_motion(tmp_path / "m.npz"))[0]["by"] == events[0]["by"]
     assert main(["check", str(tmp_path / "t.json"), str(tmp_path / "e.json")]) == 0
     assert main(args[:-2] + ["--replan", "none"]) == 1
+
+
+def test_a_failed_move_stays_forbidden_while_the_cells_around_its_ends_are_the_same():
+    # the entry execute_plan adds for a failed move (move_site): the replanner does not choose the
+    # same move (module identity, target) again after a module away from its ends moved, and may
+    # once a cell next to either end changed
+    task = generate.scrambled_task(0, 12, 6).task
+    state = rules.State.of(task)
+    model = feasibility.ArmAwareModel(task, relays=False)
+    cells, rots = model.start()
+    kept = [a for a, _c, _q in model.successors(cells, rots)]
+
+    def keeps(forbidden, here, action):
+        m = feasibility.ArmAwareModel(dataclasses.replace(task, positions=here.positions, rotations=here.rotations),
+                                      forbidden, relays=False)
+        c, r = m.start()
+        return (action[0], m.apply(c, r, action)[0][action[0]]) in {(a[0], t) for a, t, _q in m.successors(c, r)}
+
+    for failed in kept:
+        site = handling.move_site(model, state, failed)
+        after = {}
+        for other in kept:
+            here = rules.apply(task, state, other)
+            if other[0] != failed[0] and rules.broken_rule(task, here, failed) is None and keeps(set(), here, failed):
+                after.setdefault(handling.move_site(model, here, failed) == site, here)
+        if len(after) == 2:
+            break
+    assert len(after) == 2
+    assert not keeps({site}, state, failed)
+    assert not keeps({site}, after[True], failed)  # a module moved away from the move's ends
+    assert keeps({site}, after[False], failed)  # a cell next to an end changed
+    assert keeps({handling.move_edge(model, state, failed)}, after[True], failed)  # the old rule: one state
 
 
 def test_env_arm_mask_option_from_the_config():
