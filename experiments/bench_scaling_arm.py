@@ -2,7 +2,7 @@
 (``reconfig.arm.handling.execute_plan``) and validated in C MuJoCo (``reconfig.physics.validate``).
 
     python experiments/bench_scaling_arm.py [--suites heldout-n8 heldout-n16 heldout-n32 heldout-n64]
-        [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--replan greedy]
+        [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--replan greedy] [--arm-aware]
         [--out out/bench/scaling_arm.json]
 
 Per suite (first ``--limit`` tasks greedy solves): moves executable (of all, and of those
@@ -11,8 +11,10 @@ of those attempted) and planning time per executed move (``handle_move``'s clock
 validation steps per second (simulated time steps of all trajectories over the wall time of
 ``validate.validate``, CPU back end). With ``--replan PLANNER`` a move the arm cannot do is
 replanned around (``execute_plan``'s ``replan``: ``PLANNER`` over the arm-feasible moves from
-where it failed, ``--plan-seconds`` each); the rows then count replans and goals reached.
-Prints a table and writes JSON.
+where it failed, ``--plan-seconds`` each); the rows then count replans and goals reached. With
+``--arm-aware`` the first plan is greedy over the arm-feasible moves too (``planners.arm_replanner``:
+the moves the feasibility mask keeps or one relay gets through), not pure greedy; the rows give
+the planning time of the first plans (``plan_s``). Prints a table and writes JSON.
 """
 
 from __future__ import annotations
@@ -47,17 +49,23 @@ def _progress(report) -> None:
           f"planned in {report.planning_time:.1f} s", flush=True)
 
 
-def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None) -> dict:
+def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None,
+                arm_aware: bool = False) -> dict:
     _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
     n = entries[0].task.n_modules
-    reports, arm_s, done, sim_steps, sim_s, n_replans, goals = [], 0.0, 0, 0, 0.0, 0, 0
+    reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
     replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds))
+    first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds)) if arm_aware
+                  else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
     for entry in entries[start:]:
         if done >= limit:
             break
-        result = planners.plan(entry.task, "greedy", time_budget=plan_seconds)
+        result = first_plan(entry.task)
+        print(f"  {entry.task.name}: {'arm-aware ' if arm_aware else ''}greedy {result.status}, "
+              f"{len(result.actions)} moves in {result.time_s:.1f} s", flush=True)
         if not result.solved:
             continue
+        plan_s += result.time_s
         done += 1
         start = time.perf_counter()
         motion = handling.execute_plan(entry.task, result.actions, dt=dt, replan=replanner, progress=_progress)
@@ -79,7 +87,8 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if not (r.get("reason") or "").startswith("not attempted")]
     return {
-        "suite": name, "n": n, "tasks": done, "replan": replan, "replans": n_replans, "goals_reached": goals,
+        "suite": name, "n": n, "tasks": done, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
+        "replans": n_replans, "goals_reached": goals,
         "moves": len(reports), "executable": len(executed),
         "attempted": len(attempted),
         "executable_fraction": len(executed) / len(reports) if reports else None,
@@ -101,13 +110,15 @@ def main(argv=None) -> int:
     parser.add_argument("--dt", type=float, default=0.05)
     parser.add_argument("--replan", choices=("astar", "wastar", "greedy"), default=None,
                         help="replan around unexecutable moves with this planner")
+    parser.add_argument("--arm-aware", action="store_true",
+                        help="plan greedily over the arm-feasible moves from the start (not pure greedy)")
     parser.add_argument("--out", default="out/bench/scaling_arm.json")
     args = parser.parse_args(argv)
     rows = []
     print(f"{'suite':14} {'N':>3} {'tasks':>5} {'moves':>5} {'tried':>5} {'exec':>6} {'arm s/move':>10} "
           f"{'s/executed':>10} {'geoms':>6} {'sim steps/s':>11} {'replans':>7} {'goals':>5}")
     for name in args.suites:
-        r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start, args.replan)
+        r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start, args.replan, args.arm_aware)
         rows.append(r)
         frac = "-" if r["executable_fraction"] is None else f"{r['executable_fraction']:.0%}"
         per = "-" if r["arm_s_per_move"] is None else f"{r['arm_s_per_move']:.3f}"
