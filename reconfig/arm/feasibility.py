@@ -168,7 +168,8 @@ class ArmAwareModel(MoveModel):
     (``handling.execute_plan`` adds the moves the handling could not execute): ``(key, child
     key)`` forbids one move, ``(key, element)`` every move of the module with that identity code
     from that state, ``(("site", element, new element), site cells)`` (``handling.move_site``)
-    the move between those identity codes from every state with the same ``handling.site_cells``.
+    the move between those identity codes from every state with the same ``handling.site_cells``
+    (site cells None: from every state).
 
     ``successors`` checks every successor with the JAX mask of the state; ``candidates`` and
     ``resolve`` split the same thing in two for searches that check a successor only when they
@@ -230,7 +231,7 @@ class ArmAwareModel(MoveModel):
         if key is not None and self.replace_element(key, old, new) in no:
             return True
         near = self._sites.get((old, new))
-        return bool(near) and handling.site_cells(self, cells, i, t) in near
+        return bool(near) and (None in near or handling.site_cells(self, cells, i, t) in near)
 
     def candidates(self, cells, rotations, wanted=None):
         """The legal successors that ``forbidden`` does not exclude, before the arm check: one

@@ -207,7 +207,9 @@ def move_site(model: MoveModel, state: rules.State, action) -> tuple[tuple, froz
     """A failed move as a forbidden entry that outlives its structure: ``(("site", old, new),
     near)``, the moved module's identity codes (``MoveModel.element``: type, facing, cell) before
     and after, and its ``site_cells``. Replanning forbids a move with the same identity codes
-    from every structure whose site cells are the same, whatever the rest of the structure."""
+    from every structure whose site cells are the same, whatever the rest of the structure;
+    ``(("site", old, new), None)`` (``execute_plan``: once it has failed at two sites) from
+    every structure."""
     cells = tuple(model.encode(p) for p in state.positions)
     rots = tuple(int(q) for q in state.rotations)
     i = action[0]
@@ -235,8 +237,8 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     (``move_site``): the arm needs a foothold and a way near both ends, which the rest of the
     structure changes less, so greedy would otherwise choose the same move again after moving a
     module elsewhere (a rule of thumb, as is forbidding a move whatever the arm's position: the
-    handling stays the judge); where the planner finds no plan with those entries, it plans again
-    without them. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
+    handling stays the judge), and from every structure once it has failed at two sites; where
+    the planner finds no plan with those entries, it plans again without them. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
     failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
@@ -272,7 +274,11 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
             failures[(edge[0], a[0])] = failures.get((edge[0], a[0]), 0) + 1
             if failures[(edge[0], a[0])] >= 2:  # the module itself is out of the arm's way here
                 forbidden.add(module_exit(model, state, a[0]))
-            forbidden.add(move_site(model, state, a))
+            site = move_site(model, state, a)
+            forbidden.add(site)
+            failures[site[0]] = failures.get(site[0], 0) + 1
+            if failures[site[0]] >= 2:  # failed at two sites: the move itself is out of the arm's way
+                forbidden.add((site[0], None))
             here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
             result = replan(here, forbidden)
             if not result.solved:  # the sites may close every way on

@@ -231,6 +231,7 @@ def test_a_failed_move_stays_forbidden_while_the_cells_around_its_ends_are_the_s
     assert not keeps({site}, state, failed)
     assert not keeps({site}, after[True], failed)  # a module moved away from the move's ends
     assert keeps({site}, after[False], failed)  # a cell next to an end changed
+    assert not keeps({(site[0], None)}, after[False], failed)  # failed at two sites: anywhere
     assert keeps({handling.move_edge(model, state, failed)}, after[True], failed)  # the old rule: one state
 
 
