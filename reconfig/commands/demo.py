@@ -241,8 +241,9 @@ class Demo:
 
     def train(self, config: str, run_dir: Path) -> str:
         try:
+            # leaves the figures their full limit: on a busy machine training is what gets cut
             last = self.run("train policy", ["train", "--config", config, "--out", str(run_dir), "--fresh"],
-                            LIMITS["train"], reserve=40)
+                            LIMITS["train"], reserve=LIMITS["figures"] + RESERVE)
         except StageError as err:
             chunks = _saved_chunks(run_dir)
             saved = f"after {chunks[-1]} saved chunk(s)" if chunks else "before its first chunk"
