@@ -11,6 +11,10 @@ Many tests compile the same JAX programs (the tiny training run above all, in-pr
 JAX's persistent compilation cache in a new, empty folder of its own, removed when it ends: a
 program is compiled once per process and its CLI children instead of once per test, and nothing
 outlives the session (a clean clone starts cold, as CI does).
+
+Test programs are tiny and most of the suite's CPU time is XLA compiling them, so the tests ask
+XLA's CPU back end for no LLVM optimisation (``TEST_XLA_FLAGS``): about a third less CPU time in
+the training tests, whose programs run only a few steps.
 """
 
 import functools
@@ -33,6 +37,11 @@ if gl.PROBED_ENV not in os.environ and GL_UNAVAILABLE_ENV not in os.environ:
         os.environ[GL_UNAVAILABLE_ENV] = gl.explain(_failures)
     else:
         os.environ.update({"MUJOCO_GL": _backend, "PYOPENGL_PLATFORM": _backend, gl.PROBED_ENV: _backend})
+
+#: XLA flags for every test process and its subprocesses: compile fast, the programs are tiny.
+TEST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+if TEST_XLA_FLAGS not in os.environ.get("XLA_FLAGS", ""):  # before jax starts its back end
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAGS}".strip()
 
 #: The test process whose compilation cache JAX_COMPILATION_CACHE_DIR is (xdist workers inherit it).
 CACHE_OWNER_ENV = "RECONFIG_TEST_JAX_CACHE_OWNER"
