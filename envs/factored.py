@@ -42,6 +42,27 @@ _FREE_MASK = jnp.asarray(tables.FREE_MASK)
 #: Fixed-point rounds between convergence checks off the CPU (fewer loop-condition round trips
 #: on a GPU; an inner loop, not unrolled: XLA would fuse the rounds and recompute each gather).
 _GPU_ROUNDS_PER_CHECK = 4
+_NEIGHBOURHOOD = jnp.asarray(tables.NEIGHBOURHOOD)
+
+
+def _take(values: jax.Array, index: jax.Array) -> jax.Array:
+    """``values[index]`` for a 1-D ``values`` and in-range ``index`` of any shape (``take``
+    with clipping: several times faster than ``values[index]`` on XLA's CPU back end)."""
+    return jnp.take(values, index, mode="clip")
+
+
+def _search(keys: jax.Array, query: jax.Array) -> jax.Array:
+    """The number of sorted ``keys`` below each ``query`` (``searchsorted``, left), by a static
+    binary search of ``floor(log2 N) + 1`` steps (a loop: unrolled, XLA fuses the steps and
+    recomputes each one's probes)."""
+    n = keys.shape[0]
+    steps = n.bit_length()
+
+    def halve(t, below):
+        probe = below + (1 << (steps - 1 - t))
+        return jnp.where((probe <= n) & (_take(keys, probe - 1) < query), probe, below)
+
+    return lax.fori_loop(0, steps, halve, jnp.zeros(query.shape, jnp.int32))
 
 
 def _keys(cells: jax.Array) -> jax.Array:
@@ -60,21 +81,25 @@ class Occupancy:
     def of(cls, positions: jax.Array) -> Occupancy:
         keys = _keys(positions)
         order = jnp.argsort(keys).astype(jnp.int32)
-        return cls(keys[order], order)
+        return cls(_take(keys, order), order)
 
     def occupant(self, cells: jax.Array) -> jax.Array:
         """The module in each cell (..., 3), -1 where it is empty."""
         key = _keys(cells)
-        at = jnp.minimum(jnp.searchsorted(self.keys, key), self.keys.shape[0] - 1)
-        return jnp.where(self.keys[at] == key, self.order[at], -1)
+        at = jnp.minimum(_search(self.keys, key), self.keys.shape[0] - 1)
+        return jnp.where(_take(self.keys, at) == key, _take(self.order, at), -1)
 
 
 def neighbourhood(positions: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``(faces, hood)``: ``faces[m, d]`` the module next to m along world direction d, -1 if
     none, (N, 6) int32; ``hood[m]`` the 24-bit neighbourhood word of ``envs.tables``, (N,)."""
-    near = Occupancy.of(positions).occupant(positions[:, None, :] + jnp.asarray(tables.NEIGHBOURHOOD))  # (N, 24)
-    hood = jnp.sum(jnp.where(near >= 0, 1 << jnp.arange(24, dtype=jnp.int32), 0), axis=1, dtype=jnp.int32)
-    return near[:, :6], hood
+    near = Occupancy.of(positions).occupant(positions[:, None, :] + _NEIGHBOURHOOD)  # (N, 24)
+    return near[:, :6], _hood_words(near)
+
+
+def _hood_words(near: jax.Array) -> jax.Array:
+    """The neighbourhood words (...) of the occupants (..., 24) of ``tables.NEIGHBOURHOOD``."""
+    return jnp.sum(jnp.where(near >= 0, 1 << jnp.arange(24, dtype=jnp.int32), 0), axis=-1, dtype=jnp.int32)
 
 
 def module_neighbours(positions: jax.Array) -> jax.Array:
@@ -118,7 +143,7 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     root = ids == 0
 
     def gather(x):  # x[neighbour] per face, (N, 6)
-        return x[nb]
+        return _take(x, nb)
 
     depth = _fixed_point(lambda d: jnp.minimum(d, jnp.min(jnp.where(has, gather(d) + 1, big), axis=1)),
                          jnp.where(root, 0, big))
@@ -134,7 +159,7 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     before = jnp.cumsum(sizes, axis=1) - sizes  # [p, d]: sizes of p's children across faces < d
     ps = jnp.maximum(parent, 0)
     offset = 1 + before[ps, _OPPOSITE[parent_dir]]  # parent sees v across the face opposite parent_dir
-    pre = _fixed_point(lambda p: jnp.where(root, 0, p[ps] + offset), jnp.zeros(n, jnp.int32))
+    pre = _fixed_point(lambda p: jnp.where(root, 0, _take(p, ps) + offset), jnp.zeros(n, jnp.int32))
 
     low0 = jnp.minimum(pre, jnp.min(jnp.where(non_tree, gather(pre), big), axis=1))
     high0 = jnp.maximum(pre, jnp.max(jnp.where(non_tree, gather(pre), -1), axis=1))
@@ -154,7 +179,7 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
 
     def spread(label):
         label = jnp.minimum(label, jnp.min(jnp.where(joined, gather(label), big), axis=1))
-        return label[label]
+        return _take(label, label)
 
     label = _fixed_point(spread, ids)
     child_label = gather(label)
@@ -219,11 +244,16 @@ def move_words(p: Parts) -> MoveWords:
 def _target_words(positions: jax.Array, open_: jax.Array, free: jax.Array, i) -> jax.Array:
     """(N,) 6-bit words over world directions of the targets next to each j that module i may
     move to (R2, R3, R4, R7): free ones, and open ones next to i's own cell (it leaves it)."""
-    n = positions.shape[0]
-    cells = positions[:, None, :] + _NORMALS[None]  # (N, 6, 3)
-    touches_i = jnp.sum(jnp.abs(cells - positions[i]), axis=-1) == 1
-    beside = jnp.sum(jnp.where(touches_i, 1 << jnp.arange(6, dtype=jnp.int32), 0), axis=1, dtype=jnp.int32)
-    return jnp.where(jnp.arange(n) != i, free.astype(jnp.int32) | (open_.astype(jnp.int32) & beside), 0)
+    return jnp.where(jnp.arange(positions.shape[0]) != i, _reach(positions, open_, free, positions[i]), 0)
+
+
+def _reach(positions: jax.Array, open_: jax.Array, free: jax.Array, mover: jax.Array) -> jax.Array:
+    """6-bit words (...) of the targets next to modules at ``positions`` (..., 3) with words
+    ``open_``, ``free`` that a module at cell ``mover`` may move to (R2, R3, R4, R7): free
+    ones, and open ones next to the mover's own cell (it leaves it)."""
+    touches = jnp.sum(jnp.abs(positions[..., None, :] + _NORMALS - mover), axis=-1) == 1
+    beside = jnp.sum(jnp.where(touches, 1 << jnp.arange(6, dtype=jnp.int32), 0), axis=-1, dtype=jnp.int32)
+    return free.astype(jnp.int32) | (open_.astype(jnp.int32) & beside)
 
 
 def target_words(p: Parts, i) -> jax.Array:
@@ -277,18 +307,21 @@ def separates(neighbours: jax.Array, i) -> jax.Array:
     step = (neighbours >= 0) & (neighbours != i)
     nb = jnp.maximum(neighbours, 0)
     keep = ids != i
-    reached = _fixed_point(lambda r: r | (keep & jnp.any(step & r[nb], axis=1)), ids == 0)
+    reached = _fixed_point(lambda r: r | (keep & jnp.any(step & _take(r, nb), axis=1)), ids == 0)
     return ~jnp.all(reached | ~keep)
 
 
 def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i, j, k) -> jax.Array:
-    """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N: the cell words of
-    every module (O(N log N)) and R5 for module ``i`` alone (``separates``)."""
-    faces, hood = neighbourhood(positions)
-    open_, free = masks.target_bits(positions, hood, bounds)
-    grip = (hood[i] & tables.FACE_MASK) != tables.FACE_MASK
+    """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N: every module's
+    face neighbours (O(N log N)), the neighbourhood words of modules ``i`` and ``j`` alone, and R5
+    for module ``i`` alone (``separates``)."""
+    occupancy = Occupancy.of(positions)
+    faces = occupancy.occupant(positions[:, None, :] + _NORMALS)
+    hood = _hood_words(occupancy.occupant(positions[jnp.stack([i, j])][:, None, :] + _NEIGHBOURHOOD))
+    open_, free = masks.target_bits(positions[j], hood[1], bounds)
+    grip = (hood[0] & tables.FACE_MASK) != tables.FACE_MASK
     movable = (i != 0) & grip & ~separates(faces, i)
-    ok = _target_words(positions, open_, free, i)[j]
+    ok = jnp.where(j != i, _reach(positions[j], open_, free, positions[i]), 0)
     return movable & (((ok >> moves.docking(rotations[j], k)) & 1) != 0)
 
 

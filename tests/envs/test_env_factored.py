@@ -104,3 +104,55 @@ def test_random_move_is_legal_at_40_modules():
         action = (int(i), int(j), int(k), int(r))
         assert rules.broken_rule(task, state, action) is None, action
         state = rules.apply(task, state, action)
+
+
+def _path_graph_structures(n: int, seed: int = 0):
+    """Adversarial 64-module structures for R5 (the deepest spanning trees, the most rounds of
+    any round-based search): a straight line, a snake of rows one cell apart (a path, every
+    inner module a cut vertex), a ring (no cut vertex), two rings joined by a line, and random
+    face trees; each in its natural module order (module 0 at an end) and a random order."""
+    rng = np.random.default_rng(seed)
+    line = [(x, 0, 0) for x in range(n)]
+    snake, x, y, step = [], 0, 0, 1
+    while len(snake) < n:
+        snake.append((x, y, 0))
+        if 0 <= x + step < 9:
+            x += step
+        else:
+            snake += [(x, y + 1, 0)]
+            y, step = y + 2, -step
+    side = n // 4 + 1
+    ring = [c for c in ((x, y, 0) for x in range(side) for y in range(side)) if c[0] in (0, side - 1) or c[1] in (0, side - 1)]
+    small = [(x, y, 0) for x in range(7) for y in range(7) if x in (0, 6) or y in (0, 6)]  # 24 cells
+    rings = small + [(x + 7 + n - 48, y, 0) for x, y, _ in small] + [(7 + k, 3, 0) for k in range(n - 48)]
+    trees = []
+    for _ in range(3):
+        cells = {(0, 0, 0)}
+        while len(cells) < n:
+            a = list(cells)[int(rng.integers(len(cells)))]
+            c = tuple(int(v) for v in np.add(a, rng.permutation(np.eye(3, dtype=int))[0] * rng.choice([-1, 1])))
+            touching = sum(tuple(np.add(c, s * e)) in cells for e in np.eye(3, dtype=int) for s in (-1, 1))
+            if c not in cells and touching == 1:
+                cells.add(c)
+        trees.append(sorted(cells))
+    out = []
+    for cells in [line, snake[:n], ring, rings, *trees]:
+        assert len(set(cells)) == n, len(set(cells))
+        out += [list(cells), [cells[m] for m in rng.permutation(n)]]
+    return out
+
+
+def test_r5_on_long_paths_rings_and_trees():
+    """R5 equals networkx's articulation points on structures whose spanning trees are as deep
+    as can be (lines, snakes: depth 63) and on rings and trees, and the one-module
+    ``separates`` of the step's rule check agrees with it."""
+    n = 64
+    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p)))
+    each = jax.jit(lambda p: jax.vmap(lambda i: factored.separates(factored.module_neighbours(p), i))(jnp.arange(1, n)))
+    for order in _path_graph_structures(n):
+        graph = nx.Graph((a, b) for a in order for b in order if sum(abs(x - y) for x, y in zip(a, b)) == 1)
+        expected = {order.index(c) for c in nx.articulation_points(graph)}
+        p = jnp.asarray(order, jnp.int32)
+        got = np.asarray(cut(p))
+        assert set(np.flatnonzero(got).tolist()) == expected, order
+        assert np.array_equal(np.asarray(each(p)), got[1:])
