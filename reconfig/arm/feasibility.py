@@ -28,6 +28,9 @@ consider); it is **optimistic** in that a move it keeps can fail: the foothold m
 reachable by walking (the mask takes every free face as a foothold), and carry paths, IK
 branches along the lines and link collisions are not checked. Every move the handling executes
 in one transfer is kept, and with ``relays`` every move it executes with one relay.
+``ArmAwareModel.confirmed`` narrows the optimism for the moves a search commits to (greedy):
+it asks the handling's own transfer planning (``handling.plans``: carry paths, grasp and dock
+lines, link collisions, directly or after one relay), leaving out only the walks.
 """
 
 from __future__ import annotations
@@ -169,7 +172,10 @@ class ArmAwareModel(MoveModel):
     key)`` forbids one move, ``(key, element)`` every move of the module with that identity code
     from that state, ``(("site", element, new element), site cells)`` (``handling.move_site``)
     the move between those identity codes from every state with the same ``handling.site_cells``
-    (site cells None: from every state).
+    (site cells None: from every state), ``(("cell", type id, cell), None)``
+    (``handling.target_cell``) every move of a module of that type into that cell. With
+    ``confirm`` (the default), ``confirmed`` checks a move by the handling's transfer planning
+    (``handling.plans``), for searches to ask of the moves they commit to (``greedy``).
 
     ``successors`` checks every successor with the JAX mask of the state; ``candidates`` and
     ``resolve`` split the same thing in two for searches that check a successor only when they
@@ -179,15 +185,20 @@ class ArmAwareModel(MoveModel):
     #: Configurations whose ``StateReach`` is kept (a search re-expands recent states).
     CACHED_STATES = 256
 
-    def __init__(self, task: Task, forbidden: set | frozenset = frozenset(), relays: bool = True):
+    def __init__(self, task: Task, forbidden: set | frozenset = frozenset(), relays: bool = True,
+                 confirm: bool = True):
         super().__init__(task)
         self.forbidden = forbidden
         self.relays = relays
+        self.confirm = confirm
+        self._confirmed: dict[tuple, bool] = {}
+        self._rejected: set[tuple] = set()
         self._relayed: dict[tuple, bool] = {}
         self._masks: dict[tuple, np.ndarray] = {}
         self._reach: dict[tuple, StateReach] = {}
         self._index: dict[tuple, set] = {}
         self._sites: dict[tuple, set] = {}
+        self._cells: set[tuple[int, int]] = set()
         self._indexed = 0
 
     def arm_mask(self, cells, rotations) -> np.ndarray:
@@ -214,9 +225,11 @@ class ArmAwareModel(MoveModel):
         """What ``forbidden`` holds about moves from the state with identity ``key`` (and the
         index of its ``handling.move_site`` entries brought up to date)."""
         if len(self.forbidden) != self._indexed:
-            self._index, self._sites = {}, {}
+            self._index, self._sites, self._cells = {}, {}, set()
             for at, what in self.forbidden:
-                if handling.is_site((at, what)):
+                if at[0] == "cell":
+                    self._cells.add(at[1:])
+                elif handling.is_site((at, what)):
                     self._sites.setdefault(at[1:], set()).add(what)
                 else:
                     self._index.setdefault(at, set()).add(what)
@@ -227,6 +240,8 @@ class ArmAwareModel(MoveModel):
         """Whether ``forbidden`` excludes moving module ``i`` (identity code ``old``) to cell
         ``t`` with ``rotation``: that step from this state (``key``, its entries ``no``), or a
         failed move with the same identity codes and the same site cells."""
+        if (int(self.type_ids[i]), t) in self._cells:
+            return True
         new = self.element(i, t, rotation)
         if key is not None and self.replace_element(key, old, new) in no:
             return True
@@ -239,7 +254,7 @@ class ArmAwareModel(MoveModel):
         appearance, with its first legal action (``wanted`` as in ``moves``)."""
         no = self._forbidden_from(self.key(cells, rotations)) if self.forbidden else ()
         key = self.key(cells, rotations) if no else None
-        check = bool(no or (self.forbidden and self._sites))
+        check = bool(no or (self.forbidden and (self._sites or self._cells)))
         for i, t, anchors in self.moves(cells, wanted):
             if check:
                 old = self.element(i, cells[i], rotations[i])
@@ -275,6 +290,27 @@ class ArmAwareModel(MoveModel):
             verdict = any(StateReach(mid.positions, mid.rotations).feasible(action)
                           for mid in handling.relayed_states(self.task, before, action, here))
             self._relayed[key] = verdict
+        return verdict
+
+    def confirmed(self, cells, rotations, action) -> bool:
+        """Whether the handling's transfer planning gets the move through (``handling.plans``:
+        directly or by one relay, carry paths and link collisions included, walks not asked):
+        closer to the handling than the mask and far dearer, so a search asks it only of the
+        moves it commits to (``greedy``); always True without ``confirm``. Cached per move; a
+        rejected move is also remembered by its ``handling.move_site`` and a move with the same
+        one is rejected without asking (greedy returns to the same move after every other move:
+        on heldout-n64 task 1, 3 to 25 s each time; a rule of thumb, as in replanning)."""
+        if not self.confirm:
+            return True
+        key = (cells, rotations, tuple(action))
+        verdict = self._confirmed.get(key)
+        if verdict is None:
+            state = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
+            site = handling.move_site(self, state, action)
+            verdict = site not in self._rejected and handling.plans(self.task, state, action)
+            if not verdict:
+                self._rejected.add(site)
+            self._confirmed[key] = verdict
         return verdict
 
     def _resolve(self, cells, rotations, item, kept) -> tuple | None:

@@ -20,7 +20,7 @@ from reconfig.arm.geometry import foothold_frame
 from reconfig.arm.motion import Motion
 from reconfig.arm.reach import StateReach
 from reconfig.arm.recorder import ArmState, MoveReport, Recorder
-from reconfig.arm.transfer import Scene, carry_waypoints, transfer_move
+from reconfig.arm.transfer import Scene, carry_waypoints, transfer_move, transfer_plans
 from reconfig.core import rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
@@ -92,6 +92,28 @@ def may_work(task: Task, before: rules.State, action, max_relays: int) -> bool:
         return True
     return max_relays > 0 and any(may_work(task, mid, action, max_relays - 1)
                                   for mid in relayed_states(task, before, action, reach))
+
+
+def plans(task: Task, before: rules.State, action) -> bool:
+    """Whether the handling's transfer planning gets ``action`` through from ``before``, wherever
+    the arm stands: the move's transfer plans (``transfer.transfer_plans``: key poses, grasp and
+    dock lines, carry, link collisions), or that of one of the ``relays`` that ``StateReach``
+    keeps and then the move's after it (legal and kept there). Closer to ``handle_move`` than
+    ``may_work`` and far dearer (up to tens of seconds a move at N = 64), so searches ask it of
+    the moves they commit to (``feasibility.ArmAwareModel.confirmed``). Walks are not asked, and
+    two nested relays are not tried, so the handling stays the judge."""
+    if transfer_plans(task, before, action):
+        return True
+    reach = StateReach(before.positions, before.rotations)
+    scene = Scene(before, None, 0.05)  # the relays' transfers share one scene
+    for relay in (r for side in relays(task, before, action, scene.without(action[0])[0]) for r in side):
+        if not reach.feasible(relay):
+            continue
+        mid = rules.apply(task, before, relay)
+        if rules.broken_rule(task, mid, action) is None and transfer_plans(task, mid, action) \
+                and transfer_plans(task, before, relay, scene):
+            return True
+    return False
 
 
 def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int,
@@ -218,9 +240,20 @@ def move_site(model: MoveModel, state: rules.State, action) -> tuple[tuple, froz
     return ("site", old, new), site_cells(model, cells, i, cells_after[i])
 
 
+def target_cell(model: MoveModel, state: rules.State, action) -> tuple[tuple, None]:
+    """A failed move's target cell as a forbidden entry: ``(("cell", type id, cell), None)``
+    (``MoveModel`` code of the cell). Replanning forbids every move of a module of that type
+    into that cell from every structure (``execute_plan``: once moves of that type have failed
+    there twice)."""
+    cells = tuple(model.encode(p) for p in state.positions)
+    rots = tuple(int(q) for q in state.rotations)
+    i = action[0]
+    return ("cell", int(model.type_ids[i]), model.apply(cells, rots, action)[0][i]), None
+
+
 def is_site(entry) -> bool:
-    """Whether a forbidden entry is a ``move_site``."""
-    return entry[0][:1] == ("site",)
+    """Whether a forbidden entry outlives its structure: a ``move_site`` or a ``target_cell``."""
+    return entry[0][:1] in (("site",), ("cell",))
 
 
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
@@ -237,8 +270,11 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     (``move_site``): the arm needs a foothold and a way near both ends, which the rest of the
     structure changes less, so greedy would otherwise choose the same move again after moving a
     module elsewhere (a rule of thumb, as is forbidding a move whatever the arm's position: the
-    handling stays the judge), and from every structure once it has failed at two sites; where
-    the planner finds no plan with those entries, it plans again without them. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
+    handling stays the judge), and from every structure once it has failed at two sites; once
+    two moves of modules of one type into one cell have failed, every move of that type into
+    that cell is forbidden (``target_cell``: on heldout-n64 task 1, five of seven failures were
+    moves into one cell, by two modules); where the planner finds no plan with those entries
+    (``is_site``), it plans again without them. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
     failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
@@ -279,6 +315,10 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
             failures[site[0]] = failures.get(site[0], 0) + 1
             if failures[site[0]] >= 2:  # failed at two sites: the move itself is out of the arm's way
                 forbidden.add((site[0], None))
+            cell = target_cell(model, state, a)
+            failures[cell] = failures.get(cell, 0) + 1
+            if failures[cell] >= 2:  # moves of this type failed into this cell twice: the cell is out of the way
+                forbidden.add(cell)
             here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
             result = replan(here, forbidden)
             if not result.solved:  # the sites may close every way on

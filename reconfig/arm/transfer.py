@@ -182,19 +182,21 @@ def _waypoint_solutions(base, t: Transfer, cell, cells) -> list[np.ndarray]:
     return [q for result in kin.inverse_kinematics_each(np.stack(tools)) for q in result.solutions]
 
 
-def _candidate_footholds(before: rules.State, surf: surface.SurfaceMap, arm: ArmState, t: Transfer):
+def _candidate_footholds(surf: surface.SurfaceMap, t: Transfer, dist: dict | None):
+    """The faces a transfer ``t`` may start from: not on the module, not looking into a cell it
+    needs free, within reach of its grasp, dock, P1 and P2 points and, with ``dist`` (hop
+    distances on ``surf`` from where the arm stands), connected to the arm, nearest first."""
     keep = set(t.keep_clear)
     reach_points = [t.poses[n][:3, 3] for n in ("grasp", "dock", "p1", "p2")]
-    dist = surface.hop_distances(surf, arm.face)
     out = []
     for f in surf.nodes:
         m, _ = surface.split_face_id(f)
-        if m == t.module or surf.cell[f] in keep or f not in dist:
+        if m == t.module or surf.cell[f] in keep or (dist is not None and f not in dist):
             continue
         if any(np.linalg.norm(p - surf.centre[f]) > kin.REACH for p in reach_points):
             continue
         out.append(f)
-    return sorted(out, key=lambda f: (dist[f], f))
+    return sorted(out, key=lambda f: (dist[f], f)) if dist is not None else sorted(out)
 
 
 class Scene:
@@ -249,26 +251,20 @@ class Scene:
         return steps
 
 
-def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
-                  release_phase: str = "release", scene: Scene | None = None):
-    """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first;
-    the release is recorded as ``release_phase`` (``relay`` when the module is only put down).
-    ``scene``: the ``Scene`` of ``before`` and ``arm`` (with ``rec.dt``) kept by the caller for
-    other transfers from there, or None for a new one."""
+def _planned_transfers(task: Task, before: rules.State, action, scene: Scene, dist: dict | None, reasons: dict):
+    """The transfers of ``action`` that plan from a foothold, in the order ``transfer_move``
+    tries them: ``(after, t, foothold, (q_pre, approach, retreat, carry, dock, lift))``, the
+    footholds as ``_candidate_footholds`` with ``dist``; a foothold whose walk ``scene`` knows to
+    fail is skipped. Each failure's reason is counted in ``reasons``."""
     i, j, k, _r = action
-    if not StateReach(before.positions, before.rotations).feasible(action):  # a necessary condition
-        raise HandlingError("no single foothold reaches grasp and dock (ends out of reach: no free face reaches "
-                            "all six key poses)")
-    scene = Scene(before, arm, rec.dt) if scene is None else scene
     after = rules.apply(task, before, action)
     axis = rules.docking_direction(before, j, k)
     surf_before = scene.surf
     surf_without, without = scene.without(i)
     world = {"before": scene.cells, "without": without, "after": after.positions.astype(np.float64)}
     carry_cells = carry_waypoints(surf_without, before, i, j, k)
-    reasons: dict[str, int] = {}
     for t in _transfer_options(before, after, i, axis):
-        for f in _candidate_footholds(before, surf_before, arm, t):
+        for f in _candidate_footholds(surf_before, t, dist):
             base = foothold_frame(surf_before, f)
             if not _reaches(base, [t.poses[n] for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")]):
                 reasons["ends out of reach"] = reasons.get("ends out of reach", 0) + 1
@@ -279,35 +275,63 @@ def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: R
                 reasons[key] = reasons.get(key, 0) + 1
                 continue
             try:
-                q_pre, approach, retreat, carry, dock, lift = _plan_transfer(base, t, world, carry_cells, rec.dt,
-                                                                             scene.grasps)
+                planned = _plan_transfer(base, t, world, carry_cells, scene.dt, scene.grasps)
             except HandlingError as err:
                 key = str(err).split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
                 continue
-            try:
-                steps = scene.walk(f)
-                arm_there = walked(arm, steps)
-                to_pre = free_move(arm_there.frame, arm_there.q, q_pre, world["before"], rec.dt)
-            except HandlingError as err:
-                key = str(err).split(":")[0]
-                reasons[key] = reasons.get(key, 0) + 1
-                continue
-            arm = record_walk(arm, steps, rec, move)
-            report.walking_steps += len(steps)
-            report.footholds.append(f)
-            rec.add(to_pre, "approach", arm, -1, move)
-            rec.add(approach, "approach", arm, -1, move)
-            rec.event("grasp", move, i, face=int(surface.face_id(i, lattice.POSES[before.rotations[i]][t.grasp_dir])))
-            rec.hold(dataclasses.replace(arm, q=approach[-1]), "grasp", i, move)
-            rec.add(retreat, "retreat", arm, i, move)
-            for seg in carry:
-                rec.add(seg, "carry", arm, i, move)
-            rec.add(dock, "dock", arm, i, move)
-            rec.event("release", move, i, cell=[int(x) for x in after.positions[i]])
-            rec.hold(dataclasses.replace(arm, q=dock[-1]), release_phase, -1, move)
-            rec.add(lift, release_phase, arm, -1, move)
-            return dataclasses.replace(arm, q=lift[-1]), after
+            yield after, t, f, planned
+
+
+def transfer_plans(task: Task, before: rules.State, action, scene: Scene | None = None) -> bool:
+    """Whether some foothold plans the whole transfer of ``action`` (key poses, grasp lines,
+    carry, dock, lift-off), wherever the arm stands: ``transfer_move`` without the walk there
+    and the move to the pre-grasp pose, so a necessary condition of it that does not depend on
+    the arm. ``scene``: a ``Scene`` of ``before`` (its arm unused) to share, or None."""
+    if not StateReach(before.positions, before.rotations).feasible(action):
+        return False
+    scene = Scene(before, None, 0.05) if scene is None else scene
+    return next(_planned_transfers(task, before, action, scene, None, {}), None) is not None
+
+
+def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
+                  release_phase: str = "release", scene: Scene | None = None):
+    """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first;
+    the release is recorded as ``release_phase`` (``relay`` when the module is only put down).
+    ``scene``: the ``Scene`` of ``before`` and ``arm`` (with ``rec.dt``) kept by the caller for
+    other transfers from there, or None for a new one."""
+    i = action[0]
+    if not StateReach(before.positions, before.rotations).feasible(action):  # a necessary condition
+        raise HandlingError("no single foothold reaches grasp and dock (ends out of reach: no free face reaches "
+                            "all six key poses)")
+    scene = Scene(before, arm, rec.dt) if scene is None else scene
+    reasons: dict[str, int] = {}
+    dist = surface.hop_distances(scene.surf, arm.face)
+    for after, t, f, planned in _planned_transfers(task, before, action, scene, dist, reasons):
+        q_pre, approach, retreat, carry, dock, lift = planned
+        try:
+            steps = scene.walk(f)
+            arm_there = walked(arm, steps)
+            to_pre = free_move(arm_there.frame, arm_there.q, q_pre, scene.cells, rec.dt)
+        except HandlingError as err:
+            key = str(err).split(":")[0]
+            reasons[key] = reasons.get(key, 0) + 1
+            continue
+        arm = record_walk(arm, steps, rec, move)
+        report.walking_steps += len(steps)
+        report.footholds.append(f)
+        rec.add(to_pre, "approach", arm, -1, move)
+        rec.add(approach, "approach", arm, -1, move)
+        rec.event("grasp", move, i, face=int(surface.face_id(i, lattice.POSES[before.rotations[i]][t.grasp_dir])))
+        rec.hold(dataclasses.replace(arm, q=approach[-1]), "grasp", i, move)
+        rec.add(retreat, "retreat", arm, i, move)
+        for seg in carry:
+            rec.add(seg, "carry", arm, i, move)
+        rec.add(dock, "dock", arm, i, move)
+        rec.event("release", move, i, cell=[int(x) for x in after.positions[i]])
+        rec.hold(dataclasses.replace(arm, q=dock[-1]), release_phase, -1, move)
+        rec.add(lift, release_phase, arm, -1, move)
+        return dataclasses.replace(arm, q=lift[-1]), after
     tried = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) or "no candidate foothold in reach"
     raise HandlingError(f"no single foothold reaches grasp and dock ({tried})")
 

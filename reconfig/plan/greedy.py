@@ -11,7 +11,9 @@ there are none, the nearest path of at most ``lookahead`` moves to a lower ``h``
 (``search.best_first``, ``local_budget`` expansions, moving only misplaced modules and those
 that may have to make way); then the ``sideways`` best other moves by the same order (none by
 default, one in the last restart). It commits to the first option and backtracks to the next option of the previous
-state when a state has none left. Visited states are never entered again (cycle avoidance),
+state when a state has none left. With a model that has a dearer check of the moves committed
+to, ``confirmed`` (``feasibility.ArmAwareModel``: the handling's transfer planning), the options
+whose moves it confirms come first, the others after them in their order. Visited states are never entered again (cycle avoidance),
 plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
 ``node_budget``, ``time_budget`` or ``stuck`` (every option tried) rather than looping; an
 unsolved result carries the partial plan it stopped on (empty when it backtracked to the start).
@@ -254,9 +256,16 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
     h0 = h.value(key)
     moves = move_budget if move_budget is not None else 4 * task.n_modules + 2 * int(h0)
     run.visited.add(key)
-    # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
-    stack = [(cells, rots, key, h0, (), run.options(cells, rots, key, h0) if h0 > 0 else iter(()))]
+    confirm = getattr(model, "confirmed", None)  # a model's dearer check of the moves committed to
 
+    def options_of(cells, rots, key, value):
+        if value <= 0:
+            return iter(())
+        options = run.options(cells, rots, key, value)
+        return options if confirm is None else _confirmed_first(model, confirm, cells, rots, options)
+
+    # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
+    stack = [(cells, rots, key, h0, (), options_of(cells, rots, key, h0))]
     capped = False  # an option was skipped because of the move budget
 
     def plan():
@@ -286,5 +295,22 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
         if not entered:
             continue
         value = h.value(key)
-        stack.append((cells, rots, key, value, path, run.options(cells, rots, key, value) if value > 0 else iter(())))
+        stack.append((cells, rots, key, value, path, options_of(cells, rots, key, value)))
     return "solved", plan(), h0
+
+
+def _confirmed_first(model: MoveModel, confirm, cells, rots, options):
+    """``options`` (paths from the state) whose every move ``confirm(cells, rots, action)``
+    passes, then the others, each in their order."""
+    later = []
+    for path in options:
+        here_cells, here_rots = cells, rots
+        for action in path:
+            if not confirm(here_cells, here_rots, action):
+                later.append(path)
+                break
+            here_cells, here_rots = model.apply(here_cells, here_rots, action)
+        else:
+            yield path
+    yield from later
+

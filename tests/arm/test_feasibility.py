@@ -16,6 +16,7 @@ from reconfig.commands import planners
 from reconfig.core import generate, rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Plan, parse_task, save_plan, save_task
+from reconfig.plan.search import PlanResult
 
 MASK = jax.jit(feasibility.feasibility_mask, static_argnums=2)
 
@@ -233,6 +234,35 @@ def test_a_failed_move_stays_forbidden_while_the_cells_around_its_ends_are_the_s
     assert keeps({site}, after[False], failed)  # a cell next to an end changed
     assert not keeps({(site[0], None)}, after[False], failed)  # failed at two sites: anywhere
     assert keeps({handling.move_edge(model, state, failed)}, after[True], failed)  # the old rule: one state
+
+
+def test_two_failed_moves_into_one_cell_forbid_the_cell_to_their_type():
+    # execute_plan: after the second failed move into one cell the replanner is asked without
+    # any move of that module type into it (and, where it finds no plan, without the entry)
+    task = line_task(10)
+    move = (9, 0, 2, 0)  # no single foothold: fails at once without relays
+    asked = []
+
+    def replan(here, forbidden):
+        asked.append(set(forbidden))
+        again = len(asked) == 1
+        return PlanResult("again", here.name, "solved" if again else "stuck", (move,) if again else (), 0, 0.0, None, 0)
+
+    handling.execute_plan(task, [move], max_relays=0, replan=replan)
+    entry = handling.target_cell(MoveModel(task), rules.State.of(task), move)
+    assert handling.is_site(entry) and [entry in f for f in asked] == [False, True, False]
+    # the model drops every move of that type into that cell, and only those
+    task = generate.scrambled_task(0, 12, 6).task
+    state = rules.State.of(task)
+    model = feasibility.ArmAwareModel(task, relays=False)
+    cells, rots = model.start()
+    kept = {(a[0], c) for a, c, _q in model.successors(cells, rots)}
+    failed = next(iter(model.successors(cells, rots)))[0]
+    entry = handling.target_cell(model, state, failed)
+    _kind, type_id, cell = entry[0]
+    closed = {(i, c) for i, c in kept if model.type_ids[i] == type_id and c == cell}
+    forbidding = feasibility.ArmAwareModel(task, {entry}, relays=False)
+    assert closed and {(a[0], c) for a, c, _q in forbidding.successors(cells, rots)} == kept - closed
 
 
 def test_env_arm_mask_option_from_the_config():
