@@ -97,23 +97,15 @@ def may_work(task: Task, before: rules.State, action, max_relays: int) -> bool:
 def plans(task: Task, before: rules.State, action) -> bool:
     """Whether the handling's transfer planning gets ``action`` through from ``before``, wherever
     the arm stands: the move's transfer plans (``transfer.transfer_plans``: key poses, grasp and
-    dock lines, carry, link collisions), or that of one of the ``relays`` that ``StateReach``
-    keeps and then the move's after it (legal and kept there). Closer to ``handle_move`` than
-    ``may_work`` and far dearer (up to tens of seconds a move at N = 64), so searches ask it of
-    the moves they commit to (``feasibility.ArmAwareModel.confirmed``). Walks are not asked, and
-    two nested relays are not tried, so the handling stays the judge."""
+    dock lines, carry, link collisions), or, after one of the ``relays`` that ``StateReach``
+    keeps, the move's transfer plans there (legal and kept there). Closer to ``handle_move`` than
+    ``may_work`` and dearer (seconds a move at N = 64), so searches ask it of the moves they
+    commit to (``feasibility.ArmAwareModel.confirmed``). Walks and the relay's own transfer (the
+    dearest part) are not planned, and two nested relays are not tried: the handling stays the
+    judge."""
     if transfer_plans(task, before, action):
         return True
-    reach = StateReach(before.positions, before.rotations)
-    scene = Scene(before, None, 0.05)  # the relays' transfers share one scene
-    for relay in (r for side in relays(task, before, action, scene.without(action[0])[0]) for r in side):
-        if not reach.feasible(relay):
-            continue
-        mid = rules.apply(task, before, relay)
-        if rules.broken_rule(task, mid, action) is None and transfer_plans(task, mid, action) \
-                and transfer_plans(task, before, relay, scene):
-            return True
-    return False
+    return any(transfer_plans(task, mid, action) for mid in relayed_states(task, before, action))
 
 
 def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int,

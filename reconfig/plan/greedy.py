@@ -13,7 +13,7 @@ that may have to make way); then the ``sideways`` best other moves by the same o
 default, one in the last restart). It commits to the first option and backtracks to the next option of the previous
 state when a state has none left. With a model that has a dearer check of the moves committed
 to, ``confirmed`` (``feasibility.ArmAwareModel``: the handling's transfer planning), the options
-whose moves it confirms come first, the others after them in their order. Visited states are never entered again (cycle avoidance),
+whose moves it confirms come first among the first ``CONFIRMED_OPTIONS``, the rejected ones last. Visited states are never entered again (cycle avoidance),
 plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
 ``node_budget``, ``time_budget`` or ``stuck`` (every option tried) rather than looping; an
 unsolved result carries the partial plan it stopped on (empty when it backtracked to the start).
@@ -299,11 +299,19 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
     return "solved", plan(), h0
 
 
+#: Options of a state that ``_confirmed_first`` checks (each check costs seconds at N = 64).
+CONFIRMED_OPTIONS = 3
+
+
 def _confirmed_first(model: MoveModel, confirm, cells, rots, options):
-    """``options`` (paths from the state) whose every move ``confirm(cells, rots, action)``
-    passes, then the others, each in their order."""
+    """``options`` (paths from the state) in their order, except that the first
+    ``CONFIRMED_OPTIONS`` are checked, and those whose moves ``confirm(cells, rots, action)``
+    does not all pass come last."""
     later = []
-    for path in options:
+    for checked, path in enumerate(options):
+        if checked >= CONFIRMED_OPTIONS:
+            yield path
+            continue
         here_cells, here_rots = cells, rots
         for action in path:
             if not confirm(here_cells, here_rots, action):
