@@ -28,9 +28,9 @@ consider); it is **optimistic** in that a move it keeps can fail: the foothold m
 reachable by walking (the mask takes every free face as a foothold), and carry paths, IK
 branches along the lines and link collisions are not checked. Every move the handling executes
 in one transfer is kept, and with ``relays`` every move it executes with one relay.
-``ArmAwareModel.confirmed`` narrows the optimism for the moves a search commits to (greedy):
-it asks the handling's own transfer planning (``handling.plans``: carry paths, grasp and dock
-lines, link collisions, directly or after one relay), leaving out only the walks.
+``ArmAwareModel.confirmed`` narrows the optimism about relays for the moves a search commits to
+(greedy): it asks the handling's own transfer planning of the move after one relay
+(``handling.plans``: carry paths, grasp and dock lines, link collisions), leaving out the walks.
 """
 
 from __future__ import annotations
@@ -174,8 +174,9 @@ class ArmAwareModel(MoveModel):
     the move between those identity codes from every state with the same ``handling.site_cells``
     (site cells None: from every state), ``(("cell", type id, cell), None)``
     (``handling.target_cell``) every move of a module of that type into that cell. With
-    ``confirm`` (the default), ``confirmed`` checks a move by the handling's transfer planning
-    (``handling.plans``), for searches to ask of the moves they commit to (``greedy``).
+    ``confirm`` (the default), ``confirmed`` checks a move that needs a relay by the handling's
+    transfer planning (``handling.plans``), for searches to ask of the moves they commit to
+    (``greedy``).
 
     ``successors`` checks every successor with the JAX mask of the state; ``candidates`` and
     ``resolve`` split the same thing in two for searches that check a successor only when they
@@ -293,14 +294,16 @@ class ArmAwareModel(MoveModel):
         return verdict
 
     def confirmed(self, cells, rotations, action) -> bool:
-        """Whether the handling's transfer planning gets the move through (``handling.plans``:
-        directly or by one relay, carry paths and link collisions included, walks not asked):
-        closer to the handling than the mask and far dearer, so a search asks it only of the
-        moves it commits to (``greedy``); always True without ``confirm``. Cached per move; a
+        """Whether the handling's transfer planning gets a move that needs a relay through
+        (``handling.plans``: by one relay, carry paths and link collisions included, walks not
+        asked): closer to the handling than the mask and far dearer, so a search asks it only
+        of the moves it commits to (``greedy``). True for a move ``StateReach`` keeps directly
+        (asking those too made greedy 300 times slower at N = 8: 0.03 -> 11 s a task) and
+        without ``confirm``. Cached per move; a
         rejected move is also remembered by its ``handling.move_site`` and a move with the same
         one is rejected without asking (greedy returns to the same move after every other move:
         on heldout-n64 task 1, 3 to 25 s each time; a rule of thumb, as in replanning)."""
-        if not self.confirm:
+        if not self.confirm or self.state_reach(cells, rotations).feasible(action):
             return True
         key = (cells, rotations, tuple(action))
         verdict = self._confirmed.get(key)

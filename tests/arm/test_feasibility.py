@@ -16,6 +16,7 @@ from reconfig.commands import planners
 from reconfig.core import generate, rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Plan, parse_task, save_plan, save_task
+from reconfig.plan.greedy import greedy
 from reconfig.plan.search import PlanResult
 
 MASK = jax.jit(feasibility.feasibility_mask, static_argnums=2)
@@ -106,6 +107,31 @@ def test_mask_relation_to_the_handling_on_every_legal_move():
         _arm, _after, report = handling.handle_move(task, state, rules.unflatten(task, a), handling.initial_arm(state),
                                                     recorder.Recorder(0.05), 0, max_relays=1)
         assert report.relays == 1
+    # handling.plans (transfer planning, walks left out) passes every move the handling did with
+    # at most one relay, and none that neither the mask nor a relay keeps
+    assert all(handling.plans(task, state, rules.unflatten(task, a)) for a in executed | set(relayed))
+    assert not any(handling.plans(task, state, rules.unflatten(task, int(a)))
+                   for a in set(int(x) for x in legal) - kept - set(relayed))
+
+
+def test_greedy_takes_the_options_the_model_confirms_first():
+    # a model's confirmed check (ArmAwareModel: handling.plans) reorders greedy's options: a
+    # rejected first move is taken only after the confirmed ones
+    task = generate.scrambled_task(1, 6, 4).task
+
+    class Rejecting(MoveModel):
+        rejected = None
+
+        def confirmed(self, cells, rotations, action):
+            return tuple(action) != self.rejected
+
+    model = Rejecting(task)
+    first = greedy(task, model=model)
+    assert first.solved
+    model.rejected = tuple(first.actions[0])
+    second = greedy(task, model=model)
+    assert second.solved and tuple(second.actions[0]) != model.rejected
+    assert rules.check_plan(task, second.actions).solved
 
 
 def test_arm_aware_model_drops_a_move_no_relay_gets_through():
