@@ -298,7 +298,7 @@ class ArmAwareModel(MoveModel):
         (``handling.plans``: by one relay, carry paths and link collisions included, walks not
         asked): closer to the handling than the mask and far dearer, so a search asks it only
         of the moves it commits to (``greedy``). True for a move ``StateReach`` keeps directly
-        (asking those too made greedy 300 times slower at N = 8: 0.03 -> 11 s a task) and
+        (asking those too cost arm-aware greedy seconds a task at N = 8, against hundredths) and
         without ``confirm``. Cached per move; a
         rejected move is also remembered by its ``handling.move_site`` and a move with the same
         one is rejected without asking (greedy returns to the same move after every other move:
