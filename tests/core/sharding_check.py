@@ -23,7 +23,7 @@ def tiny_config(suite: Path, num_seeds: int, algo: str) -> dict:
     """A run small enough to compile three times in a test."""
     return {
         "env": {"suite": str(suite), "max_steps": 6},
-        "network": {"kind": "attention", "width": 16, "layers": 1, "heads": 2, "hidden": [16]},
+        "network": {"kind": "paper", "channels": [4], "hidden": [16]},
         "algo": {"name": algo, "num_envs": 8, "num_steps": 4, "num_minibatches": 2, "update_epochs": 1},
         "train": {"total_steps": 64, "chunks": 1, "num_seeds": num_seeds},
     }
