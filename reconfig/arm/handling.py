@@ -237,10 +237,8 @@ def target_cell(model: MoveModel, state: rules.State, action) -> tuple[tuple, No
     (``MoveModel`` code of the cell). Replanning forbids every move of a module of that type
     into that cell from every structure (``execute_plan``: once moves of that type have failed
     there twice)."""
-    cells = tuple(model.encode(p) for p in state.positions)
-    rots = tuple(int(q) for q in state.rotations)
-    i = action[0]
-    return ("cell", int(model.type_ids[i]), model.apply(cells, rots, action)[0][i]), None
+    type_id, _, cell = model.split_element(move_site(model, state, action)[0][2])
+    return ("cell", int(type_id), cell), None
 
 
 def is_site(entry) -> bool:
