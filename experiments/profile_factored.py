@@ -63,7 +63,7 @@ def pieces(env, task):
 
     def step(p, q, key, move):
         state = template.replace(positions=p, rotations=q, distance=st.distance(task, p, q), key=key)
-        return env.step(state, moves.encode(*move, p.shape[0], 1))[1].reward
+        return env.step(state, moves.encode(*move, p.shape[0], 1))  # all of it, or XLA drops the observation
 
     return {
         "neighbourhood": lambda p, q, key, move: factored.neighbourhood(p),
