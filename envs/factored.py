@@ -188,6 +188,36 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     return jnp.where(root, root_split & jnp.any(child, axis=1), split_below)
 
 
+def _pack(flags: jax.Array) -> jax.Array:
+    """(..., N) bool -> (..., ceil(N / 32)) uint32 bit sets (bit x % 32 of word x // 32)."""
+    n = flags.shape[-1]
+    words = -(-n // 32)
+    padded = jnp.pad(flags, [(0, 0)] * (flags.ndim - 1) + [(0, 32 * words - n)]).reshape(flags.shape[:-1] + (words, 32))
+    return jnp.sum(jnp.where(padded, jnp.uint32(1) << jnp.arange(32, dtype=jnp.uint32), jnp.uint32(0)),
+                   axis=-1, dtype=jnp.uint32)
+
+
+def cut_vertices_bits(neighbours: jax.Array) -> jax.Array:
+    """``cut_vertices`` for every module but module 0 (which never moves: ``[0]`` is False) by
+    bit sets instead of the Tarjan-Vishkin fixed points: for every removed module v at once, a
+    breadth-first search of the structure without v on ceil(N / 32)-word adjacency rows, one
+    fixed point whose rounds are the search's depth. O(N^2 / 32) word operations a round against
+    O(N) gathers, but no gathers: the form the dense env's R5 (``envs.mask``) takes, for a GPU
+    comparison (``experiments/profile_factored.py``); slower on XLA's CPU back end (3.4x at
+    N = 64, BENCHMARKS "Scaling in modules"), so the env does not use it."""
+    n = neighbours.shape[0]
+    ids = jnp.arange(n)
+    rows = _pack(jnp.any(neighbours[:, :, None] == ids, axis=1))  # (N, W): face neighbours of m
+    keep = ids[None, :] != ids[:, None]  # [v, m]: m is in the structure without v
+
+    def grow(reached):  # (V, N) bool: reached from the start without v
+        touches = jnp.any((rows[None, :, :] & _pack(reached)[:, None, :]) != 0, axis=-1)
+        return reached | (touches & keep)
+
+    reached = _fixed_point(grow, ids[None, :] == jnp.where(ids == 0, 1, 0)[:, None])
+    return (ids != 0) & ~jnp.all(reached | ~keep, axis=1)
+
+
 @struct.dataclass
 class Parts:
     """The per-module words both masks are composed from (DESIGN "Moves", world directions):

@@ -8,7 +8,8 @@ The batch: ``--walk`` uniformly random legal moves (``factored.random_move``) fr
 structure of ``bench_scaling_n`` (a random typed polycube), a different walk per lane, so lanes
 differ as they do in training (the R5 fixed points run until the batch's slowest lane is done).
 Pieces: ``neighbourhood`` (cell look-ups: sort + 24N binary searches), ``cut_vertices`` (R5 of
-every module, five fixed points), ``separates`` (R5 of one module: the step's rule check),
+every module, five fixed points), ``cut_vertices_bits`` (the same by bit-set searches, a GPU
+candidate the env does not use), ``separates`` (R5 of one module: the step's rule check),
 ``parts`` (all the per-module words: the observation's masks), ``action_legal`` (the step's
 whole rule check), ``random_move`` (masks and a draw), ``observation`` (``Env.observation_of``)
 and ``env.step`` (rule check, move, reward, next observation; the lane's legal move). Per piece: ms per batch (best of
@@ -68,6 +69,7 @@ def pieces(env, task):
     return {
         "neighbourhood": lambda p, q, key, move: factored.neighbourhood(p),
         "cut_vertices": lambda p, q, key, move: factored.cut_vertices(factored.module_neighbours(p)),
+        "cut_vertices_bits": lambda p, q, key, move: factored.cut_vertices_bits(factored.module_neighbours(p)),
         "separates": lambda p, q, key, move: factored.separates(factored.module_neighbours(p), move[0]),
         "parts": lambda p, q, key, move: factored.parts(p, q, bounds),
         "action_legal": lambda p, q, key, move: factored.action_legal(p, q, bounds, *move[:3]),
@@ -109,7 +111,7 @@ def main(argv=None) -> int:
     if unknown:
         parser.error(f"--only: unknown pieces {unknown} (choose from {', '.join(table)})")
     rows = []
-    print(f"{'N':>4} {'batch':>6} {'piece':14} {'ms/batch':>10} {'lanes/s':>12} {'compile s':>9}", flush=True)
+    print(f"{'N':>4} {'batch':>6} {'piece':17} {'ms/batch':>10} {'lanes/s':>12} {'compile s':>9}", flush=True)
     for batch in args.batch:
         positions, rotations, move = walked_batch(task, batch, args.walk)
         lanes = (positions, rotations, jax.random.split(jax.random.key(1), batch), move)
@@ -119,7 +121,7 @@ def main(argv=None) -> int:
             compile_s, ms = time_piece(fn, lanes, args.repeats)
             rows.append({"n": args.n, "batch": batch, "piece": name, "ms_per_batch": ms,
                          "lanes_per_s": batch / ms * 1e3, "compile_s": compile_s})
-            print(f"{args.n:4d} {batch:6d} {name:14} {ms:10.3f} {batch / ms * 1e3:12.0f} {compile_s:9.1f}", flush=True)
+            print(f"{args.n:4d} {batch:6d} {name:17} {ms:10.3f} {batch / ms * 1e3:12.0f} {compile_s:9.1f}", flush=True)
     record = {"benchmark": "profile_factored", "commit": git_commit(), "backend": jax.default_backend(),
               "device": str(jax.devices()[0]), "machine": f"{platform.machine()}, {jax.device_count()} devices",
               "args": vars(args), "rows": rows}

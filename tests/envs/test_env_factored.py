@@ -82,12 +82,15 @@ def _grid_structures(n: int, count: int, seed: int = 1):
     return out
 
 
-def test_cut_vertices_equal_networkx():
-    """R5 (Tarjan-Vishkin fixed points) against networkx's articulation points on dense random
-    structures, where breadth-first trees have many cross edges."""
-    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p)))
-    for order, graph in [s for n in (2, 7, 24) for s in _grid_structures(n, 60)]:
-        expected = {order.index(c) for c in nx.articulation_points(graph)}
+@pytest.mark.parametrize("bits", [False, True], ids=["fixed-points", "bit-sets"])
+def test_cut_vertices_equal_networkx(bits):
+    """R5 (Tarjan-Vishkin fixed points, or the bit-set searches, which leave out module 0)
+    against networkx's articulation points on dense random structures, where breadth-first
+    trees have many cross edges; 40 modules take the bit sets past one word."""
+    r5 = factored.cut_vertices_bits if bits else factored.cut_vertices
+    cut = jax.jit(lambda p: r5(factored.module_neighbours(p)))
+    for order, graph in [s for n in (2, 7, 24, 40) for s in _grid_structures(n, 60 if n < 40 else 15)]:
+        expected = {order.index(c) for c in nx.articulation_points(graph)} - ({0} if bits else set())
         got = np.flatnonzero(np.asarray(cut(jnp.asarray(order, jnp.int32))))
         assert set(got.tolist()) == expected, order
 
