@@ -9,7 +9,8 @@ Per suite (first ``--limit`` tasks greedy solves): moves executable (of all, and
 attempted: execution stops at a plan's first move the arm cannot do), arm time per move (of all,
 of those attempted) and planning time per executed move (``handle_move``'s clock), structure slots of the MuJoCo model (``mjmodel.structure_model``) and its size, and
 validation steps per second (simulated time steps of all trajectories over the wall time of
-``validate.validate``, CPU back end). With ``--replan PLANNER`` a move the arm cannot do is
+``validate.validate``, CPU back end) and the verdict (plan moves whose trajectories all pass,
+``validate.move_reports``; the failed ones with their reasons). With ``--replan PLANNER`` a move the arm cannot do is
 replanned around (``execute_plan``'s ``replan``: ``PLANNER`` over the arm-feasible moves from
 where it failed, ``--plan-seconds`` each); the rows then count replans and goals reached. With
 ``--arm-aware`` the first plan is greedy over the arm-feasible moves too (``planners.arm_replanner``:
@@ -54,6 +55,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
+    physics, per_task = [], []
     replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds))
     first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds)) if arm_aware
                   else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
@@ -80,9 +82,23 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
         if trajectories:
             batch = physics_batch.make_batch(trajectories)
             start = time.perf_counter()
-            validate.validate(batch, "cpu")
+            verdicts = validate.validate(batch, "cpu")
             sim_s += time.perf_counter() - start
             sim_steps += sum(len(t.q) for t in trajectories)
+            judged = validate.move_reports(trajectories, verdicts)
+            physics += judged
+            failed = [r for r in judged if not r["passed"]]
+            print(f"  {entry.task.name}: physics {len(trajectories) - sum(not v.passed for v in verdicts)}/"
+                  f"{len(trajectories)} trajectories passed; moves failed: "
+                  f"{[(r['move'], r['reason']) for r in failed] or 'none'}", flush=True)
+        per_task.append({"task": entry.task.name, "plan_s": result.time_s, "moves": len(motion.report),
+                         "attempted": sum(not (r.get("reason") or "").startswith("not attempted") for r in motion.report),
+                         "executable": sum(bool(r["executable"]) for r in motion.report),
+                         "replans": len(motion_replans(motion)),
+                         "goal_reached": bool(len(executed_plan) == len(motion.report)
+                                              and rules.check_plan(entry.task, executed_plan).ok),
+                         "failures": [{"move": r["move"], "action": list(r["action"]), "reason": r.get("reason")}
+                                      for r in motion.report if not r["executable"]]})
     model = mjmodel.structure_model(n)
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if not (r.get("reason") or "").startswith("not attempted")]
@@ -98,6 +114,9 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
                                          if executed else None),
         "slots": n, "mj_bodies": model.nbody, "mj_geoms": model.ngeom,
         "validation_steps_per_s": sim_steps / sim_s if sim_s else None, "validation_steps": sim_steps,
+        "physics_moves": len(physics), "physics_passed": sum(r["passed"] for r in physics),
+        "physics_failed": [{k: r[k] for k in ("move", "reason", "samples")} for r in physics if not r["passed"]],
+        "per_task": per_task,
     }
 
 

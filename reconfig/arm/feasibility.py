@@ -185,6 +185,10 @@ class ArmAwareModel(MoveModel):
 
     #: Configurations whose ``StateReach`` is kept (a search re-expands recent states).
     CACHED_STATES = 256
+    #: Largest structure on which ``confirmed`` takes a move ``StateReach`` keeps directly on
+    #: trust; above it the direct transfer is planned too (heldout-n64 task 1: a direct move
+    #: the mask keeps failed in the handling twice).
+    CONFIRM_DIRECT_ABOVE = 16
 
     def __init__(self, task: Task, forbidden: set | frozenset = frozenset(), relays: bool = True,
                  confirm: bool = True):
@@ -294,16 +298,18 @@ class ArmAwareModel(MoveModel):
         return verdict
 
     def confirmed(self, cells, rotations, action) -> bool:
-        """Whether the handling's transfer planning gets a move that needs a relay through
-        (``handling.plans``: by one relay, carry paths and link collisions included, walks not
-        asked): closer to the handling than the mask and far dearer, so a search asks it only
-        of the moves it commits to (``greedy``). True for a move ``StateReach`` keeps directly
-        (asking those too cost arm-aware greedy seconds a task at N = 8, against hundredths) and
-        without ``confirm``. Cached per move; a
+        """Whether the handling's transfer planning gets a move through (``handling.plans``:
+        directly or by one relay, carry paths and link collisions included, walks not asked):
+        closer to the handling than the mask and far dearer, so a search asks it only of the
+        moves it commits to (``greedy``). On structures of at most ``CONFIRM_DIRECT_ABOVE``
+        modules, True for a move ``StateReach`` keeps directly (asking those too cost arm-aware
+        greedy seconds a task at N = 8, against hundredths, and changed no plan of heldout-n8/n16);
+        True without ``confirm``. Cached per move; a
         rejected move is also remembered by its ``handling.move_site`` and a move with the same
         one is rejected without asking (greedy returns to the same move after every other move:
         on heldout-n64 task 1, 3 to 25 s each time; a rule of thumb, as in replanning)."""
-        if not self.confirm or self.state_reach(cells, rotations).feasible(action):
+        if not self.confirm or (self.n <= self.CONFIRM_DIRECT_ABOVE
+                                and self.state_reach(cells, rotations).feasible(action)):
             return True
         key = (cells, rotations, tuple(action))
         verdict = self._confirmed.get(key)
