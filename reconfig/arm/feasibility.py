@@ -186,8 +186,9 @@ class ArmAwareModel(MoveModel):
     #: Configurations whose ``StateReach`` is kept (a search re-expands recent states).
     CACHED_STATES = 256
     #: Largest structure on which ``confirmed`` takes a move ``StateReach`` keeps directly on
-    #: trust; above it the direct transfer is planned too (heldout-n64 task 1: a direct move
-    #: the mask keeps failed in the handling twice).
+    #: trust and greedy ranks as without the arm; above it the direct transfer is planned too
+    #: (heldout-n64 task 1: a direct move the mask keeps failed in the handling twice) and
+    #: greedy fills goal cells before they close (``keeps_cells_open``).
     CONFIRM_DIRECT_ABOVE = 16
 
     def __init__(self, task: Task, forbidden: set | frozenset = frozenset(), relays: bool = True,
@@ -205,6 +206,14 @@ class ArmAwareModel(MoveModel):
         self._sites: dict[tuple, set] = {}
         self._cells: set[tuple[int, int]] = set()
         self._indexed = 0
+
+    @property
+    def keeps_cells_open(self) -> bool:
+        """Whether greedy fills a goal cell before a move leaves it one free side or none
+        (``greedy._Greedy.openings``): above ``CONFIRM_DIRECT_ABOVE`` modules with ``confirm``
+        (heldout-n64 task 1: cell (0, 2, 0), which antennas reach with two free sides and none
+        with one)."""
+        return self.confirm and self.n > self.CONFIRM_DIRECT_ABOVE
 
     def arm_mask(self, cells, rotations) -> np.ndarray:
         """The feasibility mask of a state, (N, N, 6, R) bool, cached per state."""

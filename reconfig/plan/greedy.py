@@ -22,6 +22,7 @@ A solved plan is shortened by ``shorten.shorten`` (pairs of moves merged while l
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -113,6 +114,12 @@ class _Greedy:
         self.lookahead, self.local_budget, self.deadline = lookahead, local_budget, deadline
         self.sideways, self.escapes, self.rng, self.rank_limit = sideways, escapes, rng, rank_limit
         self.focus_above = focus_above
+        #: Fill a goal cell before a move closes it (``openings``): the model's
+        #: ``keeps_cells_open`` (``feasibility.ArmAwareModel`` on large structures), else off.
+        self.keeps_cells_open = bool(getattr(self.model, "keeps_cells_open", False))
+        #: Goal cells whose ``openings`` all failed once (not offered again: a rule of thumb,
+        #: the cell is only getting more enclosed).
+        self.unopened: set[int] = set()
         self.visited: set[tuple[int, ...]] = set()
         self.goal_cells: dict[int, list[int]] = {}
         for cell, (type_id, _facing) in self.model.goal.items():
@@ -172,6 +179,69 @@ class _Greedy:
             return None if here is not None and here[0] == types[i] else by_type.get(types[i], ())
 
         return wanted
+
+    def closing(self, cells, rots, action) -> list[int]:
+        """The empty goal cells next to ``action``'s target cell that have two or more free sides
+        before it and at most one after it (those in ``unopened`` left out)."""
+        model = self.model
+        after = model.apply(cells, rots, action)[0]
+        before_set, after_set, nb = set(cells), set(after), model.neighbours
+        return [y for y in nb[after[action[0]]] if y >= 0 and y in model.goal and y not in after_set
+                and y not in self.unopened
+                and sum(n not in before_set for n in nb[y]) >= 2 and sum(n not in after_set for n in nb[y]) <= 1]
+
+    def openings(self, cells, rots, value, goal_cells):
+        """Paths that fill one of ``goal_cells`` first (cells a move would close): a move into
+        it of a module of its type that lowers ``h`` (below ``value``, the state's), each
+        followed by its ``exchanges``; at most ``OPENINGS`` in all."""
+        return itertools.islice(self._openings(cells, rots, value, goal_cells), self.OPENINGS)
+
+    #: Paths ``openings`` offers per move that closes goal cells.
+    OPENINGS = 3
+
+    def _openings(self, cells, rots, value, goal_cells):
+        model, h = self.model, self.h
+        for y in goal_cells:
+            type_id = model.goal[y][0]
+            for m in range(1, model.n):
+                if model.type_ids[m] != type_id:
+                    continue
+                move = _move_into(model, cells, rots, m, y)
+                if move is None or h.value(model.key(*model.apply(cells, rots, move))) >= value:
+                    continue
+                yield (move,)
+                yield from self.exchanges(cells, rots, move)
+
+    def exchanges(self, cells, rots, action):
+        """Two-move paths in place of ``action`` (a move into a cell): another module ``p`` of
+        the mover's type, on a goal cell it satisfies, moves into the target cell, then the
+        mover onto ``p``'s cell, where both moves are the model's and the pair leaves ``h`` as
+        low as ``action``; nearest ``p`` first, at most ``EXCHANGES`` (heldout-n64 task 1: the
+        antenna the assignment sends into (0, 2, 0) is one the arm cannot carry there)."""
+        model, h = self.model, self.h
+        i = action[0]
+        moved = model.apply(cells, rots, action)
+        target, bound = moved[0][i], h.value(model.key(*moved))
+        at = self.tiebreak.at(model.key(cells, rots))
+        where = np.array(model.decode(target))
+        placed = sorted((float(np.abs(np.array(model.decode(cells[p])) - where).sum()), p) for p in range(1, model.n)
+                        if p != i and model.type_ids[p] == model.type_ids[i] and h.satisfies(at[cells[p]]))
+        found = 0
+        for _d, p in placed:
+            if found >= self.EXCHANGES:
+                return
+            first = _move_into(model, cells, rots, p, target)
+            if first is None:
+                continue
+            mid = model.apply(cells, rots, first)
+            second = _move_into(model, *mid, i, cells[p])
+            if second is None or h.value(model.key(*model.apply(*mid, second))) > bound:
+                continue
+            found += 1
+            yield first, second
+
+    #: Exchanges (``exchanges``) tried per move.
+    EXCHANGES = 3
 
     def _ranked(self, cells, rots, key, scored_actions):
         """Actions by their ``h``, then by the tiebreak scores of their results, then at random
@@ -262,7 +332,14 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
         if value <= 0:
             return iter(())
         options = run.options(cells, rots, key, value)
-        return options if confirm is None else _confirmed_first(model, confirm, cells, rots, options)
+        if confirm is None:
+            return options
+        keep_open = None
+        if run.keeps_cells_open:
+            keep_open = (lambda action: run.closing(cells, rots, action),  # noqa: E731
+                         lambda goal_cells: run.openings(cells, rots, value, goal_cells),
+                         run.unopened.update)
+        return _confirmed_first(model, confirm, cells, rots, options, keep_open)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
     stack = [(cells, rots, key, h0, (), options_of(cells, rots, key, h0))]
@@ -303,22 +380,46 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
 CONFIRMED_OPTIONS = 3
 
 
-def _confirmed_first(model: MoveModel, confirm, cells, rots, options):
+def _move_into(model: MoveModel, cells, rots, module: int, target: int):
+    """The model's action moving ``module`` into cell ``target``, or None."""
+    only = lambda m: (target,) if m == module else ()  # noqa: E731
+    return next((a for a, t, _q in model.successors(cells, rots, only) if t == target), None)
+
+
+def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None):
     """``options`` (paths from the state) in their order, except that the first
     ``CONFIRMED_OPTIONS`` are checked, and those whose moves ``confirm(cells, rots, action)``
-    does not all pass come last."""
+    does not all pass come last. With ``keep_open = (closing, openings, give_up)``, a checked
+    one-move option that closes goal cells (``closing(action)``, ``_Greedy.closing``) is
+    preceded by the first of ``openings(those cells)`` that ``confirm`` passes, or, where
+    there are openings and none passes, comes last too (a closed cell is one the arm may no
+    longer fill) and ``give_up(those cells)`` is called."""
     later = []
+
+    def passes(path):
+        here_cells, here_rots = cells, rots
+        for action in path:
+            if not confirm(here_cells, here_rots, action):
+                return False
+            here_cells, here_rots = model.apply(here_cells, here_rots, action)
+        return True
+
     for checked, path in enumerate(options):
         if checked >= CONFIRMED_OPTIONS:
             yield path
             continue
-        here_cells, here_rots = cells, rots
-        for action in path:
-            if not confirm(here_cells, here_rots, action):
+        if not passes(path):
+            later.append(path)
+            continue
+        closed = keep_open[0](path[0]) if keep_open is not None and len(path) == 1 else []
+        openings = list(keep_open[1](closed)) if closed else []
+        if openings:
+            opening = next((alt for alt in openings if passes(alt)), None)
+            if opening is None:
+                keep_open[2](closed)
                 later.append(path)
-                break
-            here_cells, here_rots = model.apply(here_cells, here_rots, action)
-        else:
-            yield path
+                continue
+            yield opening
+        yield path
     yield from later
 
