@@ -13,7 +13,11 @@ that may have to make way); then the ``sideways`` best other moves by the same o
 default, one in the last restart). It commits to the first option and backtracks to the next option of the previous
 state when a state has none left. With a model that has a dearer check of the moves committed
 to, ``confirmed`` (``feasibility.ArmAwareModel``: the handling's transfer planning), the options
-whose moves it confirms come first among the first ``CONFIRMED_OPTIONS``, the rejected ones last. Visited states are never entered again (cycle avoidance),
+whose moves it confirms come first among the first ``CONFIRMED_OPTIONS``, the rejected ones last; with
+a model that ``keeps_cells_open`` (arm-aware, large structures), a checked move that would leave an
+empty goal cell with at most one free side is preceded by a confirmed move into that cell (or an
+exchange: a placed module of its type moves in, the mover takes its place), else deferred like a
+rejected one (``_Greedy.closing``, ``_Greedy.openings``). Visited states are never entered again (cycle avoidance),
 plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
 ``node_budget``, ``time_budget`` or ``stuck`` (every option tried) rather than looping; an
 unsolved result carries the partial plan it stopped on (empty when it backtracked to the start).

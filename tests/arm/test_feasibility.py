@@ -134,6 +134,79 @@ def test_greedy_takes_the_options_the_model_confirms_first():
     assert rules.check_plan(task, second.actions).solved
 
 
+def closing_task():
+    """Goal cell (1, 0, 0), for antenna-like type ``a``, has two free sides, (2, 0, 0) and
+    (1, 0, -1); module 10 (type ``s``) belongs on (1, 0, -1), which leaves it one. Module 9
+    (``a``, at (0, 2, 0)) belongs on (1, 0, 0); module 8 (``a``) stands on its goal cell
+    (0, 0, 2)."""
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1)]
+    return parse_task({
+        "format": "reconfig-task/1", "name": "closing", "bounds": 6,
+        "types": {"core": None, "a": None, "s": None},
+        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
+        + [{"type": "a", "pos": [0, 0, 2]}, {"type": "a", "pos": [0, 2, 0]}, {"type": "s", "pos": [0, -2, 0]}],
+        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring + [(1, 0, -1)]]
+        + [{"type": "a", "pos": [0, 0, 2]}, {"type": "a", "pos": [1, 0, 0]}],
+    })
+
+
+class RejectingInto(MoveModel):
+    """Moves whose ``confirmed`` fails: module 9 into (1, 0, 0) (as the handling failed module
+    4 into (0, 2, 0) on heldout-n64 task 1); ``keeps_cells_open`` as for a large structure."""
+
+    keeps_cells_open = True
+
+    def confirmed(self, cells, rotations, action):
+        return not (action[0] == 9 and self.decode(self.apply(cells, rotations, action)[0][9]) == (1, 0, 0))
+
+
+def test_greedy_fills_a_goal_cell_before_a_move_closes_it():
+    from reconfig.plan.greedy import _Greedy
+
+    task = closing_task()
+    model = RejectingInto(task)
+    cells, rots = model.start()
+    run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
+    close = next(a for a, t, _q in model.successors(cells, rots) if a[0] == 10 and model.decode(t) == (1, 0, -1))
+    fill = next(a for a, t, _q in model.successors(cells, rots) if a[0] == 9 and model.decode(t) == (1, 0, 0))
+    assert [model.decode(y) for y in run.closing(cells, rots, close)] == [(1, 0, 0)]
+    assert run.closing(cells, rots, fill) == []
+    # the openings of (1, 0, 0): module 9's move, then its exchange with module 8
+    value = run.h.value(model.key(cells, rots))
+    openings = list(run.openings(cells, rots, value, run.closing(cells, rots, close)))
+    assert openings[0] == (fill,) and [a[0] for a in openings[1]] == [8, 9]
+    # without keeps_cells_open greedy closes the cell and takes the rejected move last; with it
+    # greedy fills the cell first by the exchange, and no move it takes is rejected
+    model.keeps_cells_open = False
+    assert [a[0] for a in greedy(task, model=model).actions] == [10, 9]
+    model.keeps_cells_open = True
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    assert [a[0] for a in plan.actions] == [8, 9, 10]
+    here = model.start()
+    for action in plan.actions:
+        assert model.confirmed(*here, action)
+        here = model.apply(*here, action)
+    # plain greedy (no confirmed check) is unchanged: the assignment's move first
+    assert [a[0] for a in greedy(task).actions] == [9, 10]
+
+
+def test_arm_aware_model_plans_direct_moves_only_on_large_structures():
+    # up to CONFIRM_DIRECT_ABOVE modules a move StateReach keeps directly is confirmed as it is;
+    # above, by the handling's transfer planning (handling.plans), and greedy keeps cells open
+    task = line_task(5)
+    state = rules.State.of(task)
+    model = feasibility.ArmAwareModel(task)
+    cells, rots = model.start()
+    direct = [a for a in model.legal_actions(cells, rots) if model.state_reach(cells, rots).feasible(a)]
+    assert direct and all(model.confirmed(cells, rots, a) for a in direct) and not model.keeps_cells_open
+    model = feasibility.ArmAwareModel(task)
+    model.CONFIRM_DIRECT_ABOVE = 4
+    assert model.keeps_cells_open and not feasibility.ArmAwareModel(task, confirm=False).keeps_cells_open
+    assert [model.confirmed(cells, rots, a) for a in direct] == [handling.plans(task, state, a) for a in direct]
+    assert feasibility.ArmAwareModel.CONFIRM_DIRECT_ABOVE == 16
+
+
 def test_arm_aware_model_drops_a_move_no_relay_gets_through():
     # on a line of 9 the far end cannot go next to the near end in one transfer nor by one relay:
     # the model drops it and the handling (one relay) fails it
