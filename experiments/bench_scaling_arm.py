@@ -6,7 +6,9 @@
         [--out out/bench/scaling_arm.json]
 
 Per suite (first ``--limit`` tasks greedy solves): moves executable (of all, and of those
-attempted: execution stops at a plan's first move the arm cannot do), arm time per move (of all,
+attempted: execution stops at a plan's first move the arm cannot do; with ``--replan``, the
+moves of the executed plan, while ``tried`` and ``executed_of_tried`` also count each move the
+arm failed and replanning replaced), arm time per move (of all,
 of those attempted) and planning time per executed move (``handle_move``'s clock), structure slots of the MuJoCo model (``mjmodel.structure_model``) and its size, and
 validation steps per second (simulated time steps of all trajectories over the wall time of
 ``validate.validate``, CPU back end) and the verdict (plan moves whose trajectories all pass,
@@ -55,7 +57,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
-    physics, per_task = [], []
+    physics, per_task, tried = [], [], 0
     replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds))
     first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds)) if arm_aware
                   else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
@@ -74,10 +76,14 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
         arm_s += time.perf_counter() - start
         reports += motion.report
         n_replans += len(motion_replans(motion))
+        failed_tries = [ev for ev in motion.events if ev.get("kind") == "unexecutable"]
+        n_executed = sum(bool(r["executable"]) for r in motion.report)
+        tried += n_executed + len(failed_tries)
         executed_plan = executed_actions(motion)
         goals += len(executed_plan) == len(motion.report) and rules.check_plan(entry.task, executed_plan).ok
-        print(f"  {entry.task.name}: {len(executed_plan)}/{len(motion.report)} moves executed, "
-              f"{len(motion_replans(motion))} replans, {time.perf_counter() - start:.0f} s", flush=True)
+        print(f"  {entry.task.name}: {len(executed_plan)}/{len(motion.report)} moves executed "
+              f"({n_executed} of {n_executed + len(failed_tries)} tried), {len(motion_replans(motion))} replans, "
+              f"{time.perf_counter() - start:.0f} s", flush=True)
         trajectories = physics_batch.trajectories_from_motion(motion)
         if trajectories:
             batch = physics_batch.make_batch(trajectories)
@@ -93,12 +99,12 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
                   f"{[(r['move'], r['reason']) for r in failed] or 'none'}", flush=True)
         per_task.append({"task": entry.task.name, "plan_s": result.time_s, "moves": len(motion.report),
                          "attempted": sum(not (r.get("reason") or "").startswith("not attempted") for r in motion.report),
-                         "executable": sum(bool(r["executable"]) for r in motion.report),
+                         "executable": n_executed, "tried": n_executed + len(failed_tries),
                          "replans": len(motion_replans(motion)),
                          "goal_reached": bool(len(executed_plan) == len(motion.report)
                                               and rules.check_plan(entry.task, executed_plan).ok),
-                         "failures": [{"move": r["move"], "action": list(r["action"]), "reason": r.get("reason")}
-                                      for r in motion.report if not r["executable"]]})
+                         "failures": [{"move": ev.get("move"), "module": ev.get("module"), "reason": ev.get("reason")}
+                                      for ev in failed_tries]})
     model = mjmodel.structure_model(n)
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if not (r.get("reason") or "").startswith("not attempted")]
@@ -107,6 +113,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
         "replans": n_replans, "goals_reached": goals,
         "moves": len(reports), "executable": len(executed),
         "attempted": len(attempted),
+        "tried": tried, "executed_of_tried": len(executed) / tried if tried else None,
         "executable_fraction": len(executed) / len(reports) if reports else None,
         "arm_s_per_move": arm_s / len(reports) if reports else None,
         "arm_s_per_attempted_move": arm_s / len(attempted) if attempted else None,
