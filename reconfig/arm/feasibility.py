@@ -215,12 +215,6 @@ class ArmAwareModel(MoveModel):
         with one)."""
         return self.confirm and self.n > self.CONFIRM_DIRECT_ABOVE
 
-    @property
-    def avoids_rejected(self) -> bool:
-        """Whether greedy's later lookaheads avoid the structure after a move ``confirmed``
-        rejected (``greedy._confirmed_first``): as ``keeps_cells_open``."""
-        return self.keeps_cells_open
-
     def arm_mask(self, cells, rotations) -> np.ndarray:
         """The feasibility mask of a state, (N, N, 6, R) bool, cached per state."""
         state = (cells, rotations)

@@ -124,10 +124,6 @@ class _Greedy:
         #: Goal cells whose ``openings`` all failed once (not offered again: a rule of thumb,
         #: the cell is only getting more enclosed).
         self.unopened: set[int] = set()
-        #: Identities after a move ``confirmed`` rejected, which later lookaheads do not enter
-        #: (with the model's ``avoids_rejected``; else left empty).
-        self.rejected: set[tuple[int, ...]] = set()
-        self.avoids_rejected = bool(getattr(self.model, "avoids_rejected", False))
         self.visited: set[tuple[int, ...]] = set()
         self.goal_cells: dict[int, list[int]] = {}
         for cell, (type_id, _facing) in self.model.goal.items():
@@ -161,8 +157,7 @@ class _Greedy:
         yield from ((a,) for a in self._ranked(cells, rots, key, better))
         for _escape in range(self.escapes if self.lookahead > 1 else 0):
             out = best_first(model, h, (cells, rots, key), target=value - 1, node_budget=self.local_budget,
-                             deadline=self.deadline, max_depth=self.lookahead,
-                             avoid=self.visited | self.rejected if self.rejected else self.visited,
+                             deadline=self.deadline, max_depth=self.lookahead, avoid=self.visited,
                              movers=self.tiebreak.movers,
                              targets=self.tiebreak.targets if model.n > self.focus_above else None)
             self.expansions += out.expansions
@@ -348,8 +343,7 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
             keep_open = (lambda action: run.closing(cells, rots, action),  # noqa: E731
                          lambda goal_cells: run.openings(cells, rots, value, goal_cells),
                          run.unopened.update)
-        return _confirmed_first(model, confirm, cells, rots, options, keep_open,
-                                run.rejected.add if run.avoids_rejected else None)
+        return _confirmed_first(model, confirm, cells, rots, options, keep_open)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
     stack = [(cells, rots, key, h0, (), options_of(cells, rots, key, h0))]
@@ -396,27 +390,22 @@ def _move_into(model: MoveModel, cells, rots, module: int, target: int):
     return next((a for a, t, _q in model.successors(cells, rots, only) if t == target), None)
 
 
-def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None, rejected=None):
+def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None):
     """``options`` (paths from the state) in their order, except that the first
     ``CONFIRMED_OPTIONS`` are checked, and those whose moves ``confirm(cells, rots, action)``
     does not all pass come last. With ``keep_open = (closing, openings, give_up)``, a checked
     one-move option that closes goal cells (``closing(action)``, ``_Greedy.closing``) is
     preceded by the first of ``openings(those cells)`` that ``confirm`` passes, or, where
     there are openings and none passes, comes last too (a closed cell is one the arm may no
-    longer fill) and ``give_up(those cells)`` is called. ``rejected(key)``, if given, is told
-    the identity after each rejected move (``_Greedy`` keeps later lookaheads out of it, so the
-    next escape is another path: heldout-n64 task 1 offered one rejected path three times)."""
+    longer fill) and ``give_up(those cells)`` is called."""
     later = []
 
     def passes(path):
         here_cells, here_rots = cells, rots
         for action in path:
-            after = model.apply(here_cells, here_rots, action)
             if not confirm(here_cells, here_rots, action):
-                if rejected is not None:
-                    rejected(model.key(*after))
                 return False
-            here_cells, here_rots = after
+            here_cells, here_rots = model.apply(here_cells, here_rots, action)
         return True
 
     for checked, path in enumerate(options):

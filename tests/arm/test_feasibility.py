@@ -191,24 +191,6 @@ def test_greedy_fills_a_goal_cell_before_a_move_closes_it():
     assert [a[0] for a in greedy(task).actions] == [9, 10]
 
 
-def test_greedy_lookaheads_avoid_a_rejected_move():
-    # with avoids_rejected, each move confirmed rejects leaves its result with the run, whose
-    # later lookaheads (escape searches) do not enter it
-    from reconfig.plan.greedy import _confirmed_first, _Greedy
-
-    task = closing_task()
-    model = RejectingInto(task)
-    model.keeps_cells_open, model.avoids_rejected = False, True
-    cells, rots = model.start()
-    run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
-    key = model.key(cells, rots)
-    fill = next(a for a, t, _q in model.successors(cells, rots) if a[0] == 9 and model.decode(t) == (1, 0, 0))
-    options = list(_confirmed_first(model, model.confirmed, cells, rots, run.options(cells, rots, key, run.h.value(key)),
-                                    None, run.rejected.add))
-    assert run.rejected == {model.key(*model.apply(cells, rots, fill))}
-    assert options[-1] == (fill,) and options[0] != (fill,)
-
-
 def test_arm_aware_model_plans_direct_moves_only_on_large_structures():
     # up to CONFIRM_DIRECT_ABOVE modules a move StateReach keeps directly is confirmed as it is;
     # above, by the handling's transfer planning (handling.plans), and greedy keeps cells open
