@@ -93,6 +93,14 @@ def articulation_points(adjacency: list[list[int]]) -> set[int]:
 class MoveModel:
     """Integer-coded states, their merged identity, and the legal moves of one task."""
 
+    # Hooks a restricting model (``feasibility.ArmAwareModel``) defines; the searches ask them.
+    #: ``resolve(cells, rotations, item)``: A*'s lazy check of a pushed child (``search``), or None.
+    resolve = None
+    #: ``confirmed(cells, rotations, action)``: a dearer check of the moves greedy commits to, or None.
+    confirmed = None
+    #: Whether greedy fills an empty goal cell before a move leaves it one free side or none.
+    keeps_cells_open = False
+
     def __init__(self, task: Task):
         self.task = task
         self.n = task.n_modules

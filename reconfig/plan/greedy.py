@@ -120,7 +120,7 @@ class _Greedy:
         self.focus_above = focus_above
         #: Fill a goal cell before a move closes it (``openings``): the model's
         #: ``keeps_cells_open`` (``feasibility.ArmAwareModel`` on large structures), else off.
-        self.keeps_cells_open = bool(getattr(self.model, "keeps_cells_open", False))
+        self.keeps_cells_open = self.model.keeps_cells_open
         #: Goal cells whose ``openings`` all failed once (not offered again: a rule of thumb,
         #: the cell is only getting more enclosed).
         self.unopened: set[int] = set()
@@ -330,7 +330,7 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
     h0 = h.value(key)
     moves = move_budget if move_budget is not None else 4 * task.n_modules + 2 * int(h0)
     run.visited.add(key)
-    confirm = getattr(model, "confirmed", None)  # a model's dearer check of the moves committed to
+    confirm = model.confirmed  # a model's dearer check of the moves committed to, or None
 
     def options_of(cells, rots, key, value):
         if value <= 0:

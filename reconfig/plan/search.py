@@ -277,7 +277,7 @@ def best_first(
     the node is put back at); the search is the same as over its ``successors``.
     """
     cells0, rots0, key0 = start_state
-    resolve = getattr(model, "resolve", None)
+    resolve = model.resolve
     h0 = h.value(key0)
     expansions = generated = 0
     if math.isinf(h0):
