@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections import Counter
 
 import numpy as np
 
@@ -251,7 +252,7 @@ class Scene:
         return steps
 
 
-def _planned_transfers(task: Task, before: rules.State, action, scene: Scene, dist: dict | None, reasons: dict):
+def _planned_transfers(task: Task, before: rules.State, action, scene: Scene, dist: dict | None, reasons: Counter):
     """The transfers of ``action`` that plan from a foothold, in the order ``transfer_move``
     tries them: ``(after, t, foothold, (q_pre, approach, retreat, carry, dock, lift))``, the
     footholds as ``_candidate_footholds`` with ``dist``; a foothold whose walk ``scene`` knows to
@@ -267,18 +268,18 @@ def _planned_transfers(task: Task, before: rules.State, action, scene: Scene, di
         for f in _candidate_footholds(surf_before, t, dist):
             base = foothold_frame(surf_before, f)
             if not _reaches(base, [t.poses[n] for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")]):
-                reasons["ends out of reach"] = reasons.get("ends out of reach", 0) + 1
+                reasons["ends out of reach"] += 1
                 continue
             failed_walk = scene.failed_walk(f)
             if failed_walk is not None:  # the walk there is known to fail: skip planning the transfer
                 key = failed_walk.split(":")[0]
-                reasons[key] = reasons.get(key, 0) + 1
+                reasons[key] += 1
                 continue
             try:
                 planned = _plan_transfer(base, t, world, carry_cells, scene.dt, scene.grasps)
             except HandlingError as err:
                 key = str(err).split(":")[0]
-                reasons[key] = reasons.get(key, 0) + 1
+                reasons[key] += 1
                 continue
             yield after, t, f, planned
 
@@ -291,7 +292,7 @@ def transfer_plans(task: Task, before: rules.State, action, scene: Scene | None 
     if not StateReach(before.positions, before.rotations).feasible(action):
         return False
     scene = Scene(before, None, 0.05) if scene is None else scene
-    return next(_planned_transfers(task, before, action, scene, None, {}), None) is not None
+    return next(_planned_transfers(task, before, action, scene, None, Counter()), None) is not None
 
 
 def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
@@ -305,7 +306,7 @@ def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: R
         raise HandlingError("no single foothold reaches grasp and dock (ends out of reach: no free face reaches "
                             "all six key poses)")
     scene = Scene(before, arm, rec.dt) if scene is None else scene
-    reasons: dict[str, int] = {}
+    reasons: Counter[str] = Counter()
     dist = surface.hop_distances(scene.surf, arm.face)
     for after, t, f, planned in _planned_transfers(task, before, action, scene, dist, reasons):
         q_pre, approach, retreat, carry, dock, lift = planned
@@ -315,7 +316,7 @@ def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: R
             to_pre = free_move(arm_there.frame, arm_there.q, q_pre, scene.cells, rec.dt)
         except HandlingError as err:
             key = str(err).split(":")[0]
-            reasons[key] = reasons.get(key, 0) + 1
+            reasons[key] += 1
             continue
         arm = record_walk(arm, steps, rec, move)
         report.walking_steps += len(steps)
