@@ -203,8 +203,8 @@ def cut_vertices_bits(neighbours: jax.Array) -> jax.Array:
     breadth-first search of the structure without v on ceil(N / 32)-word adjacency rows, one
     fixed point whose rounds are the search's depth. O(N^2 / 32) word operations a round against
     O(N) gathers, but no gathers: the form the dense env's R5 (``envs.mask``) takes, for a GPU
-    comparison (``experiments/profile_factored.py``); slower on XLA's CPU back end (3.4x at
-    N = 64, BENCHMARKS "Scaling in modules"), so the env does not use it."""
+    comparison (``experiments/profile_factored.py``); slower on XLA's CPU back end (2.6x to
+    3.4x at N = 64, BENCHMARKS "Scaling in modules"), so the env does not use it."""
     n = neighbours.shape[0]
     ids = jnp.arange(n)
     rows = _pack(jnp.any(neighbours[:, :, None] == ids, axis=1))  # (N, W): face neighbours of m

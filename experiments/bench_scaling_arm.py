@@ -52,6 +52,11 @@ def _progress(report) -> None:
           f"planned in {report.planning_time:.1f} s", flush=True)
 
 
+def _attempted(report: dict) -> bool:
+    """Whether the handling attempted a move of the plan (execution stops at a failed one)."""
+    return not (report.get("reason") or "").startswith("not attempted")
+
+
 def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None,
                 arm_aware: bool = False) -> dict:
     _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
@@ -75,14 +80,17 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
         motion = handling.execute_plan(entry.task, result.actions, dt=dt, replan=replanner, progress=_progress)
         arm_s += time.perf_counter() - start
         reports += motion.report
-        n_replans += len(motion_replans(motion))
+        task_replans = len(motion_replans(motion))
+        n_replans += task_replans
         failed_tries = [ev for ev in motion.events if ev.get("kind") == "unexecutable"]
         n_executed = sum(bool(r["executable"]) for r in motion.report)
-        tried += n_executed + len(failed_tries)
+        task_tried = n_executed + len(failed_tries)
+        tried += task_tried
         executed_plan = executed_actions(motion)
-        goals += len(executed_plan) == len(motion.report) and rules.check_plan(entry.task, executed_plan).ok
+        reached = len(executed_plan) == len(motion.report) and rules.check_plan(entry.task, executed_plan).ok
+        goals += reached
         print(f"  {entry.task.name}: {len(executed_plan)}/{len(motion.report)} moves executed "
-              f"({n_executed} of {n_executed + len(failed_tries)} tried), {len(motion_replans(motion))} replans, "
+              f"({n_executed} of {task_tried} tried), {task_replans} replans, "
               f"{time.perf_counter() - start:.0f} s", flush=True)
         trajectories = physics_batch.trajectories_from_motion(motion)
         if trajectories:
@@ -98,16 +106,14 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
                   f"{len(trajectories)} trajectories passed; moves failed: "
                   f"{[(r['move'], r['reason']) for r in failed] or 'none'}", flush=True)
         per_task.append({"task": entry.task.name, "plan_s": result.time_s, "moves": len(motion.report),
-                         "attempted": sum(not (r.get("reason") or "").startswith("not attempted") for r in motion.report),
-                         "executable": n_executed, "tried": n_executed + len(failed_tries),
-                         "replans": len(motion_replans(motion)),
-                         "goal_reached": bool(len(executed_plan) == len(motion.report)
-                                              and rules.check_plan(entry.task, executed_plan).ok),
+                         "attempted": sum(map(_attempted, motion.report)),
+                         "executable": n_executed, "tried": task_tried, "replans": task_replans,
+                         "goal_reached": bool(reached),
                          "failures": [{"move": ev.get("move"), "module": ev.get("module"), "reason": ev.get("reason")}
                                       for ev in failed_tries]})
     model = mjmodel.structure_model(n)
     executed = [r for r in reports if r["executable"]]
-    attempted = [r for r in reports if not (r.get("reason") or "").startswith("not attempted")]
+    attempted = [r for r in reports if _attempted(r)]
     return {
         "suite": name, "n": n, "tasks": done, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
         "replans": n_replans, "goals_reached": goals,

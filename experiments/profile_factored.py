@@ -19,7 +19,6 @@ and ``env.step`` (rule check, move, reward, next observation; the lane's legal m
 from __future__ import annotations
 
 import argparse
-import platform
 import sys
 import time
 from pathlib import Path
@@ -31,13 +30,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_scaling_n import _reconfig_task  # noqa: E402
-from benchlib import git_commit  # noqa: E402
+from benchlib import write_record  # noqa: E402
 
 import envs  # noqa: E402
 from envs import factored  # noqa: E402
 from envs import state as st  # noqa: E402
 from reconfig.core import moves  # noqa: E402
-from reconfig.core.io import write_json_atomic  # noqa: E402
 
 
 def walked_batch(task, batch: int, walk: int, seed: int = 0):
@@ -122,11 +120,7 @@ def main(argv=None) -> int:
             rows.append({"n": args.n, "batch": batch, "piece": name, "ms_per_batch": ms,
                          "lanes_per_s": batch / ms * 1e3, "compile_s": compile_s})
             print(f"{args.n:4d} {batch:6d} {name:17} {ms:10.3f} {batch / ms * 1e3:12.0f} {compile_s:9.1f}", flush=True)
-    record = {"benchmark": "profile_factored", "commit": git_commit(), "backend": jax.default_backend(),
-              "device": str(jax.devices()[0]), "machine": f"{platform.machine()}, {jax.device_count()} devices",
-              "args": vars(args), "rows": rows}
-    write_json_atomic(args.out, record)
-    print(f"wrote {args.out}")
+    write_record(args.out, benchmark="profile_factored", backend=jax.default_backend(), args=vars(args), rows=rows)
     return 0
 
 
