@@ -234,13 +234,14 @@ class Parts:
     neighbours: jax.Array
 
 
-def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> Parts:
-    """The ``Parts`` of a configuration, in O(N log N) work plus the R5 fixed points."""
+def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, r5=cut_vertices) -> Parts:
+    """The ``Parts`` of a configuration, in O(N log N) work plus R5 of every module (``r5``:
+    ``cut_vertices``, or ``cut_vertices_bits`` to compare)."""
     n = positions.shape[0]
     faces, hood = neighbourhood(positions)
     open_, free = masks.target_bits(positions, hood, bounds)
     grip = (hood & tables.FACE_MASK) != tables.FACE_MASK
-    movable = (jnp.arange(n) != 0) & grip & ~cut_vertices(faces)
+    movable = (jnp.arange(n) != 0) & grip & ~r5(faces)
     # a free target of another module, or an open cell next to i with another neighbour (i leaves it: R7)
     has_free = free != 0
     other_free = jnp.sum(has_free, dtype=jnp.int32) - has_free.astype(jnp.int32) > 0

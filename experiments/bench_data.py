@@ -79,17 +79,26 @@ def deep_entries(n: int, scrambles: int, seed: int = 320_000) -> list[list[Suite
     return bins
 
 
-def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int, lr: float, seed: int,
-                  start=None) -> dict:
-    """BC of the ship-n8 network on the concatenated expert pairs, from fresh parameters (seeded)
-    or from ``start``'s; the run folder it saves."""
+def bc_config(path: Path, run: Path, steps: int, batch_size: int, lr: float, overrides=()):
+    """The train config at ``path`` as the BC-only run ``run`` saves (``algo.name = "bc"``)."""
+    from train import config as train_config
+
+    return train_config.load(path, [f'train.out="{run}"', 'algo.name="bc"', 'imitation.kind="none"',
+                                    f"imitation.steps={steps}", f"imitation.batch_size={batch_size}",
+                                    f"imitation.lr={lr}", *overrides])
+
+
+def clone(config, data_parts, run: Path, seed: int, start=None) -> dict:
+    """BC (``train.bc.train``, ``config.imitation``'s steps, batch size and rate) of
+    ``config.network`` on the concatenated expert pairs of ``data_parts`` (``ExpertData``), from
+    fresh parameters (seeded) or from ``start``'s, on an env of ``config.env.actions``; saves the
+    run folder ``run`` and returns its pairs, tasks, time and final loss and accuracy."""
     import jax
     import numpy as np
 
     from envs.bank import bank_from_tasks
     from envs.env import EnvParams, from_bank
     from train import bc, expert
-    from train import config as train_config
     from train.checkpoint import Checkpointer, save_config, save_spec
     from train.networks import EnvSpec, make_actor_critic
 
@@ -102,18 +111,17 @@ def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int,
             arrays[k].append(v)
         tasks += [data.task(t) for t in range(data.n_tasks)]
     joined = {k: np.concatenate(v) for k, v in arrays.items()}
-    config = train_config.load(CONFIG, [f'train.out="{run}"', 'algo.name="bc"', 'imitation.kind="none"', f"imitation.steps={steps}",
-                                        f"imitation.batch_size={batch_size}", f"imitation.lr={lr}"])
     env = from_bank(bank_from_tasks(tasks, names), n_modules=tasks[0].n_modules, roll_actions=False, type_names=names,
-                    params=EnvParams(max_steps=config.env.max_steps))
+                    params=EnvParams(max_steps=config.env.max_steps), actions=config.env.actions)
     pairs = expert.observations(env, tasks, joined["index"], joined["positions"], joined["rotations"], joined["step"],
                                 joined["action"])
     ac = make_actor_critic(config.network, EnvSpec(env.n_modules, env.n_rolls, env.n_types))
     first = jax.tree.map(lambda x: x[0], pairs["obs"])
     params = ac.init(jax.random.PRNGKey(seed), first) if start is None else start
     t0 = time.perf_counter()
-    params, info = bc.train(params, ac.logits, pairs, jax.random.PRNGKey(seed + 1), steps=steps,
-                            batch_size=batch_size, lr=lr)
+    imitation = config.imitation
+    params, info = bc.train(params, ac.logits, pairs, jax.random.PRNGKey(seed + 1), steps=imitation.steps,
+                            batch_size=imitation.batch_size, lr=imitation.lr)
     jax.block_until_ready(params)
     seconds = time.perf_counter() - t0
     save_config(run, config)
@@ -121,33 +129,44 @@ def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int,
     ckpt = Checkpointer(run)
     ckpt.save(1, {"params": params}, {"params": params})
     ckpt.close()
-    return {"variant": name, "run": str(run), "pairs": int(joined["action"].size), "tasks": len(tasks),
-            "train_s": seconds, "final_bc_loss": float(np.mean(np.asarray(info["bc_loss"])[-100:])),
+    return {"run": str(run), "pairs": int(joined["action"].size), "tasks": len(tasks), "train_s": seconds,
+            "final_bc_loss": float(np.mean(np.asarray(info["bc_loss"])[-100:])),
             "final_bc_accuracy": float(np.mean(np.asarray(info["bc_accuracy"])[-100:]))}
 
 
-def visited_states(run: Path, entries, per_task: int) -> list[SuiteEntry]:
+def train_variant(name: str, data_parts, run: Path, steps: int, batch_size: int, lr: float, seed: int,
+                  start=None) -> dict:
+    """``clone`` of the ship-n8 network (``CONFIG``): the variant's result."""
+    return {"variant": name, **clone(bc_config(CONFIG, run, steps, batch_size, lr), data_parts, run, seed, start)}
+
+
+def visited_states(run, entries, per_task: int, spread: bool = False, rollouts=None) -> list[SuiteEntry]:
     """Up to ``per_task`` distinct unsolved states (after the start) of the greedy rollout of the
-    policy in ``run`` on each entry's task, each as a task with that start and the same goal."""
+    policy in ``run`` (a run folder or a loaded ``Policy``) on each entry's task, each as a task
+    with that start and the same goal: the first ones, or (``spread``) evenly spaced over all of
+    the rollout's distinct unsolved states."""
     import dataclasses
+
+    import numpy as np
 
     from train.policy import Policy
 
-    policy = Policy.load(run)
+    policy = run if isinstance(run, Policy) else Policy.load(run)
     tasks = [e.task for e in entries]
-    out = policy.evaluate(tasks)
+    out = policy.evaluate(tasks) if rollouts is None else rollouts
     visited = []
     for task, actions, moves in zip(tasks, out["actions"], out["moves"]):
-        seen = set()
+        seen, states = set(), []
         for k, state in enumerate(rules.replay(task, [rules.unflatten(task, int(a)) for a in actions[:int(moves)]])[1:]):
             key = (state.positions.tobytes(), state.rotations.tobytes())
-            if len(seen) == per_task:
-                break
-            if key in seen or rules.distance(task, state) == 0:
+            if (len(states) == per_task and not spread) or key in seen or rules.distance(task, state) == 0:
                 continue
             seen.add(key)
-            visited.append(SuiteEntry(dataclasses.replace(task, name=f"{task.name}-visit{k + 1}",
-                                                          positions=state.positions, rotations=state.rotations)))
+            states.append((k, state))
+        if spread and len(states) > per_task:
+            states = [states[int(i)] for i in np.linspace(0, len(states) - 1, per_task).round()]
+        visited += [SuiteEntry(dataclasses.replace(task, name=f"{task.name}-visit{k + 1}", positions=state.positions,
+                                                   rotations=state.rotations)) for k, state in states]
     return visited
 
 

@@ -2,12 +2,15 @@
 # GPU benchmarks in one machine start, each stage under its own time limit so one slow stage cannot
 # starve the others; each prints its table as it goes and writes OUT_DIR/<stage>.json (+ .log).
 # Usage: bash experiments/gpu_benchmarks.sh OUT_DIR [STAGE[:SECONDS] ...]
-#   stages: illegal env profile train latency fig8 physics scaling scalingn factored scale64 ship16 ship32
+#   stages: illegal env profile train latency fig8 physics scaling scalingn factored scale64 dagger64
+#           ship16 ship32
 #           (default: the first eight, 150 s each)
 #   e.g.    bash experiments/gpu_benchmarks.sh "$OUT" profile:120 train:300
 # ship16 / ship32 train the shipped policies (SIGINT at the limit keeps the last chunk's
 # checkpoint), then evaluate and install experiments/checkpoints/n16 / n32 and tar them to OUT.
 # factored: the pieces of the factored env step at N = 64 (fixed-point against bit-set R5).
+# dagger64: experiments/dagger.py from the shipped n64 policy on out/dagger/train-n64.json (made
+# by the command in BENCHMARKS "DAgger at N = 64"; carry it in), the rounds tarred to OUT.
 # scale64 trains experiments/scale-n64.toml for 3/4 of its limit (resuming runs/scale-n64; carry
 # the run back in to go on), evaluates it on heldout-n64 and tars the run to OUT.
 # The GPU image has no mujoco: carry its wheels (device README, Notes) for the physics stage.
@@ -39,11 +42,14 @@ stage() {
            --out "$out/scaling.json" ;;
     scalingn) set -- python experiments/bench_scaling_n.py --preset gpu --out "$out/scaling_n.json" ;;
     factored) set -- python experiments/profile_factored.py --n 64 --batch 4096 65536 \
-           --only cut_vertices cut_vertices_bits parts env.step --out "$out/factored.json" ;;
+           --only cut_vertices cut_vertices_bits parts parts_bits --out "$out/factored.json" ;;
     scale64) set -- bash -c "timeout -k 20 -s INT $((limit * 3 / 4)) python -m reconfig train \
            --config experiments/scale-n64.toml --out runs/scale-n64; python experiments/bench_beam.py \
            --checkpoint runs/scale-n64 --suites experiments/suites/heldout-n64.json --widths 1 16 --samples 0 \
            --astar 0 --out $out/scale64.json; tar czf $out/scale64.tgz runs/scale-n64" ;;
+    dagger64) set -- bash -c "timeout -k 10 -s INT $((limit - 30)) python experiments/dagger.py --tasks out/dagger/train-n64.json --rounds 4 --states 4 \
+           --workers $(( $(nproc) - 2 )) --seconds $((limit * 4 / 5)) --runs runs/dagger-n64 --out $out/dagger64.json; \
+           tar czf $out/dagger64.tgz runs/dagger-n64" ;;
     ship16|ship32) n=${name#ship}; set -- bash -c "timeout -s INT $((limit * 2 / 3)) python -m reconfig train \
            --config experiments/ship-n$n.toml --out runs/ship-n$n; python experiments/ship_policy.py \
            experiments/ship-n$n.toml --skip-train --run runs/ship-n$n $([ "$n" = 32 ] && echo --astar 0) && \
@@ -51,7 +57,7 @@ stage() {
     *) echo "unknown stage $name"; return ;;
   esac
   echo "=== $name (limit ${limit}s): $*"
-  timeout "$limit" "$@" 2>&1 | tee "$out/$name.log"
+  timeout -k 15 -s INT "$limit" "$@" 2>&1 | tee "$out/$name.log"
   echo "=== $name ended with status ${PIPESTATUS[0]}"
 }
 for s in $stages; do

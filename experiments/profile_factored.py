@@ -10,7 +10,8 @@ differ as they do in training (the R5 fixed points run until the batch's slowest
 Pieces: ``neighbourhood`` (cell look-ups: sort + 24N binary searches), ``cut_vertices`` (R5 of
 every module, five fixed points), ``cut_vertices_bits`` (the same by bit-set searches, a GPU
 candidate the env does not use), ``separates`` (R5 of one module: the step's rule check),
-``parts`` (all the per-module words: the observation's masks), ``action_legal`` (the step's
+``parts`` (all the per-module words: the observation's masks; ``parts_bits`` with the bit-set
+R5), ``action_legal`` (the step's
 whole rule check), ``random_move`` (masks and a draw), ``observation`` (``Env.observation_of``)
 and ``env.step`` (rule check, move, reward, next observation; the lane's legal move). Per piece: ms per batch (best of
 ``--repeats`` after a compile), and lanes per second. Prints a table and writes JSON.
@@ -70,6 +71,7 @@ def pieces(env, task):
         "cut_vertices_bits": lambda p, q, key, move: factored.cut_vertices_bits(factored.module_neighbours(p)),
         "separates": lambda p, q, key, move: factored.separates(factored.module_neighbours(p), move[0]),
         "parts": lambda p, q, key, move: factored.parts(p, q, bounds),
+        "parts_bits": lambda p, q, key, move: factored.parts(p, q, bounds, r5=factored.cut_vertices_bits),
         "action_legal": lambda p, q, key, move: factored.action_legal(p, q, bounds, *move[:3]),
         "random_move": lambda p, q, key, move: factored.random_move(key, p, q, bounds, 1),
         "observation": lambda p, q, key, move: env.observation_of(task, p, q, jnp.int32(0)),

@@ -1,0 +1,150 @@
+"""DAgger at large N: the policy's own states relabelled by the greedy planner, then behaviour
+cloning on everything relabelled so far, round after round, from a trained checkpoint.
+
+    python experiments/dagger.py [--config experiments/scale-n64.toml] [--start experiments/checkpoints/n64]
+        [--tasks out/dagger/train-n64.json] [--rounds 3] [--states 8] [--bc-steps 10000] [--lr 3e-4]
+        [--batch-size 256] [--workers 8] [--time-budget 10] [--suites experiments/suites/heldout-n64.json]
+        [--widths 1 16] [--data RUNS/data] [--eval-start] [--seconds 0] [--runs runs/dagger] [--out out/bench/dagger.json]
+
+Why: at N = 64 the policy of BC on reversed walks plus PPO gets within 1 to 4 unmet entries of
+the goal and then shuttles modules (``experiments/policy_endgame.py``): the walks' states near the
+goal are not the tangles the policy itself gets into. So round r rolls the current policy out
+greedily on the training tasks (``--tasks``, a suite), takes up to ``--states`` distinct unsolved
+states spread over each rollout (``bench_data.visited_states``), labels every state along
+greedy's plan from each (``reconfig experts --source greedy``, ``--workers`` processes, each
+state within ``--time-budget`` s), and clones ``--bc-steps`` Adam steps (a fresh Adam state) of
+the aggregated data from the current parameters. Round 0 also labels the training tasks' starts.
+The labelled data is saved under ``RUNS/data``; ``--data`` (with ``--start`` a round's run
+folder) goes on from an earlier run.
+After each round the policy is planned greedily and with each beam width of ``--widths`` on the
+held-out suites (``bench_beam.policy_row``, plans checked with the rules; moves against
+greedy's; ``--eval-start``: the start's too), and the record is rewritten, so a stopped run keeps its finished rounds. With
+``--seconds`` no round starts once the rounds so far, at the last one's pace, would pass it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_beam import policy_row  # noqa: E402
+from bench_data import bc_config, clone, visited_states  # noqa: E402
+from benchlib import write_record  # noqa: E402
+
+from reconfig.commands.experts import build_experts  # noqa: E402
+from reconfig.core.experts import load_experts, save_experts  # noqa: E402
+from reconfig.core.task import load_suite  # noqa: E402
+from reconfig.plan.greedy import greedy  # noqa: E402
+
+
+def relabel(name: str, entries, workers: int, time_budget: float) -> list:
+    """Greedy expert data of ``entries`` (``ExpertData`` parts), ``workers`` processes."""
+    chunks = [entries[c::workers * 4] for c in range(workers * 4) if entries[c::workers * 4]]
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        return list(pool.map(build_experts, [f"{name}-{c}" for c in range(len(chunks))], chunks,
+                             ["greedy"] * len(chunks), [{"time_budget": time_budget}] * len(chunks)))
+
+
+def heldout_rows(run: str, heldout, widths) -> dict:
+    """``policy_row`` of the policy in ``run`` on every held-out suite and beam width, printed."""
+    suites = {name: [policy_row(tasks, run, greedy_moves, width=w) for w in widths]
+              for name, tasks, greedy_moves in heldout}
+    for name, rows in suites.items():
+        for row in rows:
+            ratio = "-" if row["moves_vs_astar"] is None else f"{row['moves_vs_astar']:.3f}"
+            moves = "-" if row["mean_moves"] is None else f"{row['mean_moves']:.2f}"
+            print(f"  {name:<16} {row['planner']:<14} {100 * row['success_rate']:>6.1f}% {moves:>6} "
+                  f"{ratio:>6}x greedy {row['time_per_task_s']:>7.3f} s/task", flush=True)
+    return suites
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    here = Path(__file__).resolve().parent
+    parser.add_argument("--config", default=str(here / "scale-n64.toml"), help="train config (network, env)")
+    parser.add_argument("--start", default=str(here / "checkpoints" / "n64"), help="run folder to start from")
+    parser.add_argument("--tasks", default="out/dagger/train-n64.json", help="training tasks (a suite)")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--states", type=int, default=8, help="relabelled states per rollout and round")
+    parser.add_argument("--bc-steps", type=int, default=10_000, help="BC steps per round")
+    parser.add_argument("--lr", type=float, default=3e-4)
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--workers", type=int, default=8, help="greedy labelling processes")
+    parser.add_argument("--time-budget", type=float, default=10.0, help="greedy seconds per labelled state")
+    parser.add_argument("--suites", nargs="+", default=[str(here / "suites" / "heldout-n64.json")])
+    parser.add_argument("--widths", type=int, nargs="+", default=[1, 16])
+    parser.add_argument("--seconds", type=float, default=0.0, help="start no round that would end past this")
+    parser.add_argument("--data", default=None,
+                        help="a data folder of an earlier run (RUNS/data) to go on from; the starts are not relabelled")
+    parser.add_argument("--eval-start", action="store_true", help="plan the held-out suites with --start too")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--runs", default="runs/dagger")
+    parser.add_argument("--out", default="out/bench/dagger.json")
+    args = parser.parse_args(argv)
+
+    from train.policy import Policy
+
+    began = time.perf_counter()
+    _, entries = load_suite(args.tasks)
+    heldout = []
+    for path in args.suites:
+        name, suite = load_suite(path)
+        tasks = [e.task for e in suite]
+        plans = [greedy(t) for t in tasks]
+        heldout.append((name, tasks, [len(p.actions) if p.solved else None for p in plans]))
+        print(f"{name}: greedy solves {sum(p.solved for p in plans)} of {len(plans)}", flush=True)
+    start = None
+    if args.eval_start:
+        print(f"start {args.start}:", flush=True)
+        start = heldout_rows(args.start, heldout, args.widths)
+    policy, rounds = Policy.load(args.start), []
+    data = [load_experts(f) for f in sorted(Path(args.data).glob("*.npz"))] if args.data else []
+    saved = Path(args.runs) / "data"
+    saved.mkdir(parents=True, exist_ok=True)
+    for r in range(args.rounds):
+        spent = time.perf_counter() - began
+        if args.seconds and rounds and spent + spent / r > args.seconds:
+            print(f"stopping before round {r}: {spent:.0f} s spent, --seconds {args.seconds:.0f}", flush=True)
+            break
+        t0 = time.perf_counter()
+        out = policy.evaluate([e.task for e in entries])
+        train_solved = float(out["solved"].mean())
+        states = visited_states(policy, entries, args.states, spread=True, rollouts=out)
+        labelled = (list(entries) if r == 0 and not args.data else []) + states
+        rollout_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        parts = relabel(f"dagger-r{r}", labelled, args.workers, args.time_budget)
+        label_s = time.perf_counter() - t0
+        data += parts
+        for c, part in enumerate(parts):
+            save_experts(part, saved / f"r{r}-c{c:03d}.npz")
+        new_pairs = sum(p.n_steps for p in parts)
+        solved = sum(int(p.arrays["solved"].sum()) for p in parts)
+        print(f"round {r}: policy solves {100 * train_solved:.1f} % of {len(entries)} training tasks; "
+              f"{len(states)} visited states, {solved} of {len(labelled)} labelled by greedy ({new_pairs} pairs, "
+              f"rollouts {rollout_s:.0f} s, labels {label_s:.0f} s)", flush=True)
+        run = Path(args.runs) / f"round{r}"
+        config = bc_config(args.config, run, args.bc_steps, args.batch_size, args.lr)
+        result = clone(config, data, run, args.seed + r, start=policy.params)
+        policy = Policy.load(run)
+        result.update(round=r, train_solved_before=train_solved, visited_states=len(states), labelled=len(labelled),
+                      labelled_solved=solved, new_pairs=new_pairs, rollout_s=rollout_s, label_s=label_s)
+        print(f"  BC {result['train_s']:.0f} s on {result['pairs']} pairs: loss {result['final_bc_loss']:.3f}, "
+              f"accuracy {result['final_bc_accuracy']:.3f}", flush=True)
+        result["suites"] = heldout_rows(str(run), heldout, args.widths)
+        rounds.append(result)
+        write_record(args.out, benchmark="dagger", args=vars(args), start=start, rounds=rounds,
+                     greedy_mean_moves={name: statistics.fmean(m for m in optimal if m) for name, _t, optimal in heldout})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
