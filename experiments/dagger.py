@@ -4,7 +4,8 @@ cloning on everything relabelled so far, round after round, from a trained check
     python experiments/dagger.py [--config experiments/scale-n64.toml] [--start experiments/checkpoints/n64]
         [--tasks out/dagger/train-n64.json] [--rounds 3] [--states 8] [--bc-steps 10000] [--lr 3e-4]
         [--batch-size 256] [--workers 8] [--time-budget 10] [--suites experiments/suites/heldout-n64.json]
-        [--widths 1 16] [--data RUNS/data] [--eval-start] [--seconds 0] [--runs runs/dagger] [--out out/bench/dagger.json]
+        [--widths 1 16] [--eval-every 1] [--eval-start] [--seconds 0]
+        [--runs runs/dagger] [--out out/bench/dagger.json]
 
 Why: at N = 64 the policy of BC on reversed walks plus PPO gets within 1 to 4 unmet entries of
 the goal and then shuttles modules (``experiments/policy_endgame.py``): the walks' states near the
@@ -14,12 +15,13 @@ states spread over each rollout (``bench_data.visited_states``), labels every st
 greedy's plan from each (``reconfig experts --source greedy``, ``--workers`` processes, each
 state within ``--time-budget`` s), and clones ``--bc-steps`` Adam steps (a fresh Adam state) of
 the aggregated data from the current parameters. Round 0 also labels the training tasks' starts.
-The labelled data is saved under ``RUNS/data``; ``--data`` (with ``--start`` a round's run
-folder) goes on from an earlier run.
-After each round the policy is planned greedily and with each beam width of ``--widths`` on the
-held-out suites (``bench_beam.policy_row``, plans checked with the rules; moves against
-greedy's; ``--eval-start``: the start's too), and the record is rewritten, so a stopped run keeps its finished rounds. With
-``--seconds`` no round starts once the rounds so far, at the last one's pace, would pass it.
+The rounds are run folders ``RUNS/roundR`` and the labelled data is saved under ``RUNS/data``:
+where ``RUNS`` holds rounds, ``--rounds`` more go on from the last one and all of its data. After every ``--eval-every``-th round and the last one the
+policy is planned greedily and with each beam width of ``--widths`` on the held-out suites
+(``bench_beam.policy_row``, plans checked with the rules; moves against greedy's;
+``--eval-start``: the start's too), and the record is rewritten, so a stopped run keeps its
+finished rounds. With ``--seconds`` no round starts once the rounds so far, at their average
+pace (plus ``--eval-seconds`` for the last plans when ``--eval-every`` > 1), would pass it.
 """
 
 from __future__ import annotations
@@ -81,15 +83,17 @@ def main(argv=None) -> int:
     parser.add_argument("--time-budget", type=float, default=10.0, help="greedy seconds per labelled state")
     parser.add_argument("--suites", nargs="+", default=[str(here / "suites" / "heldout-n64.json")])
     parser.add_argument("--widths", type=int, nargs="+", default=[1, 16])
+    parser.add_argument("--eval-every", type=int, default=1, help="plan the held-out suites every K rounds (and last)")
     parser.add_argument("--seconds", type=float, default=0.0, help="start no round that would end past this")
-    parser.add_argument("--data", default=None,
-                        help="a data folder of an earlier run (RUNS/data) to go on from; the starts are not relabelled")
     parser.add_argument("--eval-start", action="store_true", help="plan the held-out suites with --start too")
+    parser.add_argument("--eval-seconds", type=float, default=120.0,
+                        help="with --seconds and --eval-every > 1: time kept for the last round's plans")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--runs", default="runs/dagger")
     parser.add_argument("--out", default="out/bench/dagger.json")
     args = parser.parse_args(argv)
 
+    from train.checkpoint import Checkpointer
     from train.policy import Policy
 
     began = time.perf_counter()
@@ -101,24 +105,33 @@ def main(argv=None) -> int:
         plans = [greedy(t) for t in tasks]
         heldout.append((name, tasks, [len(p.actions) if p.solved else None for p in plans]))
         print(f"{name}: greedy solves {sum(p.solved for p in plans)} of {len(plans)}", flush=True)
+    def record(rounds):
+        write_record(args.out, benchmark="dagger", args=vars(args), start=start, rounds=rounds,
+                     greedy_mean_moves={name: statistics.fmean(m for m in optimal if m) for name, _t, optimal in heldout})
+
     start = None
     if args.eval_start:
         print(f"start {args.start}:", flush=True)
         start = heldout_rows(args.start, heldout, args.widths)
-    policy, rounds = Policy.load(args.start), []
-    data = [load_experts(f) for f in sorted(Path(args.data).glob("*.npz"))] if args.data else []
-    saved = Path(args.runs) / "data"
+    runs, saved = Path(args.runs), Path(args.runs) / "data"
+    done = max((int(d.name[5:]) for d in runs.glob("round*") if Checkpointer(d).latest() is not None), default=-1)
+    first = done + 1
+    policy = Policy.load(args.start if first == 0 else runs / f"round{done}")
+    if first:
+        print(f"going on from {runs / f'round{done}'}", flush=True)
+    data = [load_experts(f) for f in sorted(saved.glob("*.npz"))]
     saved.mkdir(parents=True, exist_ok=True)
-    for r in range(args.rounds):
+    rounds, evaluating = [], 0.0 if args.eval_every == 1 else args.eval_seconds
+    for r in range(first, first + args.rounds):
         spent = time.perf_counter() - began
-        if args.seconds and rounds and spent + spent / r > args.seconds:
+        if args.seconds and rounds and spent + spent / len(rounds) + evaluating > args.seconds:
             print(f"stopping before round {r}: {spent:.0f} s spent, --seconds {args.seconds:.0f}", flush=True)
             break
         t0 = time.perf_counter()
         out = policy.evaluate([e.task for e in entries])
         train_solved = float(out["solved"].mean())
         states = visited_states(policy, entries, args.states, spread=True, rollouts=out)
-        labelled = (list(entries) if r == 0 and not args.data else []) + states
+        labelled = (list(entries) if r == 0 else []) + states
         rollout_s = time.perf_counter() - t0
         t0 = time.perf_counter()
         parts = relabel(f"dagger-r{r}", labelled, args.workers, args.time_budget)
@@ -139,10 +152,13 @@ def main(argv=None) -> int:
                       labelled_solved=solved, new_pairs=new_pairs, rollout_s=rollout_s, label_s=label_s)
         print(f"  BC {result['train_s']:.0f} s on {result['pairs']} pairs: loss {result['final_bc_loss']:.3f}, "
               f"accuracy {result['final_bc_accuracy']:.3f}", flush=True)
-        result["suites"] = heldout_rows(str(run), heldout, args.widths)
+        if (r + 1) % args.eval_every == 0 or r == first + args.rounds - 1:
+            result["suites"] = heldout_rows(str(run), heldout, args.widths)
         rounds.append(result)
-        write_record(args.out, benchmark="dagger", args=vars(args), start=start, rounds=rounds,
-                     greedy_mean_moves={name: statistics.fmean(m for m in optimal if m) for name, _t, optimal in heldout})
+        record(rounds)
+    if rounds and "suites" not in rounds[-1]:
+        rounds[-1]["suites"] = heldout_rows(rounds[-1]["run"], heldout, args.widths)
+        record(rounds)
     return 0
 
 

@@ -10,7 +10,8 @@
 # checkpoint), then evaluate and install experiments/checkpoints/n16 / n32 and tar them to OUT.
 # factored: the pieces of the factored env step at N = 64 (fixed-point against bit-set R5).
 # dagger64: experiments/dagger.py from the shipped n64 policy on out/dagger/train-n64.json (made
-# by the command in BENCHMARKS "DAgger at N = 64"; carry it in), the rounds tarred to OUT.
+# by the command in BENCHMARKS "DAgger at N = 64"; carry out/dagger in), the rounds tarred to
+# OUT/dagger64.tgz; put that in out/dagger to go on from them in the next call.
 # scale64 trains experiments/scale-n64.toml for 3/4 of its limit (resuming runs/scale-n64; carry
 # the run back in to go on), evaluates it on heldout-n64 and tars the run to OUT.
 # The GPU image has no mujoco: carry its wheels (device README, Notes) for the physics stage.
@@ -47,9 +48,10 @@ stage() {
            --config experiments/scale-n64.toml --out runs/scale-n64; python experiments/bench_beam.py \
            --checkpoint runs/scale-n64 --suites experiments/suites/heldout-n64.json --widths 1 16 --samples 0 \
            --astar 0 --out $out/scale64.json; tar czf $out/scale64.tgz runs/scale-n64" ;;
-    dagger64) set -- bash -c "timeout -k 10 -s INT $((limit - 30)) python experiments/dagger.py --tasks out/dagger/train-n64.json --rounds 4 --states 4 \
-           --workers $(( $(nproc) - 2 )) --seconds $((limit * 4 / 5)) --runs runs/dagger-n64 --out $out/dagger64.json; \
-           tar czf $out/dagger64.tgz runs/dagger-n64" ;;
+    dagger64) set -- bash -c "[ -f out/dagger/dagger64.tgz ] && tar xzf out/dagger/dagger64.tgz; \
+           timeout -k 10 -s INT $((limit - 30)) python experiments/dagger.py --tasks out/dagger/train-n64.json \
+           --rounds 4 --states 4 --workers $(( $(nproc) - 2 )) --seconds $((limit - 80)) --runs runs/dagger-n64 \
+           --out $out/dagger64.json; tar czf $out/dagger64.tgz runs/dagger-n64" ;;
     ship16|ship32) n=${name#ship}; set -- bash -c "timeout -s INT $((limit * 2 / 3)) python -m reconfig train \
            --config experiments/ship-n$n.toml --out runs/ship-n$n; python experiments/ship_policy.py \
            experiments/ship-n$n.toml --skip-train --run runs/ship-n$n $([ "$n" = 32 ] && echo --astar 0) && \
