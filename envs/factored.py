@@ -218,6 +218,26 @@ def cut_vertices_bits(neighbours: jax.Array) -> jax.Array:
     return (ids != 0) & ~jnp.all(reached | ~keep, axis=1)
 
 
+def cut_vertices_matmul(neighbours: jax.Array) -> jax.Array:
+    """``cut_vertices_bits`` with each search round one (N, N) @ (N, N) product of 0/1 matrices
+    (the reached sets of every removed module times the adjacency): dense-matrix work for a
+    GPU's matrix units, bfloat16 there (sums of at most N ones, exact), float32 on the CPU. A
+    GPU comparison (``experiments/profile_factored.py``), not used by the env."""
+    n = neighbours.shape[0]
+    ids = jnp.arange(n)
+    dtype = jnp.float32 if jax.default_backend() == "cpu" else jnp.bfloat16
+    adjacency = jnp.any(neighbours[:, :, None] == ids, axis=1).astype(dtype)  # [m, x]: x is next to m
+    keep = ids[None, :] != ids[:, None]  # [v, m]: m is in the structure without v
+
+    def grow(reached):  # (V, N) 0/1: reached from the start without v
+        touches = jnp.matmul(reached, adjacency, preferred_element_type=jnp.float32) > 0
+        return jnp.where(touches & keep, jnp.ones((), dtype), reached)
+
+    start = ids[None, :] == jnp.where(ids == 0, 1, 0)[:, None]
+    reached = _fixed_point(grow, start.astype(dtype)) > 0
+    return (ids != 0) & ~jnp.all(reached | ~keep, axis=1)
+
+
 @struct.dataclass
 class Parts:
     """The per-module words both masks are composed from (DESIGN "Moves", world directions):

@@ -8,7 +8,8 @@
 #   e.g.    bash experiments/gpu_benchmarks.sh "$OUT" profile:120 train:300
 # ship16 / ship32 train the shipped policies (SIGINT at the limit keeps the last chunk's
 # checkpoint), then evaluate and install experiments/checkpoints/n16 / n32 and tar them to OUT.
-# factored: the pieces of the factored env step at N = 64 (fixed-point against bit-set R5).
+# factored: the pieces of the factored env step at N = 64 (fixed-point R5 against bit sets and
+# matrix products).
 # dagger64: experiments/dagger.py from the shipped n64 policy on out/dagger/train-n64.json (made
 # by the command in BENCHMARKS "DAgger at N = 64"; carry out/dagger in), the rounds tarred to
 # OUT/dagger64.tgz; put that in out/dagger to go on from them in the next call.
@@ -43,7 +44,7 @@ stage() {
            --out "$out/scaling.json" ;;
     scalingn) set -- python experiments/bench_scaling_n.py --preset gpu --out "$out/scaling_n.json" ;;
     factored) set -- python experiments/profile_factored.py --n 64 --batch 4096 65536 \
-           --only cut_vertices cut_vertices_bits parts parts_bits --out "$out/factored.json" ;;
+           --only cut_vertices cut_vertices_bits cut_vertices_matmul parts parts_bits parts_matmul --out "$out/factored.json" ;;
     scale64) set -- bash -c "timeout -k 20 -s INT $((limit * 3 / 4)) python -m reconfig train \
            --config experiments/scale-n64.toml --out runs/scale-n64; python experiments/bench_beam.py \
            --checkpoint runs/scale-n64 --suites experiments/suites/heldout-n64.json --widths 1 16 --samples 0 \

@@ -8,10 +8,10 @@ The batch: ``--walk`` uniformly random legal moves (``factored.random_move``) fr
 structure of ``bench_scaling_n`` (a random typed polycube), a different walk per lane, so lanes
 differ as they do in training (the R5 fixed points run until the batch's slowest lane is done).
 Pieces: ``neighbourhood`` (cell look-ups: sort + 24N binary searches), ``cut_vertices`` (R5 of
-every module, five fixed points), ``cut_vertices_bits`` (the same by bit-set searches, a GPU
-candidate the env does not use), ``separates`` (R5 of one module: the step's rule check),
-``parts`` (all the per-module words: the observation's masks; ``parts_bits`` with the bit-set
-R5), ``action_legal`` (the step's
+every module, five fixed points), ``cut_vertices_bits`` and ``cut_vertices_matmul`` (the same by
+bit-set searches or 0/1 matrix products, GPU candidates the env does not use), ``separates`` (R5 of one module: the step's rule check),
+``parts`` (all the per-module words: the observation's masks; ``parts_bits`` / ``parts_matmul``
+with those R5 forms), ``action_legal`` (the step's
 whole rule check), ``random_move`` (masks and a draw), ``observation`` (``Env.observation_of``)
 and ``env.step`` (rule check, move, reward, next observation; the lane's legal move). Per piece: ms per batch (best of
 ``--repeats`` after a compile), and lanes per second. Prints a table and writes JSON.
@@ -69,9 +69,11 @@ def pieces(env, task):
         "neighbourhood": lambda p, q, key, move: factored.neighbourhood(p),
         "cut_vertices": lambda p, q, key, move: factored.cut_vertices(factored.module_neighbours(p)),
         "cut_vertices_bits": lambda p, q, key, move: factored.cut_vertices_bits(factored.module_neighbours(p)),
+        "cut_vertices_matmul": lambda p, q, key, move: factored.cut_vertices_matmul(factored.module_neighbours(p)),
         "separates": lambda p, q, key, move: factored.separates(factored.module_neighbours(p), move[0]),
         "parts": lambda p, q, key, move: factored.parts(p, q, bounds),
         "parts_bits": lambda p, q, key, move: factored.parts(p, q, bounds, r5=factored.cut_vertices_bits),
+        "parts_matmul": lambda p, q, key, move: factored.parts(p, q, bounds, r5=factored.cut_vertices_matmul),
         "action_legal": lambda p, q, key, move: factored.action_legal(p, q, bounds, *move[:3]),
         "random_move": lambda p, q, key, move: factored.random_move(key, p, q, bounds, 1),
         "observation": lambda p, q, key, move: env.observation_of(task, p, q, jnp.int32(0)),
@@ -111,7 +113,7 @@ def main(argv=None) -> int:
     if unknown:
         parser.error(f"--only: unknown pieces {unknown} (choose from {', '.join(table)})")
     rows = []
-    print(f"{'N':>4} {'batch':>6} {'piece':17} {'ms/batch':>10} {'lanes/s':>12} {'compile s':>9}", flush=True)
+    print(f"{'N':>4} {'batch':>6} {'piece':19} {'ms/batch':>10} {'lanes/s':>12} {'compile s':>9}", flush=True)
     for batch in args.batch:
         positions, rotations, move = walked_batch(task, batch, args.walk)
         lanes = (positions, rotations, jax.random.split(jax.random.key(1), batch), move)
@@ -121,7 +123,7 @@ def main(argv=None) -> int:
             compile_s, ms = time_piece(fn, lanes, args.repeats)
             rows.append({"n": args.n, "batch": batch, "piece": name, "ms_per_batch": ms,
                          "lanes_per_s": batch / ms * 1e3, "compile_s": compile_s})
-            print(f"{args.n:4d} {batch:6d} {name:17} {ms:10.3f} {batch / ms * 1e3:12.0f} {compile_s:9.1f}", flush=True)
+            print(f"{args.n:4d} {batch:6d} {name:19} {ms:10.3f} {batch / ms * 1e3:12.0f} {compile_s:9.1f}", flush=True)
     write_record(args.out, benchmark="profile_factored", backend=jax.default_backend(), args=vars(args), rows=rows)
     return 0
 

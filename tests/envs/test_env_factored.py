@@ -82,15 +82,16 @@ def _grid_structures(n: int, count: int, seed: int = 1):
     return out
 
 
-@pytest.mark.parametrize("bits", [False, True], ids=["fixed-points", "bit-sets"])
-def test_cut_vertices_equal_networkx(bits):
-    """R5 (Tarjan-Vishkin fixed points, or the bit-set searches, which leave out module 0)
-    against networkx's articulation points on dense random structures, where breadth-first
-    trees have many cross edges; 40 modules take the bit sets past one word."""
-    r5 = factored.cut_vertices_bits if bits else factored.cut_vertices
+@pytest.mark.parametrize("form", ["cut_vertices", "cut_vertices_bits", "cut_vertices_matmul"])
+def test_cut_vertices_equal_networkx(form):
+    """R5 (Tarjan-Vishkin fixed points, or the searches of every removed module by bit sets or
+    matrix products, which leave out module 0) against networkx's articulation points on dense
+    random structures, where breadth-first trees have many cross edges; 40 modules take the bit
+    sets past one word."""
+    r5 = getattr(factored, form)
     cut = jax.jit(lambda p: r5(factored.module_neighbours(p)))
     for order, graph in [s for n in (2, 7, 24, 40) for s in _grid_structures(n, 60 if n < 40 else 15)]:
-        expected = {order.index(c) for c in nx.articulation_points(graph)} - ({0} if bits else set())
+        expected = {order.index(c) for c in nx.articulation_points(graph)} - ({0} if form != "cut_vertices" else set())
         got = np.flatnonzero(np.asarray(cut(jnp.asarray(order, jnp.int32))))
         assert set(got.tolist()) == expected, order
 
