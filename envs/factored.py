@@ -254,14 +254,19 @@ class Parts:
     neighbours: jax.Array
 
 
-def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, r5=cut_vertices) -> Parts:
-    """The ``Parts`` of a configuration, in O(N log N) work plus R5 of every module (``r5``:
-    ``cut_vertices``, or ``cut_vertices_bits`` to compare)."""
+#: R5 of every module as ``parts`` (so the env) computes it when given none: ``cut_vertices``;
+#: rebind to ``cut_vertices_bits`` or ``cut_vertices_matmul`` before tracing to compare them.
+ALL_CUT_VERTICES = cut_vertices
+
+
+def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, r5=None) -> Parts:
+    """The ``Parts`` of a configuration, in O(N log N) work plus R5 of every module (``r5``, a
+    function of ``module_neighbours``; default ``ALL_CUT_VERTICES``)."""
     n = positions.shape[0]
     faces, hood = neighbourhood(positions)
     open_, free = masks.target_bits(positions, hood, bounds)
     grip = (hood & tables.FACE_MASK) != tables.FACE_MASK
-    movable = (jnp.arange(n) != 0) & grip & ~r5(faces)
+    movable = (jnp.arange(n) != 0) & grip & ~(r5 or ALL_CUT_VERTICES)(faces)
     # a free target of another module, or an open cell next to i with another neighbour (i leaves it: R7)
     has_free = free != 0
     other_free = jnp.sum(has_free, dtype=jnp.int32) - has_free.astype(jnp.int32) > 0

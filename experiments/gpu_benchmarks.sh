@@ -43,8 +43,8 @@ stage() {
     scaling) set -- python experiments/bench_scaling.py --devices 1 2 4 8 --n 16 --batch 65536 \
            --out "$out/scaling.json" ;;
     scalingn) set -- python experiments/bench_scaling_n.py --preset gpu --out "$out/scaling_n.json" ;;
-    factored) set -- python experiments/profile_factored.py --n 64 --batch 4096 65536 \
-           --only cut_vertices cut_vertices_bits cut_vertices_matmul parts parts_bits parts_matmul --out "$out/factored.json" ;;
+    factored) set -- python experiments/profile_factored.py --n 64 --batch 65536 --only cut_vertices cut_vertices_bits \
+           cut_vertices_matmul env.step env.step_bits env.step_matmul --out "$out/factored.json" ;;
     scale64) set -- bash -c "timeout -k 20 -s INT $((limit * 3 / 4)) python -m reconfig train \
            --config experiments/scale-n64.toml --out runs/scale-n64; python experiments/bench_beam.py \
            --checkpoint runs/scale-n64 --suites experiments/suites/heldout-n64.json --widths 1 16 --samples 0 \

@@ -13,13 +13,15 @@ bit-set searches or 0/1 matrix products, GPU candidates the env does not use), `
 ``parts`` (all the per-module words: the observation's masks; ``parts_bits`` / ``parts_matmul``
 with those R5 forms), ``action_legal`` (the step's
 whole rule check), ``random_move`` (masks and a draw), ``observation`` (``Env.observation_of``)
-and ``env.step`` (rule check, move, reward, next observation; the lane's legal move). Per piece: ms per batch (best of
+and ``env.step`` (rule check, move, reward, next observation; the lane's legal move;
+``env.step_bits`` / ``env.step_matmul`` with the env's R5 rebound to those forms). Per piece: ms per batch (best of
 ``--repeats`` after a compile), and lanes per second. Prints a table and writes JSON.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -78,7 +80,21 @@ def pieces(env, task):
         "random_move": lambda p, q, key, move: factored.random_move(key, p, q, bounds, 1),
         "observation": lambda p, q, key, move: env.observation_of(task, p, q, jnp.int32(0)),
         "env.step": step,
+        "env.step_bits": step,
+        "env.step_matmul": step,
     }
+
+
+@contextlib.contextmanager
+def env_r5(name: str):
+    """``env.step_bits`` / ``env.step_matmul``: the env traced with that R5 (``factored.ALL_CUT_VERTICES``)."""
+    forms = {"env.step_bits": factored.cut_vertices_bits, "env.step_matmul": factored.cut_vertices_matmul}
+    saved = factored.ALL_CUT_VERTICES
+    factored.ALL_CUT_VERTICES = forms.get(name, saved)
+    try:
+        yield
+    finally:
+        factored.ALL_CUT_VERTICES = saved
 
 
 def time_piece(fn, batch, repeats: int) -> tuple[float, float]:
@@ -120,7 +136,8 @@ def main(argv=None) -> int:
         for name, fn in table.items():
             if args.only and name not in args.only:
                 continue
-            compile_s, ms = time_piece(fn, lanes, args.repeats)
+            with env_r5(name):
+                compile_s, ms = time_piece(fn, lanes, args.repeats)
             rows.append({"n": args.n, "batch": batch, "piece": name, "ms_per_batch": ms,
                          "lanes_per_s": batch / ms * 1e3, "compile_s": compile_s})
             print(f"{args.n:4d} {batch:6d} {name:19} {ms:10.3f} {batch / ms * 1e3:12.0f} {compile_s:9.1f}", flush=True)
