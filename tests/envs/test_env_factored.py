@@ -45,6 +45,25 @@ def test_composed_masks_equal_reference_and_dense(n, roll):
         assert np.array_equal(np.asarray(modules(p, q, b)), ref.reshape(n, -1).any(axis=1))
 
 
+@pytest.mark.parametrize("form", ["cut_vertices_bits", "cut_vertices_matmul"])
+def test_module_mask_same_with_each_r5_form(form):
+    """``parts`` with another R5 (given, or rebound as ``ALL_CUT_VERTICES``, as the profiler does)
+    gives the same module mask: module 0, which the search forms leave out, never moves."""
+    r5 = getattr(factored, form)
+    states = [_arrays(task, state) for task, state in _states(16, False, count=2)]
+    default = jax.jit(lambda p, q, b: factored.module_mask_of(factored.parts(p, q, b)))
+    expected = [np.asarray(default(*s)) for s in states]  # traced with cut_vertices
+    given = jax.jit(lambda p, q, b: factored.module_mask_of(factored.parts(p, q, b, r5=r5)))
+    rebound = jax.jit(lambda p, q, b: factored.module_mask_of(factored.parts(p, q, b)))
+    saved, factored.ALL_CUT_VERTICES = factored.ALL_CUT_VERTICES, r5
+    try:
+        for s, mask in zip(states, expected):
+            assert np.array_equal(np.asarray(given(*s)), mask)
+            assert np.array_equal(np.asarray(rebound(*s)), mask)
+    finally:
+        factored.ALL_CUT_VERTICES = saved
+
+
 def test_cut_vertices_equal_tarjan_at_64_modules():
     """R5 beyond the 32-module bit sets: the JAX cut vertices equal the planners' Tarjan."""
     cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p)))
