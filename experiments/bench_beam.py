@@ -2,10 +2,12 @@
 several widths and best-of-K sampling, next to exact A* and the greedy planner, per suite.
 
     python experiments/bench_beam.py [--checkpoint DIR] [--suites experiments/suites/heldout-n8.json ...]
-        [--widths 1 4 16 64] [--samples 16] [--astar 20000] [--out out/bench/beam.json]
+        [--widths 1 4 16 64] [--samples 16] [--astar 20000] [--ranks logp ...] [--out out/bench/beam.json]
 
 For every policy search the program is compiled once on the first task (``compile_s``), then
 every task is planned on its own, as ``reconfig plan`` would, and timed (``time_per_task_s``).
+Beams of width > 1 run once per ``--ranks`` entry (``train.beam`` rankings, ``RANK:WEIGHT``
+with a value weight; the cost rankings need a cost model and are in bench_cost.py).
 Every plan is checked with ``rules.check_plan``. ``moves_vs_astar`` is the mean of ``moves /
 optimal`` over the tasks both solved; ``lower_bound`` the mean assignment bound of the starts;
 per row, ``lower`` is that bound's mean over the tasks the row solved and ``gap_vs_lower`` the
@@ -91,7 +93,8 @@ def with_gaps(rows: list[dict], lower: list[int]) -> list[dict]:
     return rows
 
 
-def bench_suite(path: str, checkpoint: str | None, widths, samples: int, node_budget: int) -> dict:
+def bench_suite(path: str, checkpoint: str | None, widths, samples: int, node_budget: int,
+                ranks=(("logp", 1.0),)) -> dict:
     from train.policy_planner import shipped_checkpoint
 
     name, entries = load_suite(path)
@@ -100,7 +103,8 @@ def bench_suite(path: str, checkpoint: str | None, widths, samples: int, node_bu
     rows, optimal = baselines(tasks, node_budget)
     lower = [astar(t, node_budget=0).lower_bound for t in tasks]
     for w in widths:
-        rows.append(policy_row(tasks, checkpoint, optimal, width=w))
+        for rank, weight in ranks if w > 1 else ranks[:1]:
+            rows.append(policy_row(tasks, checkpoint, optimal, width=w, rank=rank, value_weight=weight))
     if samples:
         rows.append(policy_row(tasks, checkpoint, optimal, samples=samples))
     return {"suite": name, "path": path, "n_modules": tasks[0].n_modules, "checkpoint": checkpoint,
@@ -131,12 +135,15 @@ def main(argv=None) -> int:
     parser.add_argument("--widths", type=int, nargs="+", default=[1, 4, 16, 64])
     parser.add_argument("--samples", type=int, default=16, help="best-of-K sampling row (0: none)")
     parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task (0: no A*)")
+    parser.add_argument("--ranks", nargs="+", default=["logp"],
+                        help="beam rankings (width > 1), RANK or RANK:WEIGHT (value weight), e.g. logp+distance:2")
     parser.add_argument("--out", default="out/bench/beam.json")
     args = parser.parse_args(argv)
+    ranks = [(r.split(":")[0], float(r.split(":")[1]) if ":" in r else 1.0) for r in args.ranks]
 
     results = []
     for path in args.suites:
-        results.append(bench_suite(path, args.checkpoint, args.widths, args.samples, args.astar))
+        results.append(bench_suite(path, args.checkpoint, args.widths, args.samples, args.astar, ranks))
         print_suite(results[-1])
     write_record(args.out, suites=results)
     return 0

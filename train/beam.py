@@ -7,7 +7,9 @@ a candidate's score is the cumulative log-probability of its path, the policy's 
 ``rank="logp+value"`` adds
 ``value_weight`` times the critic's value of the successor; ``rank="cost"`` ranks by a learned
 cost-to-go of the successor, ``train.cost_to_go``, ties by log-probability, and ``"logp+cost"``
-by the log-probability minus ``value_weight`` times it). ``jax.lax.top_k`` over the W x A
+by the log-probability minus ``value_weight`` times it; ``"logp+distance"`` by the
+log-probability minus ``value_weight`` times the successor's goal distance, its unmet goal
+entries, which steers the end game). ``jax.lax.top_k`` over the W x A
 candidate scores preselects ``preselect`` x W of them (8 W by default, by log-probability
 whatever the ranking); among those, duplicates of a better candidate and states already kept at
 an earlier depth (a closed set) are dropped, and the W best distinct successors form the next
@@ -47,7 +49,7 @@ from reconfig.core.task import SuiteEntry, Task
 from train.distributions import masked_logits
 from train.evaluate import revisit_mask
 
-RANKINGS = ("logp", "logp+value", "cost", "logp+cost")
+RANKINGS = ("logp", "logp+value", "cost", "logp+cost", "logp+distance")
 #: Rankings that need a cost-to-go model (``run_search``'s ``cost``).
 COST_RANKINGS = ("cost", "logp+cost")
 #: Candidates preselected by ``top_k`` per beam slot and refill round, before deduplication.
@@ -173,7 +175,10 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
     closed_ok = jnp.zeros((t_max + 1, w), bool).at[0, 0].set(True)
     solved0 = st.distance(task, task.positions, task.rotations) == 0
     ranking = None
-    if opt.rank != "logp":
+    if opt.rank == "logp+distance":
+        distance_many = jax.vmap(lambda p, q: st.distance(task, p, q))
+        ranking = lambda p, q, t, score: score - opt.value_weight * distance_many(p, q)  # noqa: E731
+    elif opt.rank != "logp":
         ranking = lambda p, q, t, score: _rank_key(opt, ac, params, cost_net, cost_params,  # noqa: E731
                                                    observe(p, q, t), score)
 
@@ -357,7 +362,8 @@ def describe(opt: SearchOptions) -> str:
         return f"best of {opt.samples} samples"
     if opt.width == 1:
         return "greedy"
-    notes = [n for n in (opt.rank != "logp" and opt.rank, opt.temperature != 1 and f"T {opt.temperature:g}",
+    weight = opt.rank != "logp" and opt.value_weight != 1 and f"weight {opt.value_weight:g}"
+    notes = [n for n in (opt.rank != "logp" and opt.rank, weight, opt.temperature != 1 and f"T {opt.temperature:g}",
                          not opt.refill and "no refill") if n]
     return f"beam {opt.width}" + (f" ({', '.join(notes)})" if notes else "")
 

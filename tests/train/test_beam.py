@@ -101,7 +101,8 @@ def test_the_beam_is_refilled_when_its_preselection_holds_only_duplicates(checkp
 
 
 @pytest.mark.parametrize("options", [{"beam": 1}, {"beam": 8}, {"beam": 8, "rank": "logp+value"},
-                                     {"beam": 8, "temperature": 2.0}, {"samples": 8}])
+                                     {"beam": 8, "rank": "logp+distance"}, {"beam": 8, "temperature": 2.0},
+                                     {"samples": 8}])
 def test_every_plan_passes_check_plan_and_reports_like_astar(checkpoint, options):
     for task in _tasks(4, count=3, depth=4, seed=20):
         result = planners.plan(task, "policy", checkpoint=checkpoint, **options)
