@@ -295,46 +295,87 @@ def transfer_plans(task: Task, before: rules.State, action, scene: Scene | None 
     return next(_planned_transfers(task, before, action, scene, None, Counter()), None) is not None
 
 
+#: Largest structure on which ``transfer_move`` takes the first foothold that plans, whatever
+#: the arm can walk to from there afterwards; above it a foothold that strands the arm
+#: (``strands``) is taken only where no other plans (heldout-n64 task 5: after its first move
+#: the arm could walk to 9 faces of 214 and every later move failed).
+KEEP_WALKABLE_ABOVE = 16
+#: Faces (the foothold included) an arm must be able to walk to after a transfer not to be
+#: stranded (task 5's pocket: 9; the other footholds of its first move reached 16 in at most
+#: three breadth-first expansions, about 1 s).
+MIN_WALKABLE_FACES = 16
+
+
+def strands(arm: ArmState, after: rules.State, dt: float) -> bool:
+    """Whether ``arm``, standing where a transfer left it on the structure ``after``, can walk
+    to fewer than ``MIN_WALKABLE_FACES`` faces (``walking.StepSearch``, searched only that far)."""
+    surf = surface.build_surface_map(after.positions, after.rotations)
+    search = StepSearch(arm, surf, after.positions.astype(np.float64), dt)
+    return not search.reaches(MIN_WALKABLE_FACES)
+
+
 def transfer_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
                   release_phase: str = "release", scene: Scene | None = None):
     """Execute one grasp-carry-release of ``action`` from a single foothold, walking there first;
     the release is recorded as ``release_phase`` (``relay`` when the module is only put down).
-    ``scene``: the ``Scene`` of ``before`` and ``arm`` (with ``rec.dt``) kept by the caller for
-    other transfers from there, or None for a new one."""
-    i = action[0]
+    The footholds are tried nearest first; above ``KEEP_WALKABLE_ABOVE`` modules one after which
+    the arm ``strands`` (checked once per foothold face) is kept aside and taken only if no other
+    works. ``scene``: the ``Scene`` of ``before`` and ``arm`` (with ``rec.dt``) kept by the caller
+    for other transfers from there, or None for a new one."""
     if not StateReach(before.positions, before.rotations).feasible(action):  # a necessary condition
         raise HandlingError("no single foothold reaches grasp and dock (ends out of reach: no free face reaches "
                             "all six key poses)")
     scene = Scene(before, arm, rec.dt) if scene is None else scene
     reasons: Counter[str] = Counter()
     dist = surface.hop_distances(scene.surf, arm.face)
+    keep_walkable = task.n_modules > KEEP_WALKABLE_ABOVE
+    stranding: dict[int, bool] = {}
+    aside = None
     for after, t, f, planned in _planned_transfers(task, before, action, scene, dist, reasons):
-        q_pre, approach, retreat, carry, dock, lift = planned
         try:
             steps = scene.walk(f)
             arm_there = walked(arm, steps)
-            to_pre = free_move(arm_there.frame, arm_there.q, q_pre, scene.cells, rec.dt)
+            to_pre = free_move(arm_there.frame, arm_there.q, planned[0], scene.cells, rec.dt)
         except HandlingError as err:
             key = str(err).split(":")[0]
             reasons[key] += 1
             continue
-        arm = record_walk(arm, steps, rec, move)
-        report.walking_steps += len(steps)
-        report.footholds.append(f)
-        rec.add(to_pre, "approach", arm, -1, move)
-        rec.add(approach, "approach", arm, -1, move)
-        rec.event("grasp", move, i, face=int(surface.face_id(i, lattice.POSES[before.rotations[i]][t.grasp_dir])))
-        rec.hold(dataclasses.replace(arm, q=approach[-1]), "grasp", i, move)
-        rec.add(retreat, "retreat", arm, i, move)
-        for seg in carry:
-            rec.add(seg, "carry", arm, i, move)
-        rec.add(dock, "dock", arm, i, move)
-        rec.event("release", move, i, cell=[int(x) for x in after.positions[i]])
-        rec.hold(dataclasses.replace(arm, q=dock[-1]), release_phase, -1, move)
-        rec.add(lift, release_phase, arm, -1, move)
-        return dataclasses.replace(arm, q=lift[-1]), after
+        chosen = (after, t, f, planned, steps, to_pre)
+        if keep_walkable:
+            if f not in stranding:
+                stranding[f] = strands(dataclasses.replace(arm_there, q=planned[5][-1]), after, rec.dt)
+            if stranding[f]:
+                aside = aside or chosen
+                continue
+        return _record_transfer(before, action, arm, rec, move, report, release_phase, *chosen)
+    if aside is not None:
+        return _record_transfer(before, action, arm, rec, move, report, release_phase, *aside)
     tried = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items())) or "no candidate foothold in reach"
     raise HandlingError(f"no single foothold reaches grasp and dock ({tried})")
+
+
+def _record_transfer(before: rules.State, action, arm: ArmState, rec: Recorder, move: int, report: MoveReport,
+                     release_phase: str, after: rules.State, t: Transfer, f: int, planned: tuple, steps: list,
+                     to_pre: np.ndarray):
+    """Record the walk to foothold ``f`` and the transfer ``planned`` there (``transfer_move``);
+    the arm standing there after the lift-off and the structure ``after``."""
+    i = action[0]
+    q_pre, approach, retreat, carry, dock, lift = planned
+    arm = record_walk(arm, steps, rec, move)
+    report.walking_steps += len(steps)
+    report.footholds.append(f)
+    rec.add(to_pre, "approach", arm, -1, move)
+    rec.add(approach, "approach", arm, -1, move)
+    rec.event("grasp", move, i, face=int(surface.face_id(i, lattice.POSES[before.rotations[i]][t.grasp_dir])))
+    rec.hold(dataclasses.replace(arm, q=approach[-1]), "grasp", i, move)
+    rec.add(retreat, "retreat", arm, i, move)
+    for seg in carry:
+        rec.add(seg, "carry", arm, i, move)
+    rec.add(dock, "dock", arm, i, move)
+    rec.event("release", move, i, cell=[int(x) for x in after.positions[i]])
+    rec.hold(dataclasses.replace(arm, q=dock[-1]), release_phase, -1, move)
+    rec.add(lift, release_phase, arm, -1, move)
+    return dataclasses.replace(arm, q=lift[-1]), after
 
 
 def carry_waypoints(surf_without, before: rules.State, i: int, j: int, k: int) -> list:

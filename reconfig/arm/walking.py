@@ -149,6 +149,13 @@ class StepSearch:
             face = previous
         return out[::-1]
 
+    def reaches(self, count: int) -> bool:
+        """Whether at least ``count`` faces (the start included) can be stood on by walking:
+        searches only until it knows."""
+        while len(self.reached) < count and self.frontier:
+            self._expand(self.frontier.popleft())
+        return len(self.reached) >= count
+
     def _expand(self, face: int) -> None:
         arm = self.reached[face][0]
         here = arm.frame[:3, 3]
