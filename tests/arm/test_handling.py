@@ -357,3 +357,48 @@ def test_relays_after_which_the_move_cannot_work_are_skipped_and_the_motion_is_t
         everything = run(*case)
         assert everything[0] == verdict and everything[2] == events
         np.testing.assert_array_equal(everything[1], q)
+
+
+def _task5_after_move0():
+    """heldout-n64's s41100 after its first arm-aware greedy move (module 48 onto face 5 of 13)."""
+    from reconfig.core.task import load_suite
+
+    _suite, entries = load_suite("experiments/suites/heldout-n64.json")
+    task = entries[4].task
+    return task, rules.apply(task, rules.State.of(task), (48, 13, 5, 0))
+
+
+def test_an_arm_left_in_a_pocket_strands_and_one_on_the_open_surface_does_not():
+    # where the handling's first foothold (face 172) left the arm after that move, a breadth-first
+    # search over walking steps reaches 9 faces of 214; from face 157 (also a foothold of the move)
+    # it reaches more than MIN_WALKABLE_FACES
+    from reconfig.arm import transfer
+
+    task, after = _task5_after_move0()
+    surf = surface.build_surface_map(after.positions, after.rotations)
+    q = np.array([0.0, 0.33667392511244554, -1.9847391027079642, -1.4935274759942745, -3.141592653589793])
+    pocket = recorder.ArmState(172, geometry.foothold_frame(surf, 172), q)
+    assert transfer.strands(pocket, after, DT)
+    assert not transfer.strands(recorder.ArmState(157, geometry.foothold_frame(surf, 157), np.zeros(5)), after, DT)
+
+
+def test_with_every_foothold_stranding_the_transfer_takes_the_first_as_without_the_check(monkeypatch):
+    # the check on (KEEP_WALKABLE_ABOVE 0) and no foothold of four modules can walk to
+    # MIN_WALKABLE_FACES faces: the first that plans is taken, the motion the same as unchecked
+    from reconfig.arm import transfer
+
+    cells = [[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0]]
+    task = parse_task({
+        "format": "reconfig-task/1", "name": "ell-4", "bounds": 4, "types": {"structure": None},
+        "modules": [{"type": "structure", "pos": c} for c in cells],
+        "goal": [{"type": "structure", "pos": c} for c in cells[:2] + [[1, 1, 0]] + cells[3:]],
+    })
+    move = (2, 1, 1, 0)  # the module at (2, 0, 0) onto the +y face of (1, 0, 0)
+    unchecked = handling.execute_plan(task, [move], dt=DT)
+    monkeypatch.setattr(transfer, "KEEP_WALKABLE_ABOVE", 0)
+    monkeypatch.setattr(transfer, "MIN_WALKABLE_FACES", 1000)
+    checked = handling.execute_plan(task, [move], dt=DT)
+    assert checked.report[0]["executable"]
+    drop = lambda reports: [{k: v for k, v in r.items() if k != "planning_time"} for r in reports]  # noqa: E731
+    assert drop(checked.report) == drop(unchecked.report)
+    np.testing.assert_array_equal(checked.q, unchecked.q)
