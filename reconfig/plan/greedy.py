@@ -15,7 +15,7 @@ state when a state has none left. With a model that has a dearer check of the mo
 to, ``confirmed`` (``feasibility.ArmAwareModel``: the handling's transfer planning), the options
 whose moves it confirms come first among the first ``CONFIRMED_OPTIONS``, the rejected ones last; with
 a model that ``keeps_cells_open`` (arm-aware, large structures), a checked move that would leave an
-empty goal cell with at most one free side is preceded by a confirmed move into that cell (or an
+empty goal cell with at most one free side (one fewer than before) is preceded by a confirmed move into that cell (or an
 exchange: a placed module of its type moves in, the mover takes its place), else deferred like a
 rejected one (``_Greedy.closing``, ``_Greedy.openings``). Visited states are never entered again (cycle avoidance),
 plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
@@ -185,14 +185,20 @@ class _Greedy:
         return wanted
 
     def closing(self, cells, rots, action) -> list[int]:
-        """The empty goal cells next to ``action``'s target cell that have two or more free sides
-        before it and at most one after it (those in ``unopened`` left out)."""
+        """The empty goal cells next to ``action``'s target cell that it leaves at most one free
+        side, fewer than before (two to one, or one to none: heldout-n64 task 3's (-2, 0, -1) had
+        one from the start), those in ``unopened`` left out."""
         model = self.model
         after = model.apply(cells, rots, action)[0]
         before_set, after_set, nb = set(cells), set(after), model.neighbours
-        return [y for y in nb[after[action[0]]] if y >= 0 and y in model.goal and y not in after_set
-                and y not in self.unopened
-                and sum(n not in before_set for n in nb[y]) >= 2 and sum(n not in after_set for n in nb[y]) <= 1]
+        closed = []
+        for y in nb[after[action[0]]]:
+            if y < 0 or y not in model.goal or y in after_set or y in self.unopened:
+                continue
+            free_after = sum(n not in after_set for n in nb[y])
+            if free_after <= 1 and free_after < sum(n not in before_set for n in nb[y]):
+                closed.append(y)
+        return closed
 
     def openings(self, cells, rots, value, goal_cells):
         """Paths that fill one of ``goal_cells`` first (cells a move would close): a move into

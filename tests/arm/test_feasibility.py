@@ -191,6 +191,30 @@ def test_greedy_fills_a_goal_cell_before_a_move_closes_it():
     assert [a[0] for a in greedy(task).actions] == [9, 10]
 
 
+def test_a_move_that_takes_the_last_free_side_of_a_goal_cell_closes_it():
+    # goal cell (1, 0, 0), for type a, has one free side from the start, (2, 0, 0); module 11
+    # (type s) moving there (onto the -y face of (2, 1, 0)) takes it: closing names the cell
+    # (heldout-n64 task 3: (-2, 0, -1)); a move away from it does not
+    from reconfig.plan.greedy import _Greedy
+
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (2, 1, 0)]
+    task = parse_task({
+        "format": "reconfig-task/1", "name": "last-side", "bounds": 6,
+        "types": {"core": None, "a": None, "s": None},
+        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
+        + [{"type": "a", "pos": [0, 2, 0]}, {"type": "s", "pos": [0, -2, 0]}],
+        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring + [(2, 0, 0)]]
+        + [{"type": "a", "pos": [1, 0, 0]}],
+    })
+    model = MoveModel(task)
+    cells, rots = model.start()
+    run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
+    into = lambda m, cell: next(a for a, t, _q in model.successors(cells, rots)  # noqa: E731
+                                if a[0] == m and model.decode(t) == cell)
+    assert [model.decode(y) for y in run.closing(cells, rots, into(11, (2, 0, 0)))] == [(1, 0, 0)]
+    assert run.closing(cells, rots, into(11, (3, 1, 0))) == []
+
+
 def test_arm_aware_model_plans_direct_moves_only_on_large_structures():
     # up to CONFIRM_DIRECT_ABOVE modules a move StateReach keeps directly is confirmed as it is;
     # above, by the handling's transfer planning (handling.plans), and greedy keeps cells open
