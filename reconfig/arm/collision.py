@@ -251,16 +251,17 @@ def carry_clear(base: np.ndarray, grip: np.ndarray, q0, q1, cells: np.ndarray) -
 
 def free_move(base: np.ndarray, q0, q1, cells: np.ndarray, dt: float) -> np.ndarray:
     """Samples of the empty arm from ``q0`` to ``q1``: one quintic if its links stay out of the
-    structure, else up to standing straight (pitch joints at zero), turn, and down; or
-    HandlingError."""
+    structure, else up to standing straight (pitch joints at zero), turn, and down, else by the
+    rest posture (every joint at zero: the rolls turn while the arm rises, which clears where
+    rising at fixed rolls hits; heldout-n64 task 7, after a relay); or HandlingError."""
     q0, q1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
     if not arm_hits(base, interpolate(q0, q1), cells):
         return traj.joint_segment(q0, q1, dt)
     up0, up1 = q0 * [1, 0, 0, 0, 1], q1 * [1, 0, 0, 0, 1]
-    via = [q0, up0, up1, q1]
-    if any(arm_hits(base, interpolate(a, b), cells) for a, b in zip(via, via[1:])):
-        raise HandlingError("arm blocked: its links would hit the structure on the way")
-    return np.vstack([traj.joint_segment(a, b, dt) for a, b in zip(via, via[1:]) if np.any(a != b)])
+    for via in ([q0, up0, up1, q1], [q0, np.zeros(5), q1]):
+        if not any(arm_hits(base, interpolate(a, b), cells) for a, b in zip(via, via[1:])):
+            return np.vstack([traj.joint_segment(a, b, dt) for a, b in zip(via, via[1:]) if np.any(a != b)])
+    raise HandlingError("arm blocked: its links would hit the structure on the way")
 
 
 def clear_line(start, end, q_start, dt: float, where: str, base, cells) -> np.ndarray:

@@ -402,3 +402,27 @@ def test_with_every_foothold_stranding_the_transfer_takes_the_first_as_without_t
     drop = lambda reports: [{k: v for k, v in r.items() if k != "planning_time"} for r in reports]  # noqa: E731
     assert drop(checked.report) == drop(unchecked.report)
     np.testing.assert_array_equal(checked.q, unchecked.q)
+
+
+def test_where_rising_at_fixed_rolls_hits_the_free_move_goes_by_the_rest_posture():
+    # heldout-n64's s41102 after three moves and a relay of module 34 (onto face 1 of module 16):
+    # the arm at face 215 as the relay's lift-off left it; standing straight up with its rolls as
+    # they are hits the structure, the quintic to the rest posture (rolls turning) does not
+    from reconfig.core.task import load_suite
+
+    _suite, entries = load_suite("experiments/suites/heldout-n64.json")
+    task = entries[6].task
+    state = rules.State.of(task)
+    for move in [(17, 6, 3, 0), (38, 1, 2, 0), (8, 3, 1, 0), (34, 16, 1, 0)]:
+        state = rules.apply(task, state, move)
+    surf = surface.build_surface_map(state.positions, state.rotations)
+    cells = state.positions.astype(float)
+    base = geometry.foothold_frame(surf, 215)
+    q0 = np.array([3 * np.pi / 2, -0.590889395726121, -1.6620339669185566, -0.8886692909451153, np.pi / 2])
+    up = q0 * [1, 0, 0, 0, 1]
+    assert collision.arm_hits(base, collision.interpolate(q0, up), cells)
+    assert not collision.arm_hits(base, collision.interpolate(q0, np.zeros(5)), cells)
+    samples = collision.free_move(base, q0, up, cells, DT)
+    np.testing.assert_allclose(samples[-1], up)
+    assert not collision.arm_hits(base, samples, cells)
+    assert np.abs(samples).sum(axis=1).min() < 1e-9  # by the rest posture
