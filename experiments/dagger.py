@@ -16,7 +16,8 @@ greedy's plan from each (``reconfig experts --source greedy``, ``--workers`` pro
 state within ``--time-budget`` s), and clones ``--bc-steps`` Adam steps (a fresh Adam state) of
 the aggregated data from the current parameters. Round 0 also labels the training tasks' starts.
 The rounds are run folders ``RUNS/roundR`` and the labelled data is saved under ``RUNS/data``:
-where ``RUNS`` holds rounds, ``--rounds`` more go on from the last one and all of its data. After every ``--eval-every``-th round and the last one the
+where ``RUNS`` holds rounds, ``--rounds`` more go on from the last one and all of its data (a
+round stopped after its labels were saved clones those again). After every ``--eval-every``-th round and the last one the
 policy is planned greedily and with each beam width of ``--widths`` on the held-out suites
 (``bench_beam.policy_row``, plans checked with the rules; moves against greedy's;
 ``--eval-start``: the start's too), and the record is rewritten, so a stopped run keeps its
@@ -53,6 +54,26 @@ def relabel(name: str, entries, workers: int, time_budget: float) -> list:
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
         return list(pool.map(build_experts, [f"{name}-{c}" for c in range(len(chunks))], chunks,
                              ["greedy"] * len(chunks), [{"time_budget": time_budget}] * len(chunks)))
+
+
+def label_round(r: int, policy, entries, args) -> tuple[list, dict]:
+    """Round ``r``'s labels: the greedy rollouts of ``policy`` on ``entries``, up to
+    ``args.states`` states spread over each (and in round 0 the starts) relabelled by greedy."""
+    t0 = time.perf_counter()
+    out = policy.evaluate([e.task for e in entries])
+    train_solved = float(out["solved"].mean())
+    states = visited_states(policy, entries, args.states, spread=True, rollouts=out)
+    labelled = (list(entries) if r == 0 else []) + states
+    rollout_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    parts = relabel(f"dagger-r{r}", labelled, args.workers, args.time_budget)
+    label_s = time.perf_counter() - t0
+    print(f"round {r}: policy solves {100 * train_solved:.1f} % of {len(entries)} training tasks; "
+          f"{len(states)} visited states, {sum(int(p.arrays['solved'].sum()) for p in parts)} of {len(labelled)} "
+          f"labelled by greedy ({sum(p.n_steps for p in parts)} pairs, rollouts {rollout_s:.0f} s, labels "
+          f"{label_s:.0f} s)", flush=True)
+    return parts, {"train_solved_before": train_solved, "visited_states": len(states), "labelled": len(labelled),
+                   "rollout_s": rollout_s, "label_s": label_s}
 
 
 def heldout_rows(run: str, heldout, widths) -> dict:
@@ -105,6 +126,7 @@ def main(argv=None) -> int:
         plans = [greedy(t) for t in tasks]
         heldout.append((name, tasks, [len(p.actions) if p.solved else None for p in plans]))
         print(f"{name}: greedy solves {sum(p.solved for p in plans)} of {len(plans)}", flush=True)
+
     def record(rounds):
         write_record(args.out, benchmark="dagger", args=vars(args), start=start, rounds=rounds,
                      greedy_mean_moves={name: statistics.fmean(m for m in optimal if m) for name, _t, optimal in heldout})
@@ -119,7 +141,7 @@ def main(argv=None) -> int:
     policy = Policy.load(args.start if first == 0 else runs / f"round{done}")
     if first:
         print(f"going on from {runs / f'round{done}'}", flush=True)
-    data = [load_experts(f) for f in sorted(saved.glob("*.npz"))]
+    data = [load_experts(f) for r in range(first) for f in sorted(saved.glob(f"r{r}-c*.npz"))]
     saved.mkdir(parents=True, exist_ok=True)
     rounds, evaluating = [], 0.0 if args.eval_every == 1 else args.eval_seconds
     for r in range(first, first + args.rounds):
@@ -127,29 +149,25 @@ def main(argv=None) -> int:
         if args.seconds and rounds and spent + spent / len(rounds) + evaluating > args.seconds:
             print(f"stopping before round {r}: {spent:.0f} s spent, --seconds {args.seconds:.0f}", flush=True)
             break
-        t0 = time.perf_counter()
-        out = policy.evaluate([e.task for e in entries])
-        train_solved = float(out["solved"].mean())
-        states = visited_states(policy, entries, args.states, spread=True, rollouts=out)
-        labelled = (list(entries) if r == 0 else []) + states
-        rollout_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        parts = relabel(f"dagger-r{r}", labelled, args.workers, args.time_budget)
-        label_s = time.perf_counter() - t0
+        labelled_before = sorted(saved.glob(f"r{r}-c*.npz")) if (saved / f"r{r}.done").exists() else []
+        if labelled_before:  # the round was stopped after its labels: clone them again
+            parts = [load_experts(f) for f in labelled_before]
+            stats = {"train_solved_before": None, "visited_states": None, "labelled": None, "rollout_s": 0.0,
+                     "label_s": 0.0}
+            print(f"round {r}: its {len(parts)} saved label files", flush=True)
+        else:
+            parts, stats = label_round(r, policy, entries, args)
+            for c, part in enumerate(parts):
+                save_experts(part, saved / f"r{r}-c{c:03d}.npz")
+            (saved / f"r{r}.done").touch()
         data += parts
-        for c, part in enumerate(parts):
-            save_experts(part, saved / f"r{r}-c{c:03d}.npz")
-        new_pairs = sum(p.n_steps for p in parts)
-        solved = sum(int(p.arrays["solved"].sum()) for p in parts)
-        print(f"round {r}: policy solves {100 * train_solved:.1f} % of {len(entries)} training tasks; "
-              f"{len(states)} visited states, {solved} of {len(labelled)} labelled by greedy ({new_pairs} pairs, "
-              f"rollouts {rollout_s:.0f} s, labels {label_s:.0f} s)", flush=True)
+        stats.update(new_pairs=sum(p.n_steps for p in parts),
+                     labelled_solved=sum(int(p.arrays["solved"].sum()) for p in parts))
         run = Path(args.runs) / f"round{r}"
         config = bc_config(args.config, run, args.bc_steps, args.batch_size, args.lr)
         result = clone(config, data, run, args.seed + r, start=policy.params)
         policy = Policy.load(run)
-        result.update(round=r, train_solved_before=train_solved, visited_states=len(states), labelled=len(labelled),
-                      labelled_solved=solved, new_pairs=new_pairs, rollout_s=rollout_s, label_s=label_s)
+        result.update(round=r, **stats)
         print(f"  BC {result['train_s']:.0f} s on {result['pairs']} pairs: loss {result['final_bc_loss']:.3f}, "
               f"accuracy {result['final_bc_accuracy']:.3f}", flush=True)
         if (r + 1) % args.eval_every == 0 or r == first + args.rounds - 1:
