@@ -114,7 +114,7 @@ def bench_suite(path: str, checkpoint: str | None, widths, samples: int, node_bu
 def print_suite(result: dict, print_fn=print) -> None:
     print_fn(f"\n{result['suite']} ({len(result['rows'][0]['moves'])} tasks, N = {result['n_modules']}, "
              f"mean assignment lower bound {result['lower_bound']:.2f}; checkpoint {result['checkpoint']})")
-    print_fn(f"{'planner':<34} {'solved':>7} {'moves':>6} {'vs A*':>6} {'lower':>6} {'<=gap':>6} {'s/task':>7} "
+    print_fn(f"{'planner':<44} {'solved':>7} {'moves':>6} {'vs A*':>6} {'lower':>6} {'<=gap':>6} {'s/task':>7} "
              f"{'nodes':>7} {'compile':>8}")
     for r in result["rows"]:
         ratio = "-" if r["moves_vs_astar"] is None else f"{r['moves_vs_astar']:.3f}"
@@ -123,7 +123,7 @@ def print_suite(result: dict, print_fn=print) -> None:
         gap = "-" if r.get("gap_vs_lower") is None else f"{100 * r['gap_vs_lower']:.1f}%"
         nodes = f"{r['mean_nodes']:.0f}" if "mean_nodes" in r else "-"
         comp = f"{r['compile_s']:.1f}s" if "compile_s" in r else "-"
-        print_fn(f"{r['planner']:<34} {100 * r['success_rate']:>6.1f}% {moves:>6} {ratio:>6} {lower:>6} {gap:>6} "
+        print_fn(f"{r['planner']:<44} {100 * r['success_rate']:>6.1f}% {moves:>6} {ratio:>6} {lower:>6} {gap:>6} "
                  f"{r['time_per_task_s']:>7.3f} {nodes:>7} {comp:>8}")
 
 
