@@ -1,7 +1,7 @@
 """Train a shipped policy, evaluate it on its held-out suites, and install the minimal checkpoint.
 
     python experiments/ship_policy.py experiments/ship-n16.toml [--set key=value ...]
-        [--run runs/ship-n16] [--skip-train] [--widths 1 4 16 64] [--astar 20000]
+        [--run runs/ship-n16] [--skip-train [--trained-by COMMAND]] [--widths 1 4 16 64] [--astar 20000]
         [--dest experiments/checkpoints]
 
 1. ``reconfig train --config CONFIG --set ... --out RUN`` (resumes RUN unless ``--fresh``);
@@ -99,7 +99,12 @@ def main(argv=None) -> int:
     parser.add_argument("--astar", type=int, default=20000, help="A* node budget per task (0: no A*)")
     parser.add_argument("--dest", default=str(ROOT / "experiments" / "checkpoints"))
     parser.add_argument("--no-install", action="store_true", help="train and evaluate only")
+    parser.add_argument("--trained-by", default=None, metavar="COMMAND",
+                        help="with --skip-train: the command that made the run, when not reconfig train "
+                             "(e.g. experiments/dagger.py)")
     args = parser.parse_args(argv)
+    if args.trained_by and not args.skip_train:
+        parser.error("--trained-by names the command of an existing run: use it with --skip-train")
 
     from train import config as train_config
     from train.loop import run as train_run
@@ -122,8 +127,8 @@ def main(argv=None) -> int:
         results[-1]["path"] = path
         print_suite(results[-1])
     sets = [f"--set '{o}'" for o in args.overrides]
-    command = " ".join(["reconfig train --config", args.config, *sets, "--out", str(run)] if args.skip_train
-                       else ["python experiments/ship_policy.py", args.config, *sets])
+    command = args.trained_by or " ".join(["reconfig train --config", args.config, *sets, "--out", str(run)]
+                                          if args.skip_train else ["python experiments/ship_policy.py", args.config, *sets])
     import jax
 
     write_json_atomic(run / "ship-results.json", {"command": command, "device": str(jax.devices()[0]),
