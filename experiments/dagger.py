@@ -92,7 +92,7 @@ def heldout_rows(run: str, heldout, widths) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     here = Path(__file__).resolve().parent
-    parser.add_argument("--config", default=str(here / "scale-n64.toml"), help="train config (network, env)")
+    parser.add_argument("--config", default="experiments/scale-n64.toml", help="train config (network, env)")
     parser.add_argument("--start", default=str(here / "checkpoints" / "n64"), help="run folder to start from")
     parser.add_argument("--tasks", default="out/dagger/train-n64.json", help="training tasks (a suite)")
     parser.add_argument("--rounds", type=int, default=3)
