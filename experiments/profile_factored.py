@@ -9,12 +9,12 @@ structure of ``bench_scaling_n`` (a random typed polycube), a different walk per
 differ as they do in training (the R5 fixed points run until the batch's slowest lane is done).
 Pieces: ``neighbourhood`` (cell look-ups: sort + 24N binary searches), ``cut_vertices`` (R5 of
 every module, five fixed points), ``cut_vertices_bits`` and ``cut_vertices_matmul`` (the same by
-bit-set searches or 0/1 matrix products, GPU candidates the env does not use), ``separates`` (R5 of one module: the step's rule check),
-``parts`` (all the per-module words: the observation's masks; ``parts_bits`` / ``parts_matmul``
-with those R5 forms), ``action_legal`` (the step's
-whole rule check), ``random_move`` (masks and a draw), ``observation`` (``Env.observation_of``)
-and ``env.step`` (rule check, move, reward, next observation; the lane's legal move;
-``env.step_bits`` / ``env.step_matmul`` with the env's R5 rebound to those forms). Per piece: ms per batch (best of
+bit-set searches or 0/1 matrix products, GPU candidates the env does not use), ``separates`` (R5 of
+one module: the step's rule check), ``parts`` (all the per-module words: the observation's masks;
+``parts_bits`` / ``parts_matmul`` with those R5 forms), ``action_legal`` (the step's whole rule
+check), ``random_move`` (masks and a draw), ``observation`` (``Env.observation_of``) and
+``env.step`` (rule check, move, reward, next observation; the lane's legal move; ``env.step_bits``
+/ ``env.step_matmul`` with the env's R5 rebound to those forms). Per piece: ms per batch (best of
 ``--repeats`` after a compile), and lanes per second. Prints a table and writes JSON.
 """
 
