@@ -51,7 +51,7 @@ stage() {
            --astar 0 --out $out/scale64.json; tar czf $out/scale64.tgz runs/scale-n64" ;;
     dagger64) set -- bash -c "[ -f out/dagger/dagger64.tgz ] && tar xzf out/dagger/dagger64.tgz; \
            timeout -k 10 -s INT $((limit - 30)) python experiments/dagger.py --tasks out/dagger/train-n64.json \
-           --rounds 4 --states 4 --workers $(( $(nproc) - 2 )) --seconds $((limit - 80)) --runs runs/dagger-n64 \
+           --rounds 4 --states 4 --bc-steps 2500 --workers $(( $(nproc) - 2 )) --seconds $((limit - 80)) --runs runs/dagger-n64 \
            --out $out/dagger64.json; tar czf $out/dagger64.tgz runs/dagger-n64" ;;
     ship16|ship32) n=${name#ship}; set -- bash -c "timeout -s INT $((limit * 2 / 3)) python -m reconfig train \
            --config experiments/ship-n$n.toml --out runs/ship-n$n; python experiments/ship_policy.py \
