@@ -158,8 +158,10 @@ def visited_states(run, entries, per_task: int, spread: bool = False, rollouts=N
     for task, actions, moves in zip(tasks, out["actions"], out["moves"]):
         seen, states = set(), []
         for k, state in enumerate(rules.replay(task, [rules.unflatten(task, int(a)) for a in actions[:int(moves)]])[1:]):
+            if len(states) == per_task and not spread:
+                break
             key = (state.positions.tobytes(), state.rotations.tobytes())
-            if (len(states) == per_task and not spread) or key in seen or rules.distance(task, state) == 0:
+            if key in seen or rules.distance(task, state) == 0:
                 continue
             seen.add(key)
             states.append((k, state))

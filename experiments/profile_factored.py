@@ -40,6 +40,9 @@ from envs import factored  # noqa: E402
 from envs import state as st  # noqa: E402
 from reconfig.core import moves  # noqa: E402
 
+#: The R5 forms compared with the env's (``*_bits``, ``*_matmul`` pieces).
+R5_FORMS = {"bits": factored.cut_vertices_bits, "matmul": factored.cut_vertices_matmul}
+
 
 def walked_batch(task, batch: int, walk: int, seed: int = 0):
     """``(positions, rotations, action)`` of ``batch`` structures, each ``walk`` random legal
@@ -74,8 +77,8 @@ def pieces(env, task):
         "cut_vertices_matmul": lambda p, q, key, move: factored.cut_vertices_matmul(factored.module_neighbours(p)),
         "separates": lambda p, q, key, move: factored.separates(factored.module_neighbours(p), move[0]),
         "parts": lambda p, q, key, move: factored.parts(p, q, bounds),
-        "parts_bits": lambda p, q, key, move: factored.parts(p, q, bounds, r5=factored.cut_vertices_bits),
-        "parts_matmul": lambda p, q, key, move: factored.parts(p, q, bounds, r5=factored.cut_vertices_matmul),
+        "parts_bits": lambda p, q, key, move: factored.parts(p, q, bounds, r5=R5_FORMS["bits"]),
+        "parts_matmul": lambda p, q, key, move: factored.parts(p, q, bounds, r5=R5_FORMS["matmul"]),
         "action_legal": lambda p, q, key, move: factored.action_legal(p, q, bounds, *move[:3]),
         "random_move": lambda p, q, key, move: factored.random_move(key, p, q, bounds, 1),
         "observation": lambda p, q, key, move: env.observation_of(task, p, q, jnp.int32(0)),
@@ -88,9 +91,8 @@ def pieces(env, task):
 @contextlib.contextmanager
 def env_r5(name: str):
     """``env.step_bits`` / ``env.step_matmul``: the env traced with that R5 (``factored.ALL_CUT_VERTICES``)."""
-    forms = {"env.step_bits": factored.cut_vertices_bits, "env.step_matmul": factored.cut_vertices_matmul}
     saved = factored.ALL_CUT_VERTICES
-    factored.ALL_CUT_VERTICES = forms.get(name, saved)
+    factored.ALL_CUT_VERTICES = R5_FORMS.get(name.removeprefix("env.step_"), saved)
     try:
         yield
     finally:
