@@ -35,7 +35,8 @@ from train.runner import Runner, from_legacy, legacy_tree
 
 def _manager(run_dir: str | Path, max_to_keep: int = 2) -> ocp.CheckpointManager:
     options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
-    return ocp.CheckpointManager(Path(run_dir).absolute() / "checkpoints", options=options, item_names=("state", "policy"))
+    handlers = {name: ocp.StandardCheckpointHandler() for name in ("state", "policy")}
+    return ocp.CheckpointManager(Path(run_dir).absolute() / "checkpoints", options=options, item_handlers=handlers)
 
 
 def save_config(run_dir: str | Path, config: Config) -> None:
@@ -191,8 +192,17 @@ class Checkpointer:
         self.manager.close()
 
 
+def restore_numpy(manager: ocp.CheckpointManager, step: int, item: str) -> Any:
+    """Item ``item`` of ``step`` as NumPy arrays, whatever devices it was saved from: restoring the
+    saved sharding instead fails across machines (a CPU-saved checkpoint on a GPU host is a
+    "topology mismatch" in orbax 0.12.4). ``manager`` needs a handler for ``item``."""
+    saved = getattr(manager.item_metadata(step), item)
+    target = jax.tree.map(lambda leaf: np.zeros(leaf.shape, leaf.dtype), getattr(saved, "tree", saved))
+    return getattr(manager.restore(step, args=ocp.args.Composite(**{item: ocp.args.StandardRestore(target)})), item)
+
+
 def load_policy(run_dir: str | Path) -> tuple[Config, dict[str, Any]]:
-    """Config and the latest saved policy item (``params`` of seed 0, ``n_modules``, ``n_rolls``)."""
+    """Config and the latest saved policy item (``params`` of seed 0) as NumPy arrays."""
     config = load_config(run_dir)
     if not (Path(run_dir) / "checkpoints").is_dir():
         raise FormatError(f"{run_dir}: no checkpoint saved yet (no checkpoints/ folder)")
@@ -202,7 +212,7 @@ def load_policy(run_dir: str | Path) -> tuple[Config, dict[str, Any]]:
         if step is None:
             raise FormatError(f"{run_dir}: no checkpoint saved yet")
         with _restoring(Path(run_dir) / "checkpoints" / str(step)):
-            policy = manager.restore(step, args=ocp.args.Composite(policy=ocp.args.StandardRestore())).policy
+            policy = restore_numpy(manager, step, "policy")
     finally:
         manager.close()
     if not isinstance(policy, dict) or "params" not in policy:

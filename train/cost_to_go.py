@@ -34,7 +34,7 @@ from envs import state as st
 from envs.observation import observe
 from reconfig.core.io import FormatError, write_json_atomic
 from reconfig.core.task import Task
-from train.checkpoint import unreadable
+from train.checkpoint import restore_numpy, unreadable
 from train.config import NetworkConfig
 from train.cost_data import VOCABULARIES, LabelledStates, label_states, training_tasks
 from train.networks import AttentionCritic, EnvSpec
@@ -318,7 +318,7 @@ def fit(config: CostConfig, data: LabelledStates, rows: np.ndarray, print_fn=pri
 def _manager(run_dir: Path) -> ocp.CheckpointManager:
     return ocp.CheckpointManager(run_dir.absolute() / "checkpoints",
                                  options=ocp.CheckpointManagerOptions(max_to_keep=1, create=True),
-                                 item_names=("cost",))
+                                 item_handlers={"cost": ocp.StandardCheckpointHandler()})
 
 
 def save_cost_model(run_dir: str | Path, config: CostConfig, n_rolls: int, params, step: int,
@@ -369,7 +369,7 @@ def load_cost_model(run_dir: str | Path) -> CostModel:
             raise FormatError(f"{run_dir}: no checkpoint saved")
         where = run / "checkpoints" / str(step)
         try:
-            params = manager.restore(step, args=ocp.args.Composite(cost=ocp.args.StandardRestore())).cost
+            params = restore_numpy(manager, step, "cost")
         except (ValueError, KeyError, OSError) as err:
             raise unreadable(where, err) from None
     finally:
