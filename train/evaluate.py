@@ -30,18 +30,22 @@ class FixedTask:
 
 
 def revisit_mask(positions, rotations, history_p, history_q, seen, n_rolls: int) -> jax.Array:
-    """(A,) bool: False for the moves whose resulting configuration is one of the ``seen``
-    entries of the history (T, N, 3) / (T, N); moves change only the mover, so a history entry
-    matches when every other module agrees and the mover lands on its cell and rotation there."""
-    n = positions.shape[0]
-    same = jnp.all(history_p == positions[None], axis=-1) & (history_q == rotations[None])  # (T, N)
-    others = (jnp.sum(same, axis=1, keepdims=True) - same) == n - 1  # all but module i agree
+    """(A,) bool: False for the legal moves whose resulting configuration is one of the ``seen``
+    entries of the history (T, N, 3) / (T, N). Moves change only the mover, so an entry that
+    differs from the present in exactly one module i blocks just the moves of i onto that
+    entry's cell and pose: T * N * 6 * R work a step, not T * N * N * 6 * R. (An entry equal to
+    the present blocks nothing: no legal move leaves the configuration as it is.)"""
+    n, steps = positions.shape[0], history_p.shape[0]
+    differs = jnp.any(history_p != positions[None], axis=-1) | (history_q != rotations[None])  # (T, N)
+    one = seen & (jnp.sum(differs, axis=1) == 1)  # (T,)
+    mover = jnp.argmax(differs, axis=1)  # (T,)
+    cell, pose = history_p[jnp.arange(steps), mover], history_q[jnp.arange(steps), mover]  # (T, 3), (T,)
     direction, target = moves.all_targets(positions, rotations)  # (N_j, 6), (N_j, 6, 3)
     turned = moves.all_turned(rotations, direction, n_rolls)  # (N_i, N_j, 6, R)
-    cell = jnp.all(history_p[:, :, None, None, :] == target[None, None], axis=-1)  # (T, N_i, N_j, 6)
-    pose = history_q[:, :, None, None, None] == turned[None]  # (T, N_i, N_j, 6, R)
-    hit = (seen[:, None] & others)[:, :, None, None, None] & cell[..., None] & pose
-    return ~jnp.any(hit, axis=0).reshape(-1)
+    lands = one[:, None, None] & jnp.all(target[None] == cell[:, None, None], axis=-1)  # (T, N_j, 6)
+    hit = lands[..., None] & (turned[mover] == pose[:, None, None, None])  # (T, N_j, 6, R)
+    blocked = jnp.zeros((n,) + hit.shape[1:], jnp.int32).at[mover].add(hit)  # (N_i, N_j, 6, R)
+    return (blocked == 0).reshape(-1)
 
 
 def episodes(env: Env, logits_fn: Callable, params, tasks: st.TaskArrays, key: jax.Array, max_steps: int,

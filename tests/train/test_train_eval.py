@@ -9,21 +9,30 @@ from train.evaluate import revisit_mask, reward_curve, summary
 
 
 @pytest.mark.parametrize("roll", [False, True])
-def test_revisit_mask_blocks_exactly_the_moves_back_to_a_seen_configuration(roll):
-    task = generate.scrambled_task(3, 5, 3, roll_actions=roll).task
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_revisit_mask_blocks_exactly_the_moves_back_to_a_seen_configuration(roll, seed):
+    """History: the present, three successors, a two-move configuration and an unseen slot; every
+    legal move is blocked exactly when the NumPy rules say it lands on a seen entry."""
+    task = generate.scrambled_task(6, 8, 3 + seed, roll_actions=roll).task
     state = rules.State.of(task)
     legal = np.argwhere(rules.legal_mask(task, state))
-    after = rules.apply(task, state, legal[len(legal) // 2])
-    history_p = jnp.asarray(np.stack([state.positions, after.positions, np.zeros_like(state.positions)]), jnp.int32)
-    history_q = jnp.asarray(np.stack([state.rotations, after.rotations, np.zeros_like(state.rotations)]), jnp.int32)
-    seen = jnp.array([True, True, False])
+    rng = np.random.default_rng(seed)
+    after = [rules.apply(task, state, legal[k]) for k in rng.choice(len(legal), 3, replace=False)]
+    later = rules.apply(task, after[0], np.argwhere(rules.legal_mask(task, after[0]))[0])
+    history = [state, *after, later, after[1]]
+    seen = jnp.array([True, True, True, True, True, False])
     mask = np.asarray(revisit_mask(jnp.asarray(state.positions, jnp.int32), jnp.asarray(state.rotations, jnp.int32),
-                                   history_p, history_q, seen, task.n_rolls))
+                                   jnp.asarray(np.stack([h.positions for h in history]), jnp.int32),
+                                   jnp.asarray(np.stack([h.rotations for h in history]), jnp.int32), seen,
+                                   task.n_rolls))
+    seen_keys = {(h.positions.tobytes(), h.rotations.tobytes()) for h, s in zip(history, seen) if s}
+    blocked = 0
     for action in legal:
         nxt = rules.apply(task, state, action)
-        again = np.array_equal(nxt.positions, after.positions) and np.array_equal(nxt.rotations, after.rotations)
+        again = (nxt.positions.tobytes(), nxt.rotations.tobytes()) in seen_keys
         assert mask[rules.flat_index(task, action)] == (not again)
-    assert (~mask).sum() >= 1
+        blocked += again
+    assert blocked >= 3
 
 
 def test_summary_and_reward_curve():
