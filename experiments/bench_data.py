@@ -155,13 +155,13 @@ def visited_states(run, entries, per_task: int, spread: bool = False, rollouts=N
     tasks = [e.task for e in entries]
     out = policy.evaluate(tasks) if rollouts is None else rollouts
     visited = []
-    for task, actions, moves in zip(tasks, out["actions"], out["moves"]):
+    for task, actions, moves, distance in zip(tasks, out["actions"], out["moves"], out["distance"]):
         seen, states = set(), []
         for k, state in enumerate(rules.replay(task, [rules.unflatten(task, int(a)) for a in actions[:int(moves)]])[1:]):
             if len(states) == per_task and not spread:
                 break
             key = (state.positions.tobytes(), state.rotations.tobytes())
-            if key in seen or rules.distance(task, state) == 0:
+            if key in seen or distance[k + 1] == 0:  # the env's unmet goal entries after move k
                 continue
             seen.add(key)
             states.append((k, state))
