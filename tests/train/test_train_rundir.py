@@ -161,3 +161,19 @@ def test_a_ctrl_c_swallowed_in_a_gc_callback_still_stops_the_loop():
         finally:
             gc.callbacks.remove(callback)
         assert interrupted()
+
+
+def test_a_policy_saved_on_a_gpu_loads_as_numpy_on_this_host():
+    """The shipped n64 was saved on a GPU (its shardings name cuda:0); restoring them on a CPU
+    host is orbax's "Topology mismatch", so ``load_policy`` reads NumPy arrays instead."""
+    import jax
+    import numpy as np
+
+    from train.checkpoint import load_policy
+
+    shipped = Path(__file__).resolve().parents[2] / "experiments" / "checkpoints" / "n64"
+    assert "cuda:0" in (shipped / "checkpoints" / "1" / "policy" / "_sharding").read_text()
+    config, item = load_policy(shipped)
+    leaves = jax.tree.leaves(item["params"])
+    assert leaves and all(isinstance(leaf, np.ndarray) for leaf in leaves)
+    assert config.network.kind == "attention"
