@@ -8,8 +8,10 @@ For every policy search the program is compiled once on the first task (``compil
 every task is planned on its own, as ``reconfig plan`` would, and timed (``time_per_task_s``).
 Beams of width > 1 run once per ``--ranks`` entry (``train.beam`` rankings, ``RANK:WEIGHT``
 with a value weight; the cost rankings need a cost model and are in bench_cost.py).
-Every plan is checked with ``rules.check_plan``. ``moves_vs_astar`` is the mean of ``moves /
-optimal`` over the tasks both solved; ``lower_bound`` the mean assignment bound of the starts;
+A solved policy plan is shortened as ``reconfig plan`` gives it (``Policy.shorten``, timed with
+the search); ``found_moves`` are the lengths before. Every plan is checked with
+``rules.check_plan``. ``moves_vs_astar`` is the mean of ``moves / optimal`` over the tasks both
+solved; ``lower_bound`` the mean assignment bound of the starts;
 per row, ``lower`` is that bound's mean over the tasks the row solved and ``gap_vs_lower`` the
 mean of ``moves / bound - 1`` over them, which bounds the gap to the optimum where A* gives up.
 Prints a table and writes JSON (read by experiments/fig_beam.py). Default checkpoint: the
@@ -69,18 +71,23 @@ def policy_row(tasks, checkpoint: str, optimal, cost_checkpoint: str | None = No
     t0 = time.perf_counter()
     policy.search(tasks[:1], opt, cost_checkpoint=cost_checkpoint)
     compile_s = time.perf_counter() - t0
-    lengths, seconds, nodes = [], [], []
+    lengths, found, seconds, nodes = [], [], [], []
     for task in tasks:
         t0 = time.perf_counter()
         out = policy.search([task], opt, cost_checkpoint=cost_checkpoint)
-        seconds.append(time.perf_counter() - t0)
-        actions = [rules.unflatten(task, int(a)) for a in out["actions"][0][: out["moves"][0]]]
+        actions = policy.found_actions(task, out)
         ok = bool(out["solved"][0]) and rules.check_plan(task, actions).ok
-        lengths.append(len(actions) if ok else None)
+        shortened = policy.shorten(task, actions) if ok else None
+        seconds.append(time.perf_counter() - t0)
+        ok = ok and rules.check_plan(task, shortened).solved
+        lengths.append(len(shortened) if ok else None)
+        found.append(len(actions) if ok else None)
         nodes.append(int(out["nodes"][0]))
+    solved_found = [m for m in found if m is not None]
     return _row(f"policy {describe(opt)}", lengths, seconds, optimal, compile_s=compile_s,
                 mean_nodes=statistics.fmean(nodes), width=opt.width, samples=opt.samples, rank=opt.rank,
-                refill=opt.refill, temperature=opt.temperature)
+                refill=opt.refill, temperature=opt.temperature, found_moves=found,
+                mean_found_moves=statistics.fmean(solved_found) if solved_found else None)
 
 
 def with_gaps(rows: list[dict], lower: list[int]) -> list[dict]:

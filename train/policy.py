@@ -19,7 +19,9 @@ from envs.mask import MAX_MODULES
 from reconfig.arm.feasibility import with_arm_mask
 from reconfig.core import rules
 from reconfig.core.io import FormatError
+from reconfig.core.successors import MoveModel
 from reconfig.core.task import Plan, SuiteEntry, Task
+from reconfig.plan.shorten import shorten
 from train.beam import COST_RANKINGS, SearchOptions, run_search
 from train.checkpoint import load_config, load_policy, load_spec
 from train.config import Config
@@ -127,18 +129,30 @@ class Policy:
         return run_search(env.replace(source=None), self.network(env.n_modules), self.params, tasks, opt, seed, cost)
 
     def plan(self, task: Task, max_steps: int | None = None, cost_checkpoint: str | Path | None = None,
-             **options) -> Plan:
+             shortened: bool = True, **options) -> Plan:
         """The policy's plan for ``task`` as a ``Plan`` (planner ``policy``): the greedy rollout, or
         with ``width``/``samples`` (and ``rank``, ``value_weight``, ``temperature``) the search of
-        ``train.beam`` (``cost_checkpoint`` for the cost rankings). ``extra`` holds ``solved``,
-        ``checkpoint`` and ``nodes``; an unsolved plan (the step limit or a dead end) comes back
-        with ``solved: false``."""
+        ``train.beam`` (``cost_checkpoint`` for the cost rankings); a solved plan goes through
+        ``shorten`` unless ``shortened`` is False. ``extra`` holds ``solved``, ``checkpoint``,
+        ``nodes`` and ``found_moves`` (before the shortening); an unsolved plan (the step limit or
+        a dead end) comes back with ``solved: false``."""
         out = self.search([task], self.search_options(max_steps, **options), cost_checkpoint=cost_checkpoint)
-        moves = int(out["moves"][0])
-        actions = tuple(rules.unflatten(task, int(a)) for a in out["actions"][0][:moves])
-        check = rules.check_plan(task, actions)
-        return Plan(task.name, "policy", actions,
-                    {"solved": bool(check.solved), "checkpoint": str(self.run_dir), "nodes": int(out["nodes"][0])})
+        found = self.found_actions(task, out)
+        solved = bool(rules.check_plan(task, found).solved)
+        actions = self.shorten(task, found) if solved and shortened else found
+        return Plan(task.name, "policy", actions, {"solved": solved, "checkpoint": str(self.run_dir),
+                                                   "nodes": int(out["nodes"][0]), "found_moves": len(found)})
+
+    @staticmethod
+    def found_actions(task: Task, out: dict[str, np.ndarray], lane: int = 0) -> tuple:
+        """The moves that lane ``lane`` of a ``search``/``evaluate`` result took, as rule actions."""
+        return tuple(rules.unflatten(task, int(a)) for a in out["actions"][lane][:int(out["moves"][lane])])
+
+    def shorten(self, task: Task, actions) -> tuple:
+        """A solved plan of ``task`` with pairs of moves merged (``reconfig.plan.shorten``, as the
+        greedy planner does), or as it is for a policy trained under the arm mask, whose every
+        move the arm can make (merged moves would need that check again)."""
+        return tuple(actions) if self.config.env.arm_mask else shorten(MoveModel(task), actions)
 
 
 @functools.lru_cache(maxsize=4)

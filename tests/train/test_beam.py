@@ -114,6 +114,35 @@ def test_every_plan_passes_check_plan_and_reports_like_astar(checkpoint, options
         assert result.plan is None or result.plan.extra["nodes"] == result.nodes
 
 
+def test_a_solved_policy_plan_is_shortened_unless_the_policy_plans_under_the_arm_mask(checkpoint):
+    import dataclasses
+
+    from reconfig.core.successors import MoveModel
+    from reconfig.plan.shorten import shorten
+    from train.policy import Policy
+
+    policy = Policy.load(checkpoint)
+    solved = 0
+    for task in _tasks(4, count=4, depth=4, seed=60):
+        found = policy.plan(task, width=8, shortened=False)
+        plan = policy.plan(task, width=8)
+        assert plan.extra["found_moves"] == found.extra["found_moves"] == len(found.actions)
+        assert plan.extra["solved"] == found.extra["solved"]
+        assert plan.actions == (shorten(MoveModel(task), found.actions) if found.extra["solved"] else found.actions)
+        assert rules.check_plan(task, plan.actions).solved == plan.extra["solved"]
+        solved += plan.extra["solved"]
+    assert solved
+    # a detour of one module (two moves the shortening merges) is kept by a policy under the arm mask
+    task = _tasks(4, count=1, depth=4, seed=60)[0]
+    start = rules.State.of(task)
+    detours = [(tuple(a), tuple(b)) for a in np.argwhere(rules.legal_mask(task, start))
+               for b in np.argwhere(rules.legal_mask(task, rules.apply(task, start, a))) if b[0] == a[0]]
+    detour = next(d for d in detours if len(shorten(MoveModel(task), d)) < 2)
+    assert len(policy.shorten(task, detour)) < 2
+    armed = dataclasses.replace(policy.config, env=dataclasses.replace(policy.config.env, arm_mask=True))
+    assert Policy(policy.run_dir, armed, policy.spec, policy.params).shorten(task, detour) == detour
+
+
 def test_the_factored_action_form_plans_exactly_like_the_dense_one(checkpoint):
     from envs.mask import MAX_MODULES
     from train.beam import run_search
