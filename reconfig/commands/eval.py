@@ -1,7 +1,8 @@
 """``reconfig eval [--checkpoint DIR] --suite FILE [--beam W | --samples K]``: a trained policy on a
 whole suite, in one vmapped batch (greedy rollout, beam search or best-of-K sampling; the shipped
 policy for the suite's N by default); optionally against A* and the greedy planner (``--astar``,
-``--greedy``)."""
+``--greedy``). Moves are those of the solved plans shortened as ``reconfig plan`` gives them
+(``Policy.shorten``); ``found_moves`` are the policy's own."""
 
 from __future__ import annotations
 
@@ -61,10 +62,15 @@ def run(args) -> int:
     else:
         result = policy.evaluate(entries, args.max_steps, no_revisit=not args.allow_revisits)
         planner = "greedy"
+    found = result["moves"].copy()
+    for m, task in enumerate(tasks):  # the plans as ``reconfig plan`` gives them
+        if result["solved"][m]:
+            result["moves"][m] = len(policy.shorten(task, policy.found_actions(task, result, m)))
     seconds = time.perf_counter() - start
     report = {"suite": name, "checkpoint": checkpoint, "search": planner, "no_revisit": not args.allow_revisits,
               "seconds": seconds, "mean_nodes": float(result["nodes"].mean()) if "nodes" in result else None,
-              **summary(result, [len(e.reference_plan) if e.reference_plan else None for e in entries])}
+              **summary(result, [len(e.reference_plan) if e.reference_plan else None for e in entries]),
+              "mean_found_moves": float(found[result["solved"]].mean()) if result["solved"].any() else None}
     rows = [(f"policy ({planner})", report["success_rate"], report["mean_moves"])]
     if args.astar:
         from reconfig.plan.search import astar
@@ -86,8 +92,11 @@ def run(args) -> int:
     if curve is not None:
         report["reward_curve"] = [None if math.isnan(x) else round(float(x), 5) for x in curve]
     report["moves"] = [int(m) if s else None for m, s in zip(result["moves"], result["solved"])]
+    report["found_moves"] = [int(m) if s else None for m, s in zip(found, result["solved"])]
     print(f"{name}: {len(entries)} tasks, checkpoint {checkpoint}, {planner} in {seconds:.2f} s"
-          + (f", {report['mean_nodes']:.1f} states expanded per task" if searching else ""))
+          + (f", {report['mean_nodes']:.1f} states expanded per task" if searching else "")
+          + ("" if report["mean_found_moves"] is None else
+             f"; solved plans shortened from {report['mean_found_moves']:.2f} moves on average"))
     width = max(len(r[0]) for r in rows)
     print(f"{'planner':<{width}} {'solved':>8} {'mean moves':>11}")
     for label, rate, moves in rows:

@@ -235,6 +235,10 @@ def test_eval_command_runs_the_beam_on_a_suite(checkpoint, tmp_path, capsys):
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["search"] == "beam 4" and report["tasks"] == 4 and report["mean_nodes"] >= 1
     assert "policy (beam 4)" in out and "states expanded per task" in out
+    pairs = [(m, f) for m, f in zip(report["moves"], report["found_moves"]) if m is not None]
+    assert pairs and all(m <= f for m, f in pairs)  # solved plans shortened, never lengthened
+    assert report["mean_moves"] == np.mean([m for m, _ in pairs])
+    assert report["mean_found_moves"] == np.mean([f for _, f in pairs])
     assert main(["eval", "--checkpoint", str(checkpoint), "--suite", str(suite), "--beam", "2",
                  "--samples", "2"]) == 2
 
