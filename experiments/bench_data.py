@@ -155,9 +155,9 @@ def visited_states(run, entries, per_task: int, spread: bool = False, rollouts=N
     tasks = [e.task for e in entries]
     out = policy.evaluate(tasks) if rollouts is None else rollouts
     visited = []
-    for task, actions, moves, distance in zip(tasks, out["actions"], out["moves"], out["distance"]):
+    for lane, (task, distance) in enumerate(zip(tasks, out["distance"])):
         seen, states = set(), []
-        for k, state in enumerate(rules.replay(task, [rules.unflatten(task, int(a)) for a in actions[:int(moves)]])[1:]):
+        for k, state in enumerate(rules.replay(task, Policy.found_actions(task, out, lane))[1:]):
             if len(states) == per_task and not spread:
                 break
             key = (state.positions.tobytes(), state.rotations.tobytes())

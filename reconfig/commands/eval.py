@@ -125,8 +125,7 @@ def _search(tasks, policy, max_steps, options: dict):
     result = policy.search(tasks, opt, cost_checkpoint=cost)
     for m, task in enumerate(tasks):
         if result["solved"][m]:
-            actions = [rules.unflatten(task, int(a)) for a in result["actions"][m][: result["moves"][m]]]
-            result["solved"][m] = rules.check_plan(task, actions).ok
+            result["solved"][m] = rules.check_plan(task, policy.found_actions(task, result, m)).ok
     return result, opt
 
 
