@@ -11,7 +11,7 @@ planner and A* solved (A* is 1 by definition); where A* did not solve every task
 the tasks each planner solved; the optimum lies between the bound and every plan). Beams ranked by a
 learned cost-to-go are left out; beams at another temperature (``bench_policies.py
 --temperatures``) or without refill (``--no-refill``) are lines of their own. ``--suites`` picks suites by name, in that order (a suite measured in
-several files: the last one read).
+several files gets the rows of all; a planner measured twice, the last one read).
 """
 
 from __future__ import annotations
@@ -30,10 +30,15 @@ _BASELINES = {"A*": ("k", "--"), "greedy planner": ("r", ":")}
 
 
 def _suites(paths, names) -> list[tuple[dict, str]]:
+    """Each suite of the files with the rows of every file that measured it (a planner measured
+    in several: its last row)."""
     out = {}
     for path in paths:
         record = json.loads(Path(path).read_text())
         for s in record["suites"]:
+            if s["suite"] in out:
+                rows = {r["planner"]: r for r in out[s["suite"]][0]["rows"] + s["rows"]}
+                s = {**s, "rows": list(rows.values())}
             out[s["suite"]] = (s, record.get("device", ""))
     if names:
         missing = [n for n in names if n not in out]
