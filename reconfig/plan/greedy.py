@@ -253,6 +253,58 @@ class _Greedy:
     #: Exchanges (``exchanges``) tried per move.
     EXCHANGES = 3
 
+    def sealed(self, cells) -> list[int]:
+        """The empty goal cells with every side taken (R7 keeps them empty; heldout-n64 task 8's
+        (1, 0, 0), next to the core, from the start), those in ``unopened`` left out."""
+        occupied, nb = set(cells), self.model.neighbours
+        return [y for y in self.tiebreak.goal_cells
+                if y not in occupied and y not in self.unopened and all(n in occupied for n in nb[y])]
+
+    def unsealings(self, cells, rots, value, goal_cells):
+        """Paths that fill one of the sealed ``goal_cells``: open, fill, close. A movable module
+        ``b`` next to the cell moves out of its cell ``n`` (to one of its targets, nearest ``n``
+        first, not the cell beyond ``n``, which the tool passes through), a module of the cell's
+        type moves in, and ``b`` moves back onto ``n`` if it satisfied it there; kept when the path
+        leaves ``h`` below ``value``. The neighbours take turns (the side opened matters most to
+        the arm); at most ``UNSEALINGS`` in all."""
+        paths = (self._unsealings(cells, rots, value, y, n) for y in goal_cells for n in self.model.neighbours[y])
+        turns = itertools.chain.from_iterable(itertools.zip_longest(*paths))
+        return itertools.islice((p for p in turns if p is not None), self.UNSEALINGS)
+
+    #: Paths ``unsealings`` offers per state with sealed goal cells.
+    UNSEALINGS = 6
+
+    def _unsealings(self, cells, rots, value, y, n):
+        model, h = self.model, self.h
+        occupied = {c: m for m, c in enumerate(cells)}
+        b = occupied.get(n, 0)
+        if not b or b in model.immovable(cells):
+            return
+        at = self.tiebreak.at(model.key(cells, rots))
+        back_needed = bool(h.satisfies(at[n]))
+        where, beyond = np.array(model.decode(n)), model.neighbours[n][model.neighbours[y].index(n)]
+        outs = sorted((float(np.abs(np.array(model.decode(t)) - where).sum()), k, a)
+                      for k, (a, t, _q) in enumerate(model.successors(cells, rots, lambda i: None if i == b else ()))
+                      if t != beyond)
+        type_id = model.goal[y][0]
+        for _d, _k, out in outs:
+            mid = model.apply(cells, rots, out)
+            for m in range(1, model.n):
+                if model.type_ids[m] != type_id or m == b:
+                    continue
+                into = _move_into(model, *mid, m, y)
+                if into is None:
+                    continue
+                path, here = (out, into), model.apply(*mid, into)
+                if back_needed:
+                    back = _move_into(model, *here, b, n)
+                    if back is None:
+                        continue
+                    path, here = path + (back,), model.apply(*here, back)
+                if h.value(model.key(*here)) < value:
+                    yield path
+                    break
+
     def _ranked(self, cells, rots, key, scored_actions):
         """Actions by their ``h``, then by the tiebreak scores of their results, then at random
         (restarts) or in generation order (first attempt). Tiebreak scores cost O(N) each, so
@@ -344,12 +396,13 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
         options = run.options(cells, rots, key, value)
         if confirm is None:
             return options
-        keep_open = None
+        keep_open = unseal = None
         if run.keeps_cells_open:
             keep_open = (lambda action: run.closing(cells, rots, action),  # noqa: E731
                          lambda goal_cells: run.openings(cells, rots, value, goal_cells),
                          run.unopened.update)
-        return _confirmed_first(model, confirm, cells, rots, options, keep_open)
+            unseal = (run.sealed(cells), lambda goal_cells: run.unsealings(cells, rots, value, goal_cells))
+        return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
     stack = [(cells, rots, key, h0, (), options_of(cells, rots, key, h0))]
@@ -391,19 +444,30 @@ CONFIRMED_OPTIONS = 3
 
 
 def _move_into(model: MoveModel, cells, rots, module: int, target: int):
-    """The model's action moving ``module`` into cell ``target``, or None."""
+    """The model's action moving ``module`` into cell ``target``, or None: the first of
+    ``successors``, found by ``candidates`` and ``resolve`` where the model checks lazily
+    (``feasibility.ArmAwareModel``: its ``StateReach``, not the JAX mask of the whole state,
+    0.4 s a state at N = 64)."""
     only = lambda m: (target,) if m == module else ()  # noqa: E731
-    return next((a for a, t, _q in model.successors(cells, rots, only) if t == target), None)
+    if model.resolve is None:
+        return next((a for a, t, _q in model.successors(cells, rots, only) if t == target), None)
+    for item in model.candidates(cells, rots, only):
+        found = model.resolve(cells, rots, item) if item[1] == target else None
+        if found is not None:
+            return found[0]
+    return None
 
 
-def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None):
+def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None, unseal=None):
     """``options`` (paths from the state) in their order, except that the first
     ``CONFIRMED_OPTIONS`` are checked, and those whose moves ``confirm(cells, rots, action)``
     does not all pass come last. With ``keep_open = (closing, openings, give_up)``, a checked
     one-move option that closes goal cells (``closing(action)``, ``_Greedy.closing``) is
     preceded by the first of ``openings(those cells)`` that ``confirm`` passes, or, where
     there are openings and none passes, comes last too (a closed cell is one the arm may no
-    longer fill) and ``give_up(those cells)`` is called."""
+    longer fill) and ``give_up(those cells)`` is called. With ``unseal = (sealed cells,
+    unsealings)`` and sealed cells, the first of ``unsealings(those cells)`` that ``confirm``
+    passes comes first of all, or, where none passes, ``give_up(those cells)`` is called."""
     later = []
 
     def passes(path):
@@ -414,6 +478,12 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
             here_cells, here_rots = model.apply(here_cells, here_rots, action)
         return True
 
+    if unseal is not None and unseal[0]:
+        unsealing = next((alt for alt in unseal[1](unseal[0]) if passes(alt)), None)
+        if unsealing is None:
+            keep_open[2](unseal[0])
+        else:
+            yield unsealing
     for checked, path in enumerate(options):
         if checked >= CONFIRMED_OPTIONS:
             yield path
