@@ -431,3 +431,50 @@ def test_lazy_arm_aware_search_equals_the_eager_one(seed, n, depth, roll):
         eager = astar(task, model=EagerArmAwareModel(task, forbidden))
         assert lazy.solved and (lazy.actions, lazy.nodes, lazy.generated) == (eager.actions, eager.nodes, eager.generated)
     assert lazy.actions[0] != first[0]
+
+
+class RejectingFromPlusX(MoveModel):
+    """``keeps_cells_open`` as for a large structure; ``confirmed`` fails a move into (1, 0, 0)
+    while (2, 0, 0) is empty (as if the arm could not come in from +x)."""
+
+    keeps_cells_open = True
+
+    def confirmed(self, cells, rotations, action):
+        after = self.apply(cells, rotations, action)[0]
+        return not (self.decode(after[action[0]]) == (1, 0, 0) and self.encode((2, 0, 0)) not in after)
+
+
+def test_greedy_opens_fills_and_closes_a_sealed_goal_cell():
+    # goal cell (1, 0, 0), for type a, has every side taken from the start (heldout-n64 task 8:
+    # next to the core); module 11 (a, at (0, 2, 0)) belongs there. unsealings: a neighbour
+    # moves out, 11 moves in, the neighbour moves back; greedy takes the first one confirmed
+    from reconfig.plan.greedy import _Greedy
+
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1),
+            (2, 0, 0), (2, 1, 0)]
+    task = parse_task({
+        "format": "reconfig-task/1", "name": "sealed", "bounds": 6,
+        "types": {"core": None, "a": None, "s": None},
+        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
+        + [{"type": "a", "pos": [0, 2, 0]}],
+        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
+        + [{"type": "a", "pos": [1, 0, 0]}],
+    })
+    model = RejectingFromPlusX(task)
+    cells, rots = model.start()
+    run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
+    assert [model.decode(y) for y in run.sealed(cells)] == [(1, 0, 0)]
+    paths = list(run.unsealings(cells, rots, 1, run.sealed(cells)))
+    assert paths and all(len(p) == 3 and p[0][0] == p[2][0] != 11 and p[1][0] == 11 for p in paths)
+    assert len({p[0][0] for p in paths[:3]}) == 3  # the neighbours take turns
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved and len(plan.actions) == 3
+    here = model.start()
+    for action in plan.actions:
+        assert model.confirmed(*here, action)
+        here = model.apply(*here, action)
+    # without keeps_cells_open no unsealing is offered: the lookahead opens the +x side, which
+    # confirmed fails
+    model.keeps_cells_open = False
+    first = greedy(task, model=model)
+    assert first.solved and not model.confirmed(*model.apply(cells, rots, first.actions[0]), first.actions[1])
