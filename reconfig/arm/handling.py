@@ -74,12 +74,17 @@ def relays(task: Task, before: rules.State, action, surf_without=None) -> tuple[
 def relayed_states(task: Task, before: rules.State, action, reach: StateReach | None = None):
     """The structures after the ``relays`` of ``action`` that ``reach`` (``before``'s
     ``StateReach``, made if None) keeps and after which ``action`` is still legal, in order."""
+    return (mid for _relay, mid in kept_relays(task, before, action, reach))
+
+
+def kept_relays(task: Task, before: rules.State, action, reach: StateReach | None = None):
+    """``(relay, structure after it)`` for the ``relayed_states``, in order."""
     reach = StateReach(before.positions, before.rotations) if reach is None else reach
     for relay in (r for side in relays(task, before, action) for r in side):
         if reach.feasible(relay):
             mid = rules.apply(task, before, relay)
             if rules.broken_rule(task, mid, action) is None:
-                yield mid
+                yield relay, mid
 
 
 def may_work(task: Task, before: rules.State, action, max_relays: int) -> bool:
@@ -98,14 +103,23 @@ def plans(task: Task, before: rules.State, action) -> bool:
     """Whether the handling's transfer planning gets ``action`` through from ``before``, wherever
     the arm stands: the move's transfer plans (``transfer.transfer_plans``: key poses, grasp and
     dock lines, carry, link collisions), or, after one of the ``relays`` that ``StateReach``
-    keeps, the move's transfer plans there (legal and kept there). Closer to ``handle_move`` than
-    ``may_work`` and dearer (seconds a move at N = 64), so searches ask it of the moves they
-    commit to (``feasibility.ArmAwareModel.confirmed``). Walks and the relay's own transfer (the
-    dearest part) are not planned, and two nested relays are not tried: the handling stays the
-    judge."""
+    keeps, the move's transfer plans there (legal and kept there) and, above
+    ``PLAN_RELAYS_ABOVE`` modules, the relay's own transfer plans too. Closer to ``handle_move``
+    than ``may_work`` and dearer (seconds a move at N = 64), so searches ask it of the moves they
+    commit to (``feasibility.ArmAwareModel.confirmed``). Walks are not planned (nor, at most
+    ``PLAN_RELAYS_ABOVE`` modules, the relay's own transfer), and two nested relays are not
+    tried: the handling stays the judge."""
     if transfer_plans(task, before, action):
         return True
-    return any(transfer_plans(task, mid, action) for mid in relayed_states(task, before, action))
+    own = task.n_modules > PLAN_RELAYS_ABOVE
+    return any(transfer_plans(task, mid, action) and (not own or transfer_plans(task, before, relay))
+               for relay, mid in kept_relays(task, before, action))
+
+
+#: Largest structure on which ``plans`` takes a relay's own transfer on trust (heldout-n64 task
+#: 10, move 11: the move planned after 9 relays of module 11, none of which planned itself, and
+#: the handling failed it).
+PLAN_RELAYS_ABOVE = 16
 
 
 def handle_move(task: Task, before: rules.State, action, arm: ArmState, rec: Recorder, move: int,
