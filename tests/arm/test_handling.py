@@ -426,3 +426,25 @@ def test_where_rising_at_fixed_rolls_hits_the_free_move_goes_by_the_rest_posture
     np.testing.assert_allclose(samples[-1], up)
     assert not collision.arm_hits(base, samples, cells)
     assert np.abs(samples).sum(axis=1).min() < 1e-9  # by the rest posture
+
+
+def test_above_16_modules_plans_asks_the_relay_s_own_transfer_too(monkeypatch):
+    # heldout-n64 task 10 after its first 11 moves: module 11 onto face 0 of module 5 has no
+    # direct transfer, and plans after its relay onto face 1 of module 5, which itself does not
+    # plan; so the move only went through plans while the relay was taken on trust (the handling
+    # failed it)
+    from reconfig.arm import transfer
+    from reconfig.core.task import load_suite
+
+    task = load_suite("experiments/suites/heldout-n64.json")[1][9].task
+    before = rules.State.of(task)
+    for action in ([48, 28, 2, 0], [3, 8, 4, 0], [23, 26, 5, 0], [14, 0, 4, 0], [8, 0, 2, 0], [12, 3, 3, 0],
+                   [58, 8, 3, 0], [1, 2, 4, 0], [4, 12, 0, 0], [9, 6, 5, 0], [13, 0, 0, 0]):
+        before = rules.apply(task, before, tuple(action))
+    move, relay = (11, 5, 0, 0), (11, 5, 1, 0)
+    monkeypatch.setattr(handling, "relays", lambda *a: ([relay], []))  # that relay only
+    [(_, mid)] = handling.kept_relays(task, before, move)
+    assert not transfer.transfer_plans(task, before, move) and transfer.transfer_plans(task, mid, move)
+    assert not handling.plans(task, before, move)
+    monkeypatch.setattr(handling, "PLAN_RELAYS_ABOVE", 64)  # the relay on trust, as at N <= 16
+    assert handling.plans(task, before, move)
