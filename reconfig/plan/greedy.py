@@ -124,6 +124,8 @@ class _Greedy:
         #: Goal cells whose ``openings`` all failed once (not offered again: a rule of thumb,
         #: the cell is only getting more enclosed).
         self.unopened: set[int] = set()
+        #: (module, cell) pairs whose ``freeings`` all failed once (not offered again).
+        self.unfreed: set[tuple[int, int]] = set()
         self.visited: set[tuple[int, ...]] = set()
         self.goal_cells: dict[int, list[int]] = {}
         for cell, (type_id, _facing) in self.model.goal.items():
@@ -261,20 +263,47 @@ class _Greedy:
                 if y not in occupied and y not in self.unopened and all(n in occupied for n in nb[y])]
 
     def unsealings(self, cells, rots, value, goal_cells):
-        """Paths that fill one of the sealed ``goal_cells``: open, fill, close. A movable module
-        ``b`` next to the cell moves out of its cell ``n`` (to one of its targets, nearest ``n``
-        first, not the cell beyond ``n``, which the tool passes through), a module of the cell's
-        type moves in, and ``b`` moves back onto ``n`` if it satisfied it there; kept when the path
-        leaves ``h`` below ``value``. The neighbours take turns (the side opened matters most to
-        the arm); at most ``UNSEALINGS`` in all."""
-        paths = (self._unsealings(cells, rots, value, y, n) for y in goal_cells for n in self.model.neighbours[y])
+        """Paths that fill one of the sealed ``goal_cells``: open, fill, close (``_around``, the
+        middle move a module of the cell's type moving in); at most ``UNSEALINGS`` in all."""
+        model = self.model
+
+        def fill(y):
+            return lambda mid, b: (_move_into(model, *mid, m, y) for m in range(1, model.n)
+                                   if model.type_ids[m] == model.goal[y][0] and m != b)
+
+        return self._turns(cells, rots, value, [(y, fill(y)) for y in goal_cells])
+
+    def freeings(self, cells, rots, value, movers):
+        """Paths that move one of ``movers`` (modules with at most one free side, whose moves
+        ``confirmed`` rejected; heldout-n64 task 10: module 11 on a goal cell next to the core)
+        to one of its type's goal cells it does not stand on: open, move, close (``_around``,
+        the middle move the mover's); at most ``UNSEALINGS`` in all."""
+        model, occupied = self.model, set(cells)
+
+        def free(p):
+            goals = [y for y in self.goal_cells.get(model.type_ids[p], ()) if y != cells[p]]
+            return lambda mid, _b: (_move_into(model, *mid, p, y) for y in goals if y not in occupied)
+
+        return self._turns(cells, rots, value, [(cells[p], free(p)) for p in movers
+                                                 if sum(n not in occupied for n in model.neighbours[cells[p]]) <= 1])
+
+    def _turns(self, cells, rots, value, sites):
+        """``_around`` of every ``(cell, middle)`` of ``sites`` and neighbour of the cell, the
+        neighbours taking turns (the side opened matters most to the arm), at most
+        ``UNSEALINGS``."""
+        paths = (self._around(cells, rots, value, y, n, middle) for y, middle in sites for n in self.model.neighbours[y])
         turns = itertools.chain.from_iterable(itertools.zip_longest(*paths))
         return itertools.islice((p for p in turns if p is not None), self.UNSEALINGS)
 
-    #: Paths ``unsealings`` offers per state with sealed goal cells.
+    #: Paths ``unsealings`` (and ``freeings``) offer per state.
     UNSEALINGS = 6
 
-    def _unsealings(self, cells, rots, value, y, n):
+    def _around(self, cells, rots, value, y, n, middle):
+        """Open, move, close around cell ``y``: the movable module ``b`` on its neighbour ``n``
+        moves out (to one of its targets, nearest ``n`` first, not the cell beyond ``n``, which
+        the tool passes through), then the first of ``middle(state, b)`` (moves, None where
+        there is none), then ``b`` back onto ``n`` if it satisfied it there; a path is kept when
+        it leaves ``h`` below ``value``, one per out-move."""
         model, h = self.model, self.h
         occupied = {c: m for m, c in enumerate(cells)}
         b = occupied.get(n, 0)
@@ -286,16 +315,12 @@ class _Greedy:
         outs = sorted((float(np.abs(np.array(model.decode(t)) - where).sum()), k, a)
                       for k, (a, t, _q) in enumerate(model.successors(cells, rots, lambda i: None if i == b else ()))
                       if t != beyond)
-        type_id = model.goal[y][0]
         for _d, _k, out in outs:
             mid = model.apply(cells, rots, out)
-            for m in range(1, model.n):
-                if model.type_ids[m] != type_id or m == b:
+            for step in middle(mid, b):
+                if step is None:
                     continue
-                into = _move_into(model, *mid, m, y)
-                if into is None:
-                    continue
-                path, here = (out, into), model.apply(*mid, into)
+                path, here = (out, step), model.apply(*mid, step)
                 if back_needed:
                     back = _move_into(model, *here, b, n)
                     if back is None:
@@ -402,7 +427,9 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
                          lambda goal_cells: run.openings(cells, rots, value, goal_cells),
                          run.unopened.update)
             unseal = (run.sealed(cells), lambda goal_cells: run.unsealings(cells, rots, value, goal_cells))
-        return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal)
+            free = (lambda movers: run.freeings(cells, rots, value, [p for p in movers if (p, cells[p]) not in run.unfreed]),  # noqa: E731
+                    lambda movers: run.unfreed.update((p, cells[p]) for p in movers))
+        return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal, free)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
     stack = [(cells, rots, key, h0, (), options_of(cells, rots, key, h0))]
@@ -458,7 +485,7 @@ def _move_into(model: MoveModel, cells, rots, module: int, target: int):
     return None
 
 
-def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None, unseal=None):
+def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None, unseal=None, free=None):
     """``options`` (paths from the state) in their order, except that the first
     ``CONFIRMED_OPTIONS`` are checked, and those whose moves ``confirm(cells, rots, action)``
     does not all pass come last. With ``keep_open = (closing, openings, give_up)``, a checked
@@ -467,7 +494,10 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     there are openings and none passes, comes last too (a closed cell is one the arm may no
     longer fill) and ``give_up(those cells)`` is called. With ``unseal = (sealed cells,
     unsealings)`` and sealed cells, the first of ``unsealings(those cells)`` that ``confirm``
-    passes comes first of all, or, where none passes, ``give_up(those cells)`` is called."""
+    passes comes first of all, or, where none passes, ``give_up(those cells)`` is called. With
+    ``free = (freeings, give_up)``, the rejected one-move options are preceded by the first of
+    ``freeings(their movers)`` that ``confirm`` passes, or where none does, ``give_up(those
+    movers)`` is called."""
     later = []
 
     def passes(path):
@@ -501,5 +531,12 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
                 continue
             yield opening
         yield path
+    movers = list(dict.fromkeys(path[0][0] for path in later if len(path) == 1))
+    if free is not None and movers:
+        freeing = next((alt for alt in free[0](movers) if passes(alt)), None)
+        if freeing is None:
+            free[1](movers)
+        else:
+            yield freeing
     yield from later
 
