@@ -421,7 +421,7 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
         options = run.options(cells, rots, key, value)
         if confirm is None:
             return options
-        keep_open = unseal = None
+        keep_open = unseal = free = None
         if run.keeps_cells_open:
             keep_open = (lambda action: run.closing(cells, rots, action),  # noqa: E731
                          lambda goal_cells: run.openings(cells, rots, value, goal_cells),
