@@ -495,9 +495,9 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     longer fill) and ``give_up(those cells)`` is called. With ``unseal = (sealed cells,
     unsealings)`` and sealed cells, the first of ``unsealings(those cells)`` that ``confirm``
     passes comes first of all, or, where none passes, ``give_up(those cells)`` is called. With
-    ``free = (freeings, give_up)``, the rejected one-move options are preceded by the first of
-    ``freeings(their movers)`` that ``confirm`` passes, or where none does, ``give_up(those
-    movers)`` is called."""
+    ``free = (freeings, give_up)``, where every checked option is rejected, the unchecked and
+    rejected ones are preceded by the first of ``freeings(the rejected one-move options'
+    movers)`` that ``confirm`` passes, or where none does, ``give_up(those movers)`` is called."""
     later = []
 
     def passes(path):
@@ -514,8 +514,25 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
             keep_open[2](unseal[0])
         else:
             yield unsealing
+    confirmed = False  # a checked option passed
+
+    def freeing():
+        """The first freeing ``confirm`` passes of the rejected one-move options' movers."""
+        movers = list(dict.fromkeys(path[0][0] for path in later if len(path) == 1))
+        if free is None or confirmed or not movers:
+            return
+        found = next((alt for alt in free[0](movers) if passes(alt)), None)
+        if found is None:
+            free[1](movers)
+        else:
+            yield found
+
+    freed = False  # freeing asked
     for checked, path in enumerate(options):
         if checked >= CONFIRMED_OPTIONS:
+            if not freed:  # the checked options done: if every one was rejected, free a mover first
+                freed = True
+                yield from freeing()
             yield path
             continue
         if not passes(path):
@@ -530,13 +547,9 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
                 later.append(path)
                 continue
             yield opening
+        confirmed = True
         yield path
-    movers = list(dict.fromkeys(path[0][0] for path in later if len(path) == 1))
-    if free is not None and movers:
-        freeing = next((alt for alt in free[0](movers) if passes(alt)), None)
-        if freeing is None:
-            free[1](movers)
-        else:
-            yield freeing
+    if not freed:
+        yield from freeing()
     yield from later
 

@@ -478,3 +478,48 @@ def test_greedy_opens_fills_and_closes_a_sealed_goal_cell():
     model.keeps_cells_open = False
     first = greedy(task, model=model)
     assert first.solved and not model.confirmed(*model.apply(cells, rots, first.actions[0]), first.actions[1])
+
+
+class RejectingWhileFlanked(MoveModel):
+    """``keeps_cells_open`` as for a large structure; ``confirmed`` fails every move of module 9
+    while (1, 1, 0) is taken (as if the arm needed that side of it free to grasp it)."""
+
+    keeps_cells_open = True
+
+    def confirmed(self, cells, rotations, action):
+        return not (action[0] == 9 and self.encode((1, 1, 0)) in cells)
+
+
+def test_greedy_frees_a_module_whose_moves_are_rejected():
+    # module 9 (a) stands on (1, 0, 0), an s goal cell next to the core with one free side; its
+    # moves are rejected while (1, 1, 0) is taken: freeings move that neighbour out, 9 to its goal
+    # cell (0, 2, 0), the neighbour back (heldout-n64 task 10's module 11)
+    from reconfig.plan.greedy import _Greedy
+
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
+    task = parse_task({
+        "format": "reconfig-task/1", "name": "flanked", "bounds": 6,
+        "types": {"core": None, "a": None, "s": None},
+        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
+        + [{"type": "a", "pos": [1, 0, 0]}, {"type": "s", "pos": [0, -2, 0]}],
+        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
+        + [{"type": "s", "pos": [1, 0, 0]}, {"type": "a", "pos": [0, 2, 0]}],
+    })
+    model = RejectingWhileFlanked(task)
+    cells, rots = model.start()
+    run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
+    value = run.h.value(model.key(cells, rots))
+    paths = list(run.freeings(cells, rots, value, [9]))
+    assert paths and all(len(p) == 3 and p[0][0] == p[2][0] and p[1][0] == 9 for p in paths)
+    flank = next(p for p in paths if model.decode(cells[p[0][0]]) == (1, 1, 0))
+    assert model.decode(model.apply(*model.apply(cells, rots, flank[0]), flank[1])[0][9]) == (0, 2, 0)
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    here = model.start()
+    for action in plan.actions:
+        assert model.confirmed(*here, action)
+        here = model.apply(*here, action)
+    # without keeps_cells_open greedy takes the rejected move
+    model.keeps_cells_open = False
+    first = greedy(task, model=model)
+    assert first.solved and not model.confirmed(cells, rots, first.actions[0])
