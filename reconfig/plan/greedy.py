@@ -495,9 +495,11 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     longer fill) and ``give_up(those cells)`` is called. With ``unseal = (sealed cells,
     unsealings)`` and sealed cells, the first of ``unsealings(those cells)`` that ``confirm``
     passes comes first of all, or, where none passes, ``give_up(those cells)`` is called. With
-    ``free = (freeings, give_up)``, where every checked option is rejected, the unchecked and
-    rejected ones are preceded by the first of ``freeings(the rejected one-move options'
-    movers)`` that ``confirm`` passes, or where none does, ``give_up(those movers)`` is called."""
+    ``free = (freeings, give_up)``, the rejected options (and, where every checked option is
+    rejected, the unchecked ones) are preceded by the first of ``freeings(the rejected one-move
+    options' movers)`` that ``confirm`` passes, or where none does, ``give_up(those movers)`` is
+    called (heldout-n64 task 10: greedy came back to module 11's rejected move after a confirmed
+    option led nowhere)."""
     later = []
 
     def passes(path):
@@ -519,7 +521,7 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     def freeing():
         """The first freeing ``confirm`` passes of the rejected one-move options' movers."""
         movers = list(dict.fromkeys(path[0][0] for path in later if len(path) == 1))
-        if free is None or confirmed or not movers:
+        if free is None or not movers:
             return
         found = next((alt for alt in free[0](movers) if passes(alt)), None)
         if found is None:
@@ -530,7 +532,7 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     freed = False  # freeing asked
     for checked, path in enumerate(options):
         if checked >= CONFIRMED_OPTIONS:
-            if not freed:  # the checked options done: if every one was rejected, free a mover first
+            if not freed and not confirmed:  # every checked option rejected: free a mover first
                 freed = True
                 yield from freeing()
             yield path
@@ -549,7 +551,7 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
             yield opening
         confirmed = True
         yield path
-    if not freed:
+    if not freed:  # before the rejected options (a confirmed one may have led nowhere)
         yield from freeing()
     yield from later
 
