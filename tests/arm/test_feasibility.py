@@ -134,20 +134,32 @@ def test_greedy_takes_the_options_the_model_confirms_first():
     assert rules.check_plan(task, second.actions).solved
 
 
+def core_ring_task(name: str, ring, modules, goal):
+    """A core at the origin with type-``s`` modules on the cells ``ring`` in start and goal, then
+    the ``(type, cell)`` entries of ``modules`` and ``goal`` (types ``core``, ``a``, ``s``)."""
+    def entries(extra):
+        return ([{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
+                + [{"type": t, "pos": list(c)} for t, c in extra])
+
+    return parse_task({"format": "reconfig-task/1", "name": name, "bounds": 6,
+                       "types": {"core": None, "a": None, "s": None}, "modules": entries(modules), "goal": entries(goal)})
+
+
+def assert_every_move_confirmed(model, actions):
+    here = model.start()
+    for action in actions:
+        assert model.confirmed(*here, action)
+        here = model.apply(*here, action)
+
+
 def closing_task():
     """Goal cell (1, 0, 0), for antenna-like type ``a``, has two free sides, (2, 0, 0) and
     (1, 0, -1); module 10 (type ``s``) belongs on (1, 0, -1), which leaves it one. Module 9
     (``a``, at (0, 2, 0)) belongs on (1, 0, 0); module 8 (``a``) stands on its goal cell
     (0, 0, 2)."""
     ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1)]
-    return parse_task({
-        "format": "reconfig-task/1", "name": "closing", "bounds": 6,
-        "types": {"core": None, "a": None, "s": None},
-        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
-        + [{"type": "a", "pos": [0, 0, 2]}, {"type": "a", "pos": [0, 2, 0]}, {"type": "s", "pos": [0, -2, 0]}],
-        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring + [(1, 0, -1)]]
-        + [{"type": "a", "pos": [0, 0, 2]}, {"type": "a", "pos": [1, 0, 0]}],
-    })
+    return core_ring_task("closing", ring, [("a", (0, 0, 2)), ("a", (0, 2, 0)), ("s", (0, -2, 0))],
+                          [("s", (1, 0, -1)), ("a", (0, 0, 2)), ("a", (1, 0, 0))])
 
 
 class RejectingInto(MoveModel):
@@ -183,10 +195,7 @@ def test_greedy_fills_a_goal_cell_before_a_move_closes_it():
     plan = greedy(task, model=model)
     assert plan.solved and rules.check_plan(task, plan.actions).solved
     assert [a[0] for a in plan.actions] == [8, 9, 10]
-    here = model.start()
-    for action in plan.actions:
-        assert model.confirmed(*here, action)
-        here = model.apply(*here, action)
+    assert_every_move_confirmed(model, plan.actions)
     # plain greedy (no confirmed check) is unchanged: the assignment's move first
     assert [a[0] for a in greedy(task).actions] == [9, 10]
 
@@ -198,14 +207,7 @@ def test_a_move_that_takes_the_last_free_side_of_a_goal_cell_closes_it():
     from reconfig.plan.greedy import _Greedy
 
     ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (2, 1, 0)]
-    task = parse_task({
-        "format": "reconfig-task/1", "name": "last-side", "bounds": 6,
-        "types": {"core": None, "a": None, "s": None},
-        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
-        + [{"type": "a", "pos": [0, 2, 0]}, {"type": "s", "pos": [0, -2, 0]}],
-        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring + [(2, 0, 0)]]
-        + [{"type": "a", "pos": [1, 0, 0]}],
-    })
+    task = core_ring_task("last-side", ring, [("a", (0, 2, 0)), ("s", (0, -2, 0))], [("s", (2, 0, 0)), ("a", (1, 0, 0))])
     model = MoveModel(task)
     cells, rots = model.start()
     run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
@@ -452,14 +454,7 @@ def test_greedy_opens_fills_and_closes_a_sealed_goal_cell():
 
     ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1),
             (2, 0, 0), (2, 1, 0)]
-    task = parse_task({
-        "format": "reconfig-task/1", "name": "sealed", "bounds": 6,
-        "types": {"core": None, "a": None, "s": None},
-        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
-        + [{"type": "a", "pos": [0, 2, 0]}],
-        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
-        + [{"type": "a", "pos": [1, 0, 0]}],
-    })
+    task = core_ring_task("sealed", ring, [("a", (0, 2, 0))], [("a", (1, 0, 0))])
     model = RejectingFromPlusX(task)
     cells, rots = model.start()
     run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
@@ -469,10 +464,7 @@ def test_greedy_opens_fills_and_closes_a_sealed_goal_cell():
     assert len({p[0][0] for p in paths[:3]}) == 3  # the neighbours take turns
     plan = greedy(task, model=model)
     assert plan.solved and rules.check_plan(task, plan.actions).solved and len(plan.actions) == 3
-    here = model.start()
-    for action in plan.actions:
-        assert model.confirmed(*here, action)
-        here = model.apply(*here, action)
+    assert_every_move_confirmed(model, plan.actions)
     # without keeps_cells_open no unsealing is offered: the lookahead opens the +x side, which
     # confirmed fails
     model.keeps_cells_open = False
@@ -497,14 +489,7 @@ def test_greedy_frees_a_module_whose_moves_are_rejected():
     from reconfig.plan.greedy import _Greedy
 
     ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
-    task = parse_task({
-        "format": "reconfig-task/1", "name": "flanked", "bounds": 6,
-        "types": {"core": None, "a": None, "s": None},
-        "modules": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
-        + [{"type": "a", "pos": [1, 0, 0]}, {"type": "s", "pos": [0, -2, 0]}],
-        "goal": [{"type": "core", "pos": [0, 0, 0]}] + [{"type": "s", "pos": list(c)} for c in ring]
-        + [{"type": "s", "pos": [1, 0, 0]}, {"type": "a", "pos": [0, 2, 0]}],
-    })
+    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
     model = RejectingWhileFlanked(task)
     cells, rots = model.start()
     run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
@@ -515,10 +500,7 @@ def test_greedy_frees_a_module_whose_moves_are_rejected():
     assert model.decode(model.apply(*model.apply(cells, rots, flank[0]), flank[1])[0][9]) == (0, 2, 0)
     plan = greedy(task, model=model)
     assert plan.solved and rules.check_plan(task, plan.actions).solved
-    here = model.start()
-    for action in plan.actions:
-        assert model.confirmed(*here, action)
-        here = model.apply(*here, action)
+    assert_every_move_confirmed(model, plan.actions)
     # without keeps_cells_open greedy takes the rejected move
     model.keeps_cells_open = False
     first = greedy(task, model=model)
