@@ -302,7 +302,7 @@ class ArmAwareModel(MoveModel):
             before = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
             here = self.state_reach(cells, rotations)
             verdict = any(StateReach(mid.positions, mid.rotations).feasible(action)
-                          for mid in handling.relayed_states(self.task, before, action, here))
+                          for _relay, mid in handling.kept_relays(self.task, before, action, here))
             self._relayed[key] = verdict
         return verdict
 

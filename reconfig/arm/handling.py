@@ -71,14 +71,10 @@ def relays(task: Task, before: rules.State, action, surf_without=None) -> tuple[
     return relay_actions(task, before, action, carry_waypoints(surf_without, before, i, j, k), surf_without)
 
 
-def relayed_states(task: Task, before: rules.State, action, reach: StateReach | None = None):
-    """The structures after the ``relays`` of ``action`` that ``reach`` (``before``'s
-    ``StateReach``, made if None) keeps and after which ``action`` is still legal, in order."""
-    return (mid for _relay, mid in kept_relays(task, before, action, reach))
-
-
 def kept_relays(task: Task, before: rules.State, action, reach: StateReach | None = None):
-    """``(relay, structure after it)`` for the ``relayed_states``, in order."""
+    """``(relay, structure after it)`` for the ``relays`` of ``action`` that ``reach``
+    (``before``'s ``StateReach``, made if None) keeps and after which ``action`` is still legal,
+    in order."""
     reach = StateReach(before.positions, before.rotations) if reach is None else reach
     for relay in (r for side in relays(task, before, action) for r in side):
         if reach.feasible(relay):
@@ -89,14 +85,14 @@ def kept_relays(task: Task, before: rules.State, action, reach: StateReach | Non
 
 def may_work(task: Task, before: rules.State, action, max_relays: int) -> bool:
     """A necessary condition of ``handle_move`` with ``max_relays`` that plans no arm motion:
-    ``StateReach`` keeps the move, or (``max_relays`` > 0) one of the ``relayed_states`` after
+    ``StateReach`` keeps the move, or (``max_relays`` > 0) one of the ``kept_relays`` after
     which the move may work with one relay fewer. Where it fails, ``handle_move`` fails: each
     transfer it would try starts with the same ``StateReach`` check."""
     reach = StateReach(before.positions, before.rotations)
     if reach.feasible(action):
         return True
     return max_relays > 0 and any(may_work(task, mid, action, max_relays - 1)
-                                  for mid in relayed_states(task, before, action, reach))
+                                  for _relay, mid in kept_relays(task, before, action, reach))
 
 
 def plans(task: Task, before: rules.State, action) -> bool:
