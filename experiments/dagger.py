@@ -2,7 +2,8 @@
 cloning on everything relabelled so far, round after round, from a trained checkpoint.
 
     python experiments/dagger.py [--config experiments/scale-n64.toml] [--start experiments/checkpoints/n64]
-        [--tasks out/dagger/train-n64.json] [--rounds 3] [--states 8] [--bc-steps 10000] [--lr 3e-4]
+        [--tasks out/dagger/train-n64.json ...] [--set KEY=VALUE ...] [--with-data DIR ...]
+        [--rounds 3] [--states 8] [--bc-steps 10000] [--lr 3e-4]
         [--batch-size 256] [--workers 8] [--time-budget 10] [--suites experiments/suites/heldout-n64.json]
         [--widths 1 16] [--eval-every 1] [--eval-start] [--seconds 0]
         [--runs runs/dagger] [--out out/bench/dagger.json]
@@ -10,11 +11,14 @@ cloning on everything relabelled so far, round after round, from a trained check
 Why: at N = 64 the policy of BC on reversed walks plus PPO gets within 1 to 4 unmet entries of
 the goal and then shuttles modules (``experiments/policy_endgame.py``): the walks' states near the
 goal are not the tangles the policy itself gets into. So round r rolls the current policy out
-greedily on the training tasks (``--tasks``, a suite), takes up to ``--states`` distinct unsolved
+greedily on the training tasks (``--tasks``, suites joined), takes up to ``--states`` distinct unsolved
 states spread over each rollout (``bench_data.visited_states``), labels every state along
 greedy's plan from each (``reconfig experts --source greedy``, ``--workers`` processes, each
 state within ``--time-budget`` s), and clones ``--bc-steps`` Adam steps (a fresh Adam state) of
-the aggregated data from the current parameters. Round 0 also labels the training tasks' starts.
+the aggregated data from the current parameters (``--set``: config overrides of the cloning,
+such as the wider network of a ``dagger_refit.py`` run given as ``--start``; ``--with-data``:
+the label files of earlier runs, cloned too). Round 0 also labels the training tasks' starts
+(unless ``--with-data`` brings labels).
 The rounds are run folders ``RUNS/roundR`` and the labelled data is saved under ``RUNS/data``:
 where ``RUNS`` holds rounds, ``--rounds`` more go on from the last one and all of its data (a
 round stopped after its labels were saved clones those again). After every ``--eval-every``-th round and the last one the
@@ -63,7 +67,7 @@ def label_round(r: int, policy, entries, args) -> tuple[list, dict]:
     out = policy.evaluate([e.task for e in entries])
     train_solved = float(out["solved"].mean())
     states = visited_states(policy, entries, args.states, spread=True, rollouts=out)
-    labelled = (list(entries) if r == 0 else []) + states
+    labelled = (list(entries) if r == 0 and not args.with_data else []) + states
     rollout_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     parts = relabel(f"dagger-r{r}", labelled, args.workers, args.time_budget)
@@ -74,6 +78,23 @@ def label_round(r: int, policy, entries, args) -> tuple[list, dict]:
           f"{label_s:.0f} s)", flush=True)
     return parts, {"train_solved_before": train_solved, "visited_states": len(states), "labelled": len(labelled),
                    "rollout_s": rollout_s, "label_s": label_s}
+
+
+def load_heldout(paths) -> list:
+    """``(name, tasks, greedy's moves or None)`` of each held-out suite at ``paths``, printed."""
+    heldout = []
+    for path in paths:
+        name, suite = load_suite(path)
+        tasks = [e.task for e in suite]
+        plans = [greedy(t) for t in tasks]
+        heldout.append((name, tasks, [len(p.actions) if p.solved else None for p in plans]))
+        print(f"{name}: greedy solves {sum(p.solved for p in plans)} of {len(plans)}", flush=True)
+    return heldout
+
+
+def greedy_mean_moves(heldout) -> dict:
+    """Greedy's mean moves on each held-out suite of ``load_heldout``."""
+    return {name: statistics.fmean(m for m in moves if m) for name, _tasks, moves in heldout}
 
 
 def heldout_rows(run: str, heldout, widths) -> dict:
@@ -94,7 +115,8 @@ def main(argv=None) -> int:
     here = Path(__file__).resolve().parent
     parser.add_argument("--config", default="experiments/scale-n64.toml", help="train config (network, env)")
     parser.add_argument("--start", default=str(here / "checkpoints" / "n64"), help="run folder to start from")
-    parser.add_argument("--tasks", default="out/dagger/train-n64.json", help="training tasks (a suite)")
+    parser.add_argument("--tasks", nargs="+", default=["out/dagger/train-n64.json"],
+                        help="training tasks (suites, joined)")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--states", type=int, default=8, help="relabelled states per rollout and round")
     parser.add_argument("--bc-steps", type=int, default=10_000, help="BC steps per round")
@@ -109,6 +131,10 @@ def main(argv=None) -> int:
     parser.add_argument("--eval-start", action="store_true", help="plan the held-out suites with --start too")
     parser.add_argument("--eval-seconds", type=float, default=120.0,
                         help="with --seconds and --eval-every > 1: time kept for the last round's plans")
+    parser.add_argument("--with-data", nargs="*", default=[], metavar="DIR",
+                        help="label files (*.npz) of earlier runs, cloned with this run's every round")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="config overrides of the cloning, e.g. the network of a --start from dagger_refit.py")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--runs", default="runs/dagger")
     parser.add_argument("--out", default="out/bench/dagger.json")
@@ -118,18 +144,12 @@ def main(argv=None) -> int:
     from train.policy import Policy
 
     began = time.perf_counter()
-    _, entries = load_suite(args.tasks)
-    heldout = []
-    for path in args.suites:
-        name, suite = load_suite(path)
-        tasks = [e.task for e in suite]
-        plans = [greedy(t) for t in tasks]
-        heldout.append((name, tasks, [len(p.actions) if p.solved else None for p in plans]))
-        print(f"{name}: greedy solves {sum(p.solved for p in plans)} of {len(plans)}", flush=True)
+    entries = [e for path in args.tasks for e in load_suite(path)[1]]
+    heldout = load_heldout(args.suites)
 
     def record(rounds):
         write_record(args.out, benchmark="dagger", args=vars(args), start=start, rounds=rounds,
-                     greedy_mean_moves={name: statistics.fmean(m for m in optimal if m) for name, _t, optimal in heldout})
+                     greedy_mean_moves=greedy_mean_moves(heldout))
 
     start = None
     if args.eval_start:
@@ -141,7 +161,8 @@ def main(argv=None) -> int:
     policy = Policy.load(args.start if first == 0 else runs / f"round{done}")
     if first:
         print(f"going on from {runs / f'round{done}'}", flush=True)
-    data = [load_experts(f) for r in range(first) for f in sorted(saved.glob(f"r{r}-c*.npz"))]
+    data = [load_experts(f) for folder in args.with_data for f in sorted(Path(folder).glob("*.npz"))]
+    data += [load_experts(f) for r in range(first) for f in sorted(saved.glob(f"r{r}-c*.npz"))]
     saved.mkdir(parents=True, exist_ok=True)
     rounds, evaluating = [], 0.0 if args.eval_every == 1 else args.eval_seconds
     for r in range(first, first + args.rounds):
@@ -164,7 +185,7 @@ def main(argv=None) -> int:
         stats.update(new_pairs=sum(p.n_steps for p in parts),
                      labelled_solved=sum(int(p.arrays["solved"].sum()) for p in parts))
         run = Path(args.runs) / f"round{r}"
-        config = bc_config(args.config, run, args.bc_steps, args.batch_size, args.lr)
+        config = bc_config(args.config, run, args.bc_steps, args.batch_size, args.lr, args.set)
         result = clone(config, data, run, args.seed + r, start=policy.params)
         policy = Policy.load(run)
         result.update(round=r, **stats)
