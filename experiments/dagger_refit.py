@@ -2,7 +2,7 @@
 saved, each planned on the held-out suites. Is the policy at N = 64 short of capacity or of data?
 
     python experiments/dagger_refit.py --data runs/dagger-n64/data [--config experiments/scale-n64.toml]
-        --variant NAME:KEY=VALUE,KEY=VALUE ... [--bc-steps 10000] [--lr 1e-3] [--batch-size 256]
+        --variant NAME:KEY=VALUE,KEY=VALUE ... [--baselines RUN ...] [--bc-steps 10000] [--lr 1e-3] [--batch-size 256]
         [--suites experiments/suites/heldout-n64.json ...] [--widths 16] [--seed 0]
         [--runs runs/refit] [--out out/bench/dagger_refit.json]
 
@@ -13,7 +13,8 @@ folder ``RUNS/NAME`` (a variant whose folder holds a checkpoint is not cloned ag
 like ``dagger.py``'s rounds (``bench_beam.policy_row``: greedy rollout and each beam width of
 ``--widths``, every plan checked by the rules, moves against greedy's). The record is rewritten
 after every variant, so a stopped run keeps the finished ones. A variant's run folder is a
-``--start`` for ``dagger.py`` (with the same overrides as its ``--set``).
+``--start`` for ``dagger.py`` (with the same overrides as its ``--set``). ``--baselines``: run
+folders planned the same way first, in the same process and on the same device, to compare with.
 """
 
 from __future__ import annotations
@@ -42,12 +43,20 @@ def parse_variant(text: str) -> tuple[str, list[str]]:
     return name, items
 
 
+def n_parameters(policy) -> int:
+    """The number of policy parameters (actor and critic) of a loaded ``Policy``."""
+    import jax
+
+    return int(sum(x.size for x in jax.tree.leaves(policy.params)))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     here = Path(__file__).resolve().parent
     parser.add_argument("--data", nargs="+", required=True, help="folders of label files (*.npz)")
     parser.add_argument("--config", default="experiments/scale-n64.toml", help="train config (network, env)")
     parser.add_argument("--variant", nargs="+", required=True, metavar="NAME:KEY=VALUE,...")
+    parser.add_argument("--baselines", nargs="*", default=[], metavar="RUN", help="run folders planned first")
     parser.add_argument("--bc-steps", type=int, default=10_000)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--batch-size", type=int, default=256)
@@ -57,8 +66,6 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", default="runs/refit")
     parser.add_argument("--out", default="out/bench/dagger_refit.json")
     args = parser.parse_args(argv)
-
-    import jax
 
     from train.checkpoint import Checkpointer
     from train.policy import Policy
@@ -70,7 +77,17 @@ def main(argv=None) -> int:
     data = [load_experts(f) for f in files]
     print(f"{len(files)} label files, {sum(d.n_steps for d in data)} pairs", flush=True)
     heldout = load_heldout(args.suites)
-    results = []
+    baselines, results = [], []
+
+    def record():
+        write_record(args.out, benchmark="dagger_refit", args=vars(args), baselines=baselines, variants=results,
+                     greedy_mean_moves=greedy_mean_moves(heldout))
+
+    for run in args.baselines:
+        print(f"baseline {run}:", flush=True)
+        baselines.append({"run": run, "parameters": n_parameters(Policy.load(run)),
+                          "suites": heldout_rows(run, heldout, args.widths)})
+        record()
     for name, overrides in variants:
         run = Path(args.runs) / name
         config = bc_config(args.config, run, args.bc_steps, args.batch_size, args.lr, overrides)
@@ -82,13 +99,11 @@ def main(argv=None) -> int:
             result = {"run": str(run), "cloned_before": True}
             print(f"{name}: cloned before ({run})", flush=True)
         t0 = time.perf_counter()
-        params = Policy.load(run).params
-        result.update(variant=name, overrides=overrides, parameters=sum(x.size for x in jax.tree.leaves(params)),
+        result.update(variant=name, overrides=overrides, parameters=n_parameters(Policy.load(run)),
                       suites=heldout_rows(str(run), heldout, args.widths))
         result["plan_s"] = time.perf_counter() - t0
         results.append(result)
-        write_record(args.out, benchmark="dagger_refit", args=vars(args), variants=results,
-                     greedy_mean_moves=greedy_mean_moves(heldout))
+        record()
     return 0
 
 

@@ -2,7 +2,7 @@
 # GPU benchmarks in one machine start, each stage under its own time limit so one slow stage cannot
 # starve the others; each prints its table as it goes and writes OUT_DIR/<stage>.json (+ .log).
 # Usage: bash experiments/gpu_benchmarks.sh OUT_DIR [STAGE[:SECONDS] ...]
-#   stages: illegal env profile train latency fig8 physics scaling scalingn factored scale64 dagger64
+#   stages: illegal env profile train latency fig8 physics scaling scalingn factored scale64 dagger64 refit64
 #           ship16 ship32
 #           (default: the first eight, 150 s each)
 #   e.g.    bash experiments/gpu_benchmarks.sh "$OUT" profile:120 train:300
@@ -12,7 +12,13 @@
 # matrix products).
 # dagger64: experiments/dagger.py from the shipped n64 policy on out/dagger/train-n64.json (made
 # by the command in BENCHMARKS "DAgger at N = 64"; carry out/dagger in), the rounds tarred to
-# OUT/dagger64.tgz; put that in out/dagger to go on from them in the next call.
+# OUT/dagger64.tgz; put that in out/dagger to go on from them in the next call. Planned on
+# heldout-n64 and out/dagger/eval-n64.json where it exists. DAGGER_TASKS (suites), DAGGER_WORKERS
+# and DAGGER_ARGS (more dagger.py arguments) change the run.
+# refit64: experiments/dagger_refit.py on the labels of out/dagger/dagger64.tgz (or of the dagger64
+# stage before it), REFIT_VARIANTS (NAME:KEY=VALUE,... each) beside the shipped n64, tarred to
+# OUT/refit64.tgz. Stages run one after another; for two at once on one GPU, start two of these
+# scripts with XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 each.
 # scale64 trains experiments/scale-n64.toml for 3/4 of its limit (resuming runs/scale-n64; carry
 # the run back in to go on), evaluates it on heldout-n64 and tars the run to OUT.
 # The GPU image has no mujoco: carry its wheels (device README, Notes) for the physics stage.
@@ -50,9 +56,16 @@ stage() {
            --checkpoint runs/scale-n64 --suites experiments/suites/heldout-n64.json --widths 1 16 --samples 0 \
            --astar 0 --out $out/scale64.json; tar czf $out/scale64.tgz runs/scale-n64" ;;
     dagger64) set -- bash -c "[ -f out/dagger/dagger64.tgz ] && tar xzf out/dagger/dagger64.tgz; \
-           timeout -k 10 -s INT $((limit - 30)) python experiments/dagger.py --tasks out/dagger/train-n64.json \
-           --rounds 4 --states 4 --bc-steps 2500 --workers $(( $(nproc) - 2 )) --seconds $((limit - 80)) --runs runs/dagger-n64 \
-           --out $out/dagger64.json; tar czf $out/dagger64.tgz runs/dagger-n64" ;;
+           timeout -k 10 -s INT $((limit - 30)) python experiments/dagger.py --tasks ${DAGGER_TASKS:-out/dagger/train-n64.json} \
+           --rounds 4 --states 4 --bc-steps 2500 --workers ${DAGGER_WORKERS:-$(( $(nproc) - 2 ))} --seconds $((limit - 80)) \
+           --suites experiments/suites/heldout-n64.json $(ls out/dagger/eval-n64.json 2>/dev/null) ${DAGGER_ARGS:-} \
+           --runs runs/dagger-n64 --out $out/dagger64.json; tar czf $out/dagger64.tgz runs/dagger-n64" ;;
+    refit64) set -- bash -c "[ -d runs/dagger-n64/data ] || tar xzf out/dagger/dagger64.tgz; \
+           timeout -k 10 -s INT $((limit - 20)) python experiments/dagger_refit.py --data runs/dagger-n64/data \
+           --suites experiments/suites/heldout-n64.json $(ls out/dagger/eval-n64.json 2>/dev/null) --widths 1 16 \
+           --baselines experiments/checkpoints/n64 --variant ${REFIT_VARIANTS:-w64:network.width=64 \
+           w128l3:network.width=128,network.layers=3,imitation.lr=5e-4} --runs runs/refit-n64 --out $out/refit64.json; \
+           tar czf $out/refit64.tgz runs/refit-n64" ;;
     ship16|ship32) n=${name#ship}; set -- bash -c "timeout -s INT $((limit * 2 / 3)) python -m reconfig train \
            --config experiments/ship-n$n.toml --out runs/ship-n$n; python experiments/ship_policy.py \
            experiments/ship-n$n.toml --skip-train --run runs/ship-n$n $([ "$n" = 32 ] && echo --astar 0) && \

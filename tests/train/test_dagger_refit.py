@@ -39,8 +39,12 @@ def test_a_refit_variant_is_cloned_planned_and_continued_by_dagger(tmp_path, cap
     assert [r["planner"] for r in variants[1]["suites"]["tiny-n4"]] == ["policy greedy", "policy beam 2"]
     assert Policy.load(tmp_path / "refit" / "wide").config.network.hidden == (32,)
 
-    assert dagger_refit.main(args) == 0  # cloned before: planned again, not cloned
-    assert "wide: cloned before" in capsys.readouterr().out
+    assert dagger_refit.main([*args, "--baselines", str(tmp_path / "refit" / "small")]) == 0
+    assert "wide: cloned before" in capsys.readouterr().out  # planned again, not cloned
+    again = json.loads((tmp_path / "refit.json").read_text())
+    assert again["baselines"][0]["parameters"] == variants[0]["parameters"]
+    plans = lambda suites: [(r["planner"], r["moves"]) for r in suites["tiny-n4"]]  # noqa: E731
+    assert plans(again["baselines"][0]["suites"]) == plans(variants[0]["suites"])  # the same plans
 
     runs = tmp_path / "dagger"
     assert dagger.main(["--config", str(config), "--start", str(tmp_path / "refit" / "wide"), "--tasks", str(suite),
