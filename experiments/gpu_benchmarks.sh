@@ -13,11 +13,12 @@
 # dagger64: experiments/dagger.py from the shipped n64 policy on out/dagger/train-n64.json (made
 # by the command in BENCHMARKS "DAgger at N = 64"; carry out/dagger in), the rounds tarred to
 # OUT/dagger64.tgz; put that in out/dagger to go on from them in the next call. Planned on
-# heldout-n64 and out/dagger/eval-n64.json where it exists. DAGGER_TASKS (suites), DAGGER_WORKERS
-# and DAGGER_ARGS (more dagger.py arguments) change the run.
+# heldout-n64 and out/dagger/eval-n64.json where it exists. DAGGER_TASKS (suites), DAGGER_WORKERS,
+# DAGGER_RUNS (the rounds' folder, tarred) and DAGGER_ARGS (more dagger.py arguments, last) change it.
 # refit64: experiments/dagger_refit.py on the labels of out/dagger/dagger64.tgz (or of the dagger64
-# stage before it), REFIT_VARIANTS (NAME:KEY=VALUE,... each) beside the shipped n64, tarred to
-# OUT/refit64.tgz. Stages run one after another; for two at once on one GPU, start two of these
+# stage before it), REFIT_VARIANTS (NAME:KEY=VALUE,... each) beside REFIT_BASELINES (the shipped
+# n64), planned with REFIT_WIDTHS (1 16), tarred to OUT/refit64.tgz; an out/dagger/refit64.tgz is
+# unpacked first, so its variants are planned, not cloned again. Stages run one after another; for two at once on one GPU, start two of these
 # scripts with XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 each.
 # scale64 trains experiments/scale-n64.toml for 3/4 of its limit (resuming runs/scale-n64; carry
 # the run back in to go on), evaluates it on heldout-n64 and tars the run to OUT.
@@ -58,12 +59,13 @@ stage() {
     dagger64) set -- bash -c "[ -f out/dagger/dagger64.tgz ] && tar xzf out/dagger/dagger64.tgz; \
            timeout -k 10 -s INT $((limit - 30)) python experiments/dagger.py --tasks ${DAGGER_TASKS:-out/dagger/train-n64.json} \
            --rounds 4 --states 4 --bc-steps 2500 --workers ${DAGGER_WORKERS:-$(( $(nproc) - 2 ))} --seconds $((limit - 80)) \
-           --suites experiments/suites/heldout-n64.json $(ls out/dagger/eval-n64.json 2>/dev/null) ${DAGGER_ARGS:-} \
-           --runs runs/dagger-n64 --out $out/dagger64.json; tar czf $out/dagger64.tgz runs/dagger-n64" ;;
-    refit64) set -- bash -c "[ -d runs/dagger-n64/data ] || tar xzf out/dagger/dagger64.tgz; \
+           --suites experiments/suites/heldout-n64.json $(ls out/dagger/eval-n64.json 2>/dev/null) \
+           --runs ${DAGGER_RUNS:-runs/dagger-n64} --out $out/dagger64.json ${DAGGER_ARGS:-}; \
+           tar czf $out/dagger64.tgz ${DAGGER_RUNS:-runs/dagger-n64}" ;;
+    refit64) set -- bash -c "[ -d runs/dagger-n64/data ] || tar xzf out/dagger/dagger64.tgz; [ -f out/dagger/refit64.tgz ] && tar xzf out/dagger/refit64.tgz; \
            timeout -k 10 -s INT $((limit - 20)) python experiments/dagger_refit.py --data runs/dagger-n64/data \
-           --suites experiments/suites/heldout-n64.json $(ls out/dagger/eval-n64.json 2>/dev/null) --widths 1 16 \
-           --baselines experiments/checkpoints/n64 --variant ${REFIT_VARIANTS:-w64:network.width=64 \
+           --suites experiments/suites/heldout-n64.json $(ls out/dagger/eval-n64.json 2>/dev/null) --widths ${REFIT_WIDTHS:-1 16} \
+           --baselines ${REFIT_BASELINES-experiments/checkpoints/n64} --variant ${REFIT_VARIANTS:-w64:network.width=64 \
            w128l3:network.width=128,network.layers=3,imitation.lr=5e-4} --runs runs/refit-n64 --out $out/refit64.json; \
            tar czf $out/refit64.tgz runs/refit-n64" ;;
     ship16|ship32) n=${name#ship}; set -- bash -c "timeout -s INT $((limit * 2 / 3)) python -m reconfig train \
