@@ -250,11 +250,12 @@ class ArmAwareModel(MoveModel):
             self._indexed = len(self.forbidden)
         return self._index.get(key, ())
 
-    def _excluded(self, cells, key, no, i: int, t: int, old: int, rotation: int) -> bool:
+    def _excluded(self, cells, key, no, i: int, t: int, old: int, rotation: int, cell_rule: bool = True) -> bool:
         """Whether ``forbidden`` excludes moving module ``i`` (identity code ``old``) to cell
-        ``t`` with ``rotation``: that step from this state (``key``, its entries ``no``), or a
-        failed move with the same identity codes and the same site cells."""
-        if (int(self.type_ids[i]), t) in self._cells:
+        ``t`` with ``rotation``: that step from this state (``key``, its entries ``no``), a
+        failed move with the same identity codes and the same site cells, or (``cell_rule``) a
+        ``handling.target_cell`` entry of its type and cell."""
+        if cell_rule and (int(self.type_ids[i]), t) in self._cells:
             return True
         new = self.element(i, t, rotation)
         if key is not None and self.replace_element(key, old, new) in no:
@@ -262,10 +263,12 @@ class ArmAwareModel(MoveModel):
         near = self._sites.get((old, new))
         return bool(near) and (None in near or handling.site_cells(self, cells, i, t) in near)
 
-    def candidates(self, cells, rotations, wanted=None):
+    def candidates(self, cells, rotations, wanted=None, cell_rule: bool = True):
         """The legal successors that ``forbidden`` does not exclude, before the arm check: one
         ``(action, cell, rotation)`` per (module, target cell, facing), in order of first
-        appearance, with its first legal action (``wanted`` as in ``moves``)."""
+        appearance, with its first legal action (``wanted`` as in ``moves``). Without
+        ``cell_rule`` the ``handling.target_cell`` entries exclude nothing (greedy's freeings:
+        the mover's own surroundings opened, ``greedy._Greedy.freeings``)."""
         no = self._forbidden_from(self.key(cells, rotations)) if self.forbidden else ()
         key = self.key(cells, rotations) if no else None
         check = bool(no or (self.forbidden and (self._sites or self._cells)))
@@ -276,7 +279,7 @@ class ArmAwareModel(MoveModel):
                     continue
             if self.n_rolls == 1:
                 j, d = anchors[0]
-                if not check or not self._excluded(cells, key, no, i, t, old, rotations[i]):
+                if not check or not self._excluded(cells, key, no, i, t, old, rotations[i], cell_rule):
                     yield (i, j, _FACE_TOWARD[rotations[j]][d], 0), t, rotations[i]
                 continue
             seen = set()
@@ -287,7 +290,7 @@ class ArmAwareModel(MoveModel):
                     if facing in seen:
                         continue
                     seen.add(facing)
-                    if check and self._excluded(cells, key, no, i, t, old, q):
+                    if check and self._excluded(cells, key, no, i, t, old, q, cell_rule):
                         continue
                     yield (i, j, _FACE_TOWARD[rotations[j]][d], r), t, q
 

@@ -124,8 +124,6 @@ class _Greedy:
         #: Goal cells whose ``openings`` all failed once (not offered again: a rule of thumb,
         #: the cell is only getting more enclosed).
         self.unopened: set[int] = set()
-        #: (module, cell) pairs whose ``freeings`` all failed once (not offered again).
-        self.unfreed: set[tuple[int, int]] = set()
         self.visited: set[tuple[int, ...]] = set()
         self.goal_cells: dict[int, list[int]] = {}
         for cell, (type_id, _facing) in self.model.goal.items():
@@ -277,12 +275,18 @@ class _Greedy:
         """Paths that move one of ``movers`` (modules with at most one free side, whose moves
         ``confirmed`` rejected; heldout-n64 task 10: module 11 on a goal cell next to the core)
         to one of its type's goal cells it does not stand on: open, move, close (``_around``,
-        the middle move the mover's); at most ``UNSEALINGS`` in all."""
+        the middle move the mover's, which a ``handling.target_cell`` entry of the model's
+        ``forbidden`` does not exclude: the path opens the mover's side and each of its moves is
+        confirmed; heldout-n64 task 10: module 11 failed twice into (-1, 3, -1), which forbade
+        the cell, the freeing's middle move included);
+        at most ``UNSEALINGS`` in all. They are asked of every state where the mover's moves
+        are rejected, not only the first (heldout-n64 task 10: module 11's failed before module
+        60's move and passed after it)."""
         model, occupied = self.model, set(cells)
 
         def free(p):
             goals = [y for y in self.goal_cells.get(model.type_ids[p], ()) if y != cells[p]]
-            return lambda mid, _b: (_move_into(model, *mid, p, y) for y in goals if y not in occupied)
+            return lambda mid, _b: (_move_into(model, *mid, p, y, cell_rule=False) for y in goals if y not in occupied)
 
         return self._turns(cells, rots, value, [(cells[p], free(p)) for p in movers
                                                  if sum(n not in occupied for n in model.neighbours[cells[p]]) <= 1])
@@ -427,8 +431,7 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
                          lambda goal_cells: run.openings(cells, rots, value, goal_cells),
                          run.unopened.update)
             unseal = (run.sealed(cells), lambda goal_cells: run.unsealings(cells, rots, value, goal_cells))
-            free = (lambda movers: run.freeings(cells, rots, value, [p for p in movers if (p, cells[p]) not in run.unfreed]),  # noqa: E731
-                    lambda movers: run.unfreed.update((p, cells[p]) for p in movers))
+            free = lambda movers: run.freeings(cells, rots, value, movers)  # noqa: E731
         return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal, free)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
@@ -470,15 +473,16 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
 CONFIRMED_OPTIONS = 3
 
 
-def _move_into(model: MoveModel, cells, rots, module: int, target: int):
+def _move_into(model: MoveModel, cells, rots, module: int, target: int, cell_rule: bool = True):
     """The model's action moving ``module`` into cell ``target``, or None: the first of
     ``successors``, found by ``candidates`` and ``resolve`` where the model checks lazily
     (``feasibility.ArmAwareModel``: its ``StateReach``, not the JAX mask of the whole state,
-    0.4 s a state at N = 64)."""
+    0.4 s a state at N = 64; there without ``cell_rule``, ``handling.target_cell`` entries of
+    its ``forbidden`` do not exclude the move)."""
     only = lambda m: (target,) if m == module else ()  # noqa: E731
     if model.resolve is None:
         return next((a for a, t, _q in model.successors(cells, rots, only) if t == target), None)
-    for item in model.candidates(cells, rots, only):
+    for item in model.candidates(cells, rots, only, cell_rule=cell_rule):
         found = model.resolve(cells, rots, item) if item[1] == target else None
         if found is not None:
             return found[0]
@@ -495,11 +499,10 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     longer fill) and ``give_up(those cells)`` is called. With ``unseal = (sealed cells,
     unsealings)`` and sealed cells, the first of ``unsealings(those cells)`` that ``confirm``
     passes comes first of all, or, where none passes, ``give_up(those cells)`` is called. With
-    ``free = (freeings, give_up)``, the rejected options (and, where every checked option is
-    rejected, the unchecked ones) are preceded by the first of ``freeings(the rejected one-move
-    options' movers)`` that ``confirm`` passes, or where none does, ``give_up(those movers)`` is
-    called (heldout-n64 task 10: greedy came back to module 11's rejected move after a confirmed
-    option led nowhere)."""
+    ``free`` (``freeings``), the rejected options (and, where every checked option is
+    rejected, the unchecked ones) are preceded by the first of ``free(the rejected one-move
+    options' movers)`` that ``confirm`` passes, if any (heldout-n64 task 10: greedy came back
+    to module 11's rejected move after a confirmed option led nowhere)."""
     later = []
 
     def passes(path):
@@ -523,10 +526,8 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
         movers = list(dict.fromkeys(path[0][0] for path in later if len(path) == 1))
         if free is None or not movers:
             return
-        found = next((alt for alt in free[0](movers) if passes(alt)), None)
-        if found is None:
-            free[1](movers)
-        else:
+        found = next((alt for alt in free(movers) if passes(alt)), None)
+        if found is not None:
             yield found
 
     freed = False  # freeing asked

@@ -505,3 +505,43 @@ def test_greedy_frees_a_module_whose_moves_are_rejected():
     model.keeps_cells_open = False
     first = greedy(task, model=model)
     assert first.solved and not model.confirmed(cells, rots, first.actions[0])
+
+
+class RejectingUntilMoved(RejectingWhileFlanked):
+    """``RejectingWhileFlanked``, and every move of module 9 also fails while (-1, 0, 0) is
+    taken (as if the arm needed a foothold that module 10 leaves)."""
+
+    def confirmed(self, cells, rotations, action):
+        return super().confirmed(cells, rotations, action) and not (action[0] == 9 and self.encode((-1, 0, 0)) in cells)
+
+
+def test_greedy_asks_a_freeing_again_after_the_structure_changed():
+    # module 9 (a) on (1, 0, 0), an s goal cell with one free side: at the start its three moves
+    # and every freeing fail (10 on (-1, 0, 0)); after 10 and 11 moved to their goal cells the
+    # freeing passes and greedy takes it, not 9's rejected move (heldout-n64 task 10: module 11's
+    # freeing failed before module 60's move and passed after it)
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
+    task = core_ring_task("freed-later", ring, [("a", (1, 0, 0)), ("a", (-1, 0, 0)), ("a", (-1, 1, 0)), ("s", (0, -2, 0))],
+                          [("s", (1, 0, 0)), ("a", (0, 2, 0)), ("a", (0, 0, 2)), ("a", (0, 0, -2))])
+    model = RejectingUntilMoved(task)
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    assert [a[0] for a in plan.actions[:2]] == [10, 11] and len(plan.actions) == 6
+    assert_every_move_confirmed(model, plan.actions)
+
+
+def test_a_forbidden_target_cell_does_not_exclude_a_freeing_s_middle_move():
+    # replanning forbade every move of type a into (0, 2, 0) (handling.target_cell); the freeings
+    # of module 9 still move it there after its neighbour moved out, direct moves do not
+    from reconfig.plan.greedy import _Greedy, _move_into
+
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
+    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+    plain = feasibility.ArmAwareModel(task)
+    y = plain.encode((0, 2, 0))
+    model = feasibility.ArmAwareModel(task, {(("cell", int(plain.type_ids[9]), y), None)})
+    cells, rots = model.start()
+    assert _move_into(plain, cells, rots, 9, y) is not None and _move_into(model, cells, rots, 9, y) is None
+    run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
+    paths = list(run.freeings(cells, rots, run.h.value(model.key(cells, rots)), [9]))
+    assert paths and all(p[1][0] == 9 and model.apply(*model.apply(cells, rots, p[0]), p[1])[0][9] == y for p in paths)
