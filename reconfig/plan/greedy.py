@@ -17,7 +17,8 @@ whose moves it confirms come first among the first ``CONFIRMED_OPTIONS``, the re
 a model that ``keeps_cells_open`` (arm-aware, large structures), a checked move that would leave an
 empty goal cell with at most one free side (one fewer than before) is preceded by a confirmed move into that cell (or an
 exchange: a placed module of its type moves in, the mover takes its place), else deferred like a
-rejected one (``_Greedy.closing``, ``_Greedy.openings``). Visited states are never entered again (cycle avoidance),
+rejected one (``_Greedy.closing``, ``_Greedy.openings``). Visited states are never entered again (cycle avoidance; with
+``keeps_cells_open`` a path may pass through one, its end may not),
 plans never exceed ``move_budget``, and the planner stops with ``move_budget``,
 ``node_budget``, ``time_budget`` or ``stuck`` (every option tried) rather than looping; an
 unsolved result carries the partial plan it stopped on (empty when it backtracked to the start).
@@ -291,6 +292,16 @@ class _Greedy:
         return self._turns(cells, rots, value, [(cells[p], free(p)) for p in movers
                                                  if sum(n not in occupied for n in model.neighbours[cells[p]]) <= 1])
 
+    def reliefs(self, cells, rots, value, movers, targets):
+        """``freeings`` of ``movers``, then ``unsealings`` of those of ``targets`` (the cells
+        rejected moves went into) that are empty goal cells with at most one free side, those in
+        ``unopened`` left out (heldout-n64 task 10: once module 11 was freed, module 60's move
+        into the cell it had left next to the core, one side free, was rejected)."""
+        occupied, nb = set(cells), self.model.neighbours
+        enclosed = [y for y in dict.fromkeys(targets) if y in self.model.goal and y not in occupied
+                    and y not in self.unopened and sum(n not in occupied for n in nb[y]) <= 1]
+        return itertools.chain(self.freeings(cells, rots, value, movers), self.unsealings(cells, rots, value, enclosed))
+
     def _turns(self, cells, rots, value, sites):
         """``_around`` of every ``(cell, middle)`` of ``sites`` and neighbour of the cell, the
         neighbours taking turns (the side opened matters most to the arm), at most
@@ -431,7 +442,7 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
                          lambda goal_cells: run.openings(cells, rots, value, goal_cells),
                          run.unopened.update)
             unseal = (run.sealed(cells), lambda goal_cells: run.unsealings(cells, rots, value, goal_cells))
-            free = lambda movers: run.freeings(cells, rots, value, movers)  # noqa: E731
+            free = lambda here_cells, here_rots, movers, targets: run.reliefs(here_cells, here_rots, value, movers, targets)  # noqa: E731
         return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal, free)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
@@ -457,10 +468,14 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
             capped = True
             continue
         entered = True
-        for action in path:
+        for step, action in enumerate(path):
             cells, rots = model.apply(cells, rots, action)
             key = model.key(cells, rots)
-            entered = entered and key not in run.visited
+            # above 16 modules only a path's end must be new: a freeing's neighbour moves out
+            # through the state the last one left (heldout-n64 task 10: module 2 out and back
+            # around module 11, then out and back again for module 60 into the cell 11 left)
+            passing = run.keeps_cells_open and step < len(path) - 1
+            entered = entered and (passing or key not in run.visited)
             run.visited.add(key)
         if not entered:
             continue
@@ -499,19 +514,28 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     longer fill) and ``give_up(those cells)`` is called. With ``unseal = (sealed cells,
     unsealings)`` and sealed cells, the first of ``unsealings(those cells)`` that ``confirm``
     passes comes first of all, or, where none passes, ``give_up(those cells)`` is called. With
-    ``free`` (``freeings``), the rejected options (and, where every checked option is
-    rejected, the unchecked ones) are preceded by the first of ``free(the rejected one-move
-    options' movers)`` that ``confirm`` passes, if any (heldout-n64 task 10: greedy came back
-    to module 11's rejected move after a confirmed option led nowhere)."""
+    ``free`` (``reliefs(cells, rots, movers, targets)``), the rejected options (and, where every
+    checked option is rejected, the unchecked ones) are preceded by the first freeing that
+    ``confirm`` passes of a rejected move's mover (or unsealing of its target cell, if enclosed),
+    from the state where the move was rejected: the state's
+    own for a one-move option, or after the confirmed moves before it in a longer option (that
+    prefix leads the path), if any (heldout-n64 task 10: greedy came back to module 11's
+    rejected move after a confirmed option led nowhere; in the replan after its failure, the
+    move came second in a lookahead path, after module 60's, and only after that move did a
+    freeing pass)."""
     later = []
+    rejected = []  # (checked option, index of its first move confirm rejects)
+
+    def rejection(path, here=(cells, rots)):
+        """The index of the first move of ``path`` (from ``here``) that ``confirm`` rejects, or None."""
+        for k, action in enumerate(path):
+            if not confirm(*here, action):
+                return k
+            here = model.apply(*here, action)
+        return None
 
     def passes(path):
-        here_cells, here_rots = cells, rots
-        for action in path:
-            if not confirm(here_cells, here_rots, action):
-                return False
-            here_cells, here_rots = model.apply(here_cells, here_rots, action)
-        return True
+        return rejection(path) is None
 
     if unseal is not None and unseal[0]:
         unsealing = next((alt for alt in unseal[1](unseal[0]) if passes(alt)), None)
@@ -522,13 +546,27 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     confirmed = False  # a checked option passed
 
     def freeing():
-        """The first freeing ``confirm`` passes of the rejected one-move options' movers."""
-        movers = list(dict.fromkeys(path[0][0] for path in later if len(path) == 1))
-        if free is None or not movers:
+        """The first relief (``free``) ``confirm`` passes of the rejected moves' movers and target
+        cells, each from the state where its move was rejected (after the option's confirmed
+        moves before it), that prefix leading."""
+        if free is None:
             return
-        found = next((alt for alt in free(movers) if passes(alt)), None)
-        if found is not None:
-            yield found
+        groups: dict[tuple, tuple[dict, dict]] = {}  # prefix -> (movers, target cells), in order
+        for path, k in rejected:
+            here = (cells, rots)
+            for action in path[:k]:
+                here = model.apply(*here, action)
+            movers, targets = groups.setdefault(path[:k], ({}, {}))
+            movers[path[k][0]] = None
+            targets[model.apply(*here, path[k])[0][path[k][0]]] = None
+        for prefix, (movers, targets) in groups.items():
+            here = (cells, rots)
+            for action in prefix:
+                here = model.apply(*here, action)
+            found = next((alt for alt in free(*here, list(movers), list(targets)) if rejection(alt, here) is None), None)
+            if found is not None:
+                yield prefix + found
+                return
 
     freed = False  # freeing asked
     for checked, path in enumerate(options):
@@ -538,8 +576,10 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
                 yield from freeing()
             yield path
             continue
-        if not passes(path):
+        k = rejection(path)
+        if k is not None:
             later.append(path)
+            rejected.append((path, k))
             continue
         closed = keep_open[0](path[0]) if keep_open is not None and len(path) == 1 else []
         openings = list(keep_open[1](closed)) if closed else []
