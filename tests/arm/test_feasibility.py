@@ -545,3 +545,48 @@ def test_a_forbidden_target_cell_does_not_exclude_a_freeing_s_middle_move():
     run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
     paths = list(run.freeings(cells, rots, run.h.value(model.key(cells, rots)), [9]))
     assert paths and all(p[1][0] == 9 and model.apply(*model.apply(cells, rots, p[0]), p[1])[0][9] == y for p in paths)
+
+
+class RejectingWhileFlankedAfterMoved(RejectingWhileFlanked):
+    """``RejectingWhileFlanked``, and no move of module 9 at all while module 10 stands on
+    (0, -2, 0) (as if replanning had forbidden them there)."""
+
+    def moves(self, cells, wanted=None):
+        held = cells[10] == self.encode((0, -2, 0))
+        return (m for m in super().moves(cells, wanted) if not (held and m[0] == 9))
+
+
+def test_greedy_frees_a_module_after_the_confirmed_moves_of_a_lookahead_path():
+    # no one-move option lowers h (module 9's moves are not generated while 10 is on its start
+    # cell): the lookahead moves 10 first, then 9 into (0, 2, 0), which is rejected (flanked);
+    # freeing 9 after 10's move passes, and the path keeps 10's move first (heldout-n64 task 10's
+    # replan from move 35: module 60's move, then module 11's freeing); then 10 goes into
+    # (1, 0, 0), the cell 9 left
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
+    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+    model = RejectingWhileFlankedAfterMoved(task)
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    assert plan.actions[0][0] == 10 and [a[0] for a in plan.actions].count(9) == 1
+    assert_every_move_confirmed(model, plan.actions)
+
+
+class RejectingIntoTheLeftCell(RejectingWhileFlankedAfterMoved):
+    """``RejectingWhileFlankedAfterMoved``, and module 10's moves into (1, 0, 0) fail while
+    (1, 1, 0) is taken too."""
+
+    def confirmed(self, cells, rotations, action):
+        into = action[0] == 10 and self.decode(self.apply(cells, rotations, action)[0][10]) == (1, 0, 0)
+        return super().confirmed(cells, rotations, action) and not (into and self.encode((1, 1, 0)) in cells)
+
+
+def test_greedy_unseals_the_enclosed_cell_a_rejected_move_goes_into():
+    # as above, but 10's move into the cell 9 left (one free side) is rejected too: (1, 1, 0)'s
+    # module moves out, 10 in, back (_Greedy.reliefs), passing through the state the freeing
+    # went through (heldout-n64 task 10: module 2 out and back around 11, then around 60)
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
+    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+    model = RejectingIntoTheLeftCell(task)
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    assert_every_move_confirmed(model, plan.actions)
