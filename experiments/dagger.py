@@ -15,9 +15,10 @@ greedily on the training tasks (``--tasks``, suites joined), takes up to ``--sta
 states spread over each rollout (``bench_data.visited_states``), labels every state along
 greedy's plan from each (``reconfig experts --source greedy``, ``--workers`` processes, each
 state within ``--time-budget`` s), and clones ``--bc-steps`` Adam steps (a fresh Adam state) of
-the aggregated data from the current parameters (``--set``: config overrides of the cloning,
-such as the wider network of a ``dagger_refit.py`` run given as ``--start``; ``--with-data``:
-the label files of earlier runs, cloned too). Round 0 also labels the training tasks' starts
+the aggregated data from the current parameters, in the network of the policy it goes on from
+(``--start``, such as a ``dagger_refit.py`` run, or the last round), whatever ``--config`` says
+(``--set``: other config overrides of the cloning; ``--with-data``: the label files of earlier
+runs, cloned too). Round 0 also labels the training tasks' starts
 (unless ``--with-data`` brings labels).
 The rounds are run folders ``RUNS/roundR`` and the labelled data is saved under ``RUNS/data``:
 where ``RUNS`` holds rounds, ``--rounds`` more go on from the last one and all of its data (a
@@ -32,6 +33,7 @@ pace (plus ``--eval-seconds`` for the last plans when ``--eval-every`` > 1), wou
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
@@ -134,7 +136,7 @@ def main(argv=None) -> int:
     parser.add_argument("--with-data", nargs="*", default=[], metavar="DIR",
                         help="label files (*.npz) of earlier runs, cloned with this run's every round")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="config overrides of the cloning, e.g. the network of a --start from dagger_refit.py")
+                        help="config overrides of the cloning (its network is always the one it goes on from)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--runs", default="runs/dagger")
     parser.add_argument("--out", default="out/bench/dagger.json")
@@ -185,7 +187,9 @@ def main(argv=None) -> int:
         stats.update(new_pairs=sum(p.n_steps for p in parts),
                      labelled_solved=sum(int(p.arrays["solved"].sum()) for p in parts))
         run = Path(args.runs) / f"round{r}"
-        config = bc_config(args.config, run, args.bc_steps, args.batch_size, args.lr, args.set)
+        # the network is the one of the policy the round goes on from, whatever --config says
+        config = dataclasses.replace(bc_config(args.config, run, args.bc_steps, args.batch_size, args.lr, args.set),
+                                     network=policy.config.network)
         result = clone(config, data, run, args.seed + r, start=policy.params)
         policy = Policy.load(run)
         result.update(round=r, **stats)

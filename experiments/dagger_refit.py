@@ -13,7 +13,7 @@ folder ``RUNS/NAME`` (a variant whose folder holds a checkpoint is not cloned ag
 like ``dagger.py``'s rounds (``bench_beam.policy_row``: greedy rollout and each beam width of
 ``--widths``, every plan checked by the rules, moves against greedy's). The record is rewritten
 after every variant, so a stopped run keeps the finished ones. A variant's run folder is a
-``--start`` for ``dagger.py`` (with the same overrides as its ``--set``). ``--baselines``: run
+``--start`` for ``dagger.py`` (its rounds keep the start's network; ``--with-data`` the labels). ``--baselines``: run
 folders planned the same way first, in the same process and on the same device, to compare with.
 """
 

@@ -48,13 +48,13 @@ def test_a_refit_variant_is_cloned_planned_and_continued_by_dagger(tmp_path, cap
 
     runs = tmp_path / "dagger"
     assert dagger.main(["--config", str(config), "--start", str(tmp_path / "refit" / "wide"), "--tasks", str(suite),
-                        str(suite), "--set", *wide, "--with-data", str(labels), "--rounds", "1", "--states", "1",
+                        str(suite), "--set", "imitation.steps=3", "--with-data", str(labels), "--rounds", "1", "--states", "1",
                         "--bc-steps", "2", "--batch-size", "8", "--workers", "1", "--suites", str(suite),
                         "--widths", "1", "--runs", str(runs), "--out", str(tmp_path / "dagger.json")]) == 0
     round0 = json.loads((tmp_path / "dagger.json").read_text())["rounds"][0]
     assert round0["labelled"] == round0["visited_states"]  # the starts' labels came with --with-data
     assert round0["pairs"] == variants[1]["pairs"] + round0["new_pairs"]
-    assert Policy.load(runs / "round0").config.network.hidden == (32,)
+    assert Policy.load(runs / "round0").config.network.hidden == (32,)  # the start's network, not --config's
 
     with pytest.raises(SystemExit, match="NAME:KEY=VALUE"):
         dagger_refit.main([*args[:4], "--variant", "bad:network.width"])
