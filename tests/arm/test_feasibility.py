@@ -472,6 +472,13 @@ def test_greedy_opens_fills_and_closes_a_sealed_goal_cell():
     assert first.solved and not model.confirmed(*model.apply(cells, rots, first.actions[0]), first.actions[1])
 
 
+def flanked_task():
+    """Module 9 (type a) on (1, 0, 0), an s goal cell next to the core with one free side, its
+    goal (0, 2, 0); module 10 (type s) on (0, -2, 0), its goal the cell 9 leaves."""
+    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
+    return core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+
+
 class RejectingWhileFlanked(MoveModel):
     """``keeps_cells_open`` as for a large structure; ``confirmed`` fails every move of module 9
     while (1, 1, 0) is taken (as if the arm needed that side of it free to grasp it)."""
@@ -488,8 +495,7 @@ def test_greedy_frees_a_module_whose_moves_are_rejected():
     # cell (0, 2, 0), the neighbour back (heldout-n64 task 10's module 11)
     from reconfig.plan.greedy import _Greedy
 
-    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
-    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+    task = flanked_task()
     model = RejectingWhileFlanked(task)
     cells, rots = model.start()
     run = _Greedy(task, 6, 300, 0, 3, None, None, 32, 16, model)
@@ -535,8 +541,7 @@ def test_a_forbidden_target_cell_does_not_exclude_a_freeing_s_middle_move():
     # of module 9 still move it there after its neighbour moved out, direct moves do not
     from reconfig.plan.greedy import _Greedy, _move_into
 
-    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
-    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+    task = flanked_task()
     plain = feasibility.ArmAwareModel(task)
     y = plain.encode((0, 2, 0))
     model = feasibility.ArmAwareModel(task, {(("cell", int(plain.type_ids[9]), y), None)})
@@ -562,8 +567,7 @@ def test_greedy_frees_a_module_after_the_confirmed_moves_of_a_lookahead_path():
     # freeing 9 after 10's move passes, and the path keeps 10's move first (heldout-n64 task 10's
     # replan from move 35: module 60's move, then module 11's freeing); then 10 goes into
     # (1, 0, 0), the cell 9 left
-    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
-    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+    task = flanked_task()
     model = RejectingWhileFlankedAfterMoved(task)
     plan = greedy(task, model=model)
     assert plan.solved and rules.check_plan(task, plan.actions).solved
@@ -584,8 +588,7 @@ def test_greedy_unseals_the_enclosed_cell_a_rejected_move_goes_into():
     # as above, but 10's move into the cell 9 left (one free side) is rejected too: (1, 1, 0)'s
     # module moves out, 10 in, back (_Greedy.reliefs), passing through the state the freeing
     # went through (heldout-n64 task 10: module 2 out and back around 11, then around 60)
-    ring = [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1), (1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1)]
-    task = core_ring_task("flanked", ring, [("a", (1, 0, 0)), ("s", (0, -2, 0))], [("s", (1, 0, 0)), ("a", (0, 2, 0))])
+    task = flanked_task()
     model = RejectingIntoTheLeftCell(task)
     plan = greedy(task, model=model)
     assert plan.solved and rules.check_plan(task, plan.actions).solved
