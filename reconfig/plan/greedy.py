@@ -551,18 +551,15 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
         moves before it), that prefix leading."""
         if free is None:
             return
-        groups: dict[tuple, tuple[dict, dict]] = {}  # prefix -> (movers, target cells), in order
+        groups: dict[tuple, tuple] = {}  # prefix -> (state after it, movers, target cells), in order
         for path, k in rejected:
             here = (cells, rots)
             for action in path[:k]:
                 here = model.apply(*here, action)
-            movers, targets = groups.setdefault(path[:k], ({}, {}))
+            _here, movers, targets = groups.setdefault(path[:k], (here, {}, {}))
             movers[path[k][0]] = None
             targets[model.apply(*here, path[k])[0][path[k][0]]] = None
-        for prefix, (movers, targets) in groups.items():
-            here = (cells, rots)
-            for action in prefix:
-                here = model.apply(*here, action)
+        for prefix, (here, movers, targets) in groups.items():
             found = next((alt for alt in free(*here, list(movers), list(targets)) if rejection(alt, here) is None), None)
             if found is not None:
                 yield prefix + found
