@@ -18,8 +18,9 @@
 # refit64: experiments/dagger_refit.py on the labels of out/dagger/dagger64.tgz (or of the dagger64
 # stage before it), REFIT_VARIANTS (NAME:KEY=VALUE,... each) beside REFIT_BASELINES (the shipped
 # n64), planned with REFIT_WIDTHS (1 16), tarred to OUT/refit64.tgz; an out/dagger/refit64.tgz is
-# unpacked first, so its variants are planned, not cloned again. Stages run one after another; for two at once on one GPU, start two of these
-# scripts with XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 each.
+# unpacked first, so its variants are planned, not cloned again. Stages run one after another;
+# for two at once on one GPU, start two of these scripts with XLA_PYTHON_CLIENT_MEM_FRACTION=0.45
+# each.
 # scale64 trains experiments/scale-n64.toml for 3/4 of its limit (resuming runs/scale-n64; carry
 # the run back in to go on), evaluates it on heldout-n64 and tars the run to OUT.
 # The GPU image has no mujoco: carry its wheels (device README, Notes) for the physics stage.
