@@ -1,5 +1,6 @@
 """Training tasks whose start seals a goal cell: the goal cell is empty and all six of its sides
-are taken, so R7 keeps it empty until a placed neighbour moves out and back (heldout-n64's
+are taken, so by R7 only a module on one of its sides can enter it, emptying that side: filling
+it takes a neighbour moved out and back, or in and replaced (heldout-n64's
 ``scramble-n64-f32-s41103`` is one; the N = 64 policy never learned to open such a cell).
 
     python experiments/sealed_tasks.py --out out/dagger/train-n64-sealed.json [--count 100]
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
     kinds = [("scramble", d) for d in args.depths] + ([("independent", 0)] if args.independent else [])
     tried = dict.fromkeys(kinds, 0)
     kept_by_kind = dict.fromkeys(kinds, 0)
-    entries, t0, next_seed, block = [], time.perf_counter(), args.seed, 8 * args.workers
+    entries, t0, next_seed, block, shown = [], time.perf_counter(), args.seed, 8 * args.workers, 0.0
     last = args.seed + args.max_tries
     with ProcessPoolExecutor(args.workers) as pool:
         while len(entries) < args.count and next_seed < last:
@@ -82,9 +83,10 @@ def main(argv=None) -> int:
                         entries.append(entry)
                         kept_by_kind[kind] += 1
             next_seed = ranges[-1].stop
-            done = sum(tried.values())
-            print(f"  tried {done}, kept {len(entries)}/{args.count}, "
-                  f"{done / (time.perf_counter() - t0):.1f} tasks/s", flush=True)
+            done, spent = sum(tried.values()), time.perf_counter() - t0
+            if spent - shown >= 10:
+                shown = spent
+                print(f"  tried {done}, kept {len(entries)}/{args.count}, {done / spent:.1f} tasks/s", flush=True)
     for kind in kinds:
         share = kept_by_kind[kind] / max(tried[kind], 1)
         print(f"{kind[0]:>11} depth {kind[1]:>3}: {kept_by_kind[kind]:4d} sealed of {tried[kind]:5d} ({100 * share:.1f} %)")
