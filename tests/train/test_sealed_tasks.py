@@ -46,3 +46,20 @@ def test_a_goal_cell_with_a_free_side_or_already_filled_is_not_sealed():
 
     assert sealed_tasks.sealed_goal_cells(_task((0, 1, 1))) == []  # (0, 1, 1) has free sides
     assert sealed_tasks.sealed_goal_cells(_task(SPARE)) == []  # every goal cell is occupied
+
+
+def test_end_games_seal_a_goal_cell_with_placed_sides_and_their_reference_plans_solve_them():
+    import sealed_tasks
+
+    made = [e for e in (sealed_tasks.endgame_task(seed, 32, 4 * (seed % 2), 6) for seed in range(1, 13))
+            if e is not None]
+    assert made
+    for entry in made:
+        task = entry.task
+        cell = sealed_tasks.sealed_goal_cells(task)[0]
+        assert rules.check_plan(task, entry.reference_plan).solved
+        assert entry.scramble_depth == len(entry.reference_plan) >= 3
+        state = rules.State.of(task)
+        if entry.scramble_depth == 3:  # right after the construction every side is placed
+            placed = {tuple(task.goal[g].pos) for g in range(len(task.goal)) if rules.entry_satisfied(task, state, g)}
+            assert all(sealed_tasks._add(cell, d) in placed | {(0, 0, 0)} for d in sealed_tasks.FACES)
