@@ -131,8 +131,12 @@ class _Greedy:
             self.goal_cells.setdefault(type_id, []).append(cell)
         self.expansions = self.generated = 0
 
-    def options(self, cells, rots, key, value):
-        """Paths to try from a state, best first, made as they are asked for (module docstring)."""
+    def options(self, cells, rots, key, value, skip=frozenset()):
+        """Paths to try from a state, best first, made as they are asked for (module docstring).
+        The lookahead enters neither visited states nor those in ``skip`` as it is when asked
+        (``_confirmed_first`` adds the states its rejected moves lead to: heldout-n64 task 10,
+        where the lookahead offered module 11's rejected move again, not module 60's move
+        first, after which 11's freeing passes)."""
         model, h = self.model, self.h
         self.expansions += 1
         scored = []
@@ -158,7 +162,8 @@ class _Greedy:
         yield from ((a,) for a in self._ranked(cells, rots, key, better))
         for _escape in range(self.escapes if self.lookahead > 1 else 0):
             out = best_first(model, h, (cells, rots, key), target=value - 1, node_budget=self.local_budget,
-                             deadline=self.deadline, max_depth=self.lookahead, avoid=self.visited,
+                             deadline=self.deadline, max_depth=self.lookahead,
+                             avoid=self.visited | skip if skip else self.visited,
                              movers=self.tiebreak.movers,
                              targets=self.tiebreak.targets if model.n > self.focus_above else None)
             self.expansions += out.expansions
@@ -433,7 +438,8 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
     def options_of(cells, rots, key, value):
         if value <= 0:
             return iter(())
-        options = run.options(cells, rots, key, value)
+        skip = set() if confirm is not None and run.keeps_cells_open else None  # rejected moves' ends
+        options = run.options(cells, rots, key, value, frozenset() if skip is None else skip)
         if confirm is None:
             return options
         keep_open = unseal = free = None
@@ -443,7 +449,7 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
                          run.unopened.update)
             unseal = (run.sealed(cells), lambda goal_cells: run.unsealings(cells, rots, value, goal_cells))
             free = lambda here_cells, here_rots, movers, targets: run.reliefs(here_cells, here_rots, value, movers, targets)  # noqa: E731
-        return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal, free)
+        return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal, free, skip)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
     stack = [(cells, rots, key, h0, (), options_of(cells, rots, key, h0))]
@@ -504,7 +510,8 @@ def _move_into(model: MoveModel, cells, rots, module: int, target: int, cell_rul
     return None
 
 
-def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None, unseal=None, free=None):
+def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=None, unseal=None, free=None,
+                     rejected_ends=None):
     """``options`` (paths from the state) in their order, except that the first
     ``CONFIRMED_OPTIONS`` are checked, and those whose moves ``confirm(cells, rots, action)``
     does not all pass come last. With ``keep_open = (closing, openings, give_up)``, a checked
@@ -522,7 +529,9 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     prefix leads the path), if any (heldout-n64 task 10: greedy came back to module 11's
     rejected move after a confirmed option led nowhere; in the replan after its failure, the
     move came second in a lookahead path, after module 60's, and only after that move did a
-    freeing pass)."""
+    freeing pass). The state each rejected move leads to is added to the set ``rejected_ends``,
+    if given (``options``' ``skip``: the state's later lookahead paths do not offer the move
+    again)."""
     later = []
     rejected = []  # (checked option, index of its first move confirm rejects)
 
@@ -577,6 +586,11 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
         if k is not None:
             later.append(path)
             rejected.append((path, k))
+            if rejected_ends is not None:
+                here = (cells, rots)
+                for action in path[: k + 1]:
+                    here = model.apply(*here, action)
+                rejected_ends.add(model.key(*here))
             continue
         closed = keep_open[0](path[0]) if keep_open is not None and len(path) == 1 else []
         openings = list(keep_open[1](closed)) if closed else []

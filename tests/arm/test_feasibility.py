@@ -593,3 +593,25 @@ def test_greedy_unseals_the_enclosed_cell_a_rejected_move_goes_into():
     plan = greedy(task, model=model)
     assert plan.solved and rules.check_plan(task, plan.actions).solved
     assert_every_move_confirmed(model, plan.actions)
+
+
+class RejectingWhileHeld(RejectingWhileFlanked):
+    """``RejectingWhileFlanked``, and every move of module 9 also fails while module 10 stands
+    on (0, -2, 0) (as if the arm's foothold needed it gone): at the start 9's one move and every
+    freeing of 9 are rejected."""
+
+    def confirmed(self, cells, rotations, action):
+        return super().confirmed(cells, rotations, action) and not (action[0] == 9 and cells[10] == self.encode((0, -2, 0)))
+
+
+def test_greedy_s_lookahead_skips_the_state_a_rejected_move_leads_to():
+    # module 9's move into (0, 2, 0) is the only one that lowers h, and it is rejected, its
+    # freeings too; the lookahead, not offering that move again, moves 10 out of the way first,
+    # after which 9's freeing passes, then 10 goes into the cell 9 left (heldout-n64 task 10's
+    # first plan: the lookahead offered module 11's rejected move three times, and greedy took it)
+    task = flanked_task()
+    model = RejectingWhileHeld(task)
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    assert plan.actions[0][0] == 10 and [a[0] for a in plan.actions].count(9) == 1
+    assert_every_move_confirmed(model, plan.actions)
