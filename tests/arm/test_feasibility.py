@@ -152,6 +152,14 @@ def assert_every_move_confirmed(model, actions):
         here = model.apply(*here, action)
 
 
+def confirmed_greedy_plan(task, model):
+    """Greedy's plan of ``task`` under ``model``, checked: solved by the rules, every move confirmed."""
+    plan = greedy(task, model=model)
+    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    assert_every_move_confirmed(model, plan.actions)
+    return plan
+
+
 def closing_task():
     """Goal cell (1, 0, 0), for antenna-like type ``a``, has two free sides, (2, 0, 0) and
     (1, 0, -1); module 10 (type ``s``) belongs on (1, 0, -1), which leaves it one. Module 9
@@ -192,10 +200,8 @@ def test_greedy_fills_a_goal_cell_before_a_move_closes_it():
     model.keeps_cells_open = False
     assert [a[0] for a in greedy(task, model=model).actions] == [10, 9]
     model.keeps_cells_open = True
-    plan = greedy(task, model=model)
-    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    plan = confirmed_greedy_plan(task, model)
     assert [a[0] for a in plan.actions] == [8, 9, 10]
-    assert_every_move_confirmed(model, plan.actions)
     # plain greedy (no confirmed check) is unchanged: the assignment's move first
     assert [a[0] for a in greedy(task).actions] == [9, 10]
 
@@ -504,9 +510,7 @@ def test_greedy_frees_a_module_whose_moves_are_rejected():
     assert paths and all(len(p) == 3 and p[0][0] == p[2][0] and p[1][0] == 9 for p in paths)
     flank = next(p for p in paths if model.decode(cells[p[0][0]]) == (1, 1, 0))
     assert model.decode(model.apply(*model.apply(cells, rots, flank[0]), flank[1])[0][9]) == (0, 2, 0)
-    plan = greedy(task, model=model)
-    assert plan.solved and rules.check_plan(task, plan.actions).solved
-    assert_every_move_confirmed(model, plan.actions)
+    confirmed_greedy_plan(task, model)
     # without keeps_cells_open greedy takes the rejected move
     model.keeps_cells_open = False
     first = greedy(task, model=model)
@@ -530,10 +534,8 @@ def test_greedy_asks_a_freeing_again_after_the_structure_changed():
     task = core_ring_task("freed-later", ring, [("a", (1, 0, 0)), ("a", (-1, 0, 0)), ("a", (-1, 1, 0)), ("s", (0, -2, 0))],
                           [("s", (1, 0, 0)), ("a", (0, 2, 0)), ("a", (0, 0, 2)), ("a", (0, 0, -2))])
     model = RejectingUntilMoved(task)
-    plan = greedy(task, model=model)
-    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    plan = confirmed_greedy_plan(task, model)
     assert [a[0] for a in plan.actions[:2]] == [10, 11] and len(plan.actions) == 6
-    assert_every_move_confirmed(model, plan.actions)
 
 
 def test_a_forbidden_target_cell_does_not_exclude_a_freeing_s_middle_move():
@@ -569,10 +571,8 @@ def test_greedy_frees_a_module_after_the_confirmed_moves_of_a_lookahead_path():
     # (1, 0, 0), the cell 9 left
     task = flanked_task()
     model = RejectingWhileFlankedAfterMoved(task)
-    plan = greedy(task, model=model)
-    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    plan = confirmed_greedy_plan(task, model)
     assert plan.actions[0][0] == 10 and [a[0] for a in plan.actions].count(9) == 1
-    assert_every_move_confirmed(model, plan.actions)
 
 
 class RejectingIntoTheLeftCell(RejectingWhileFlankedAfterMoved):
@@ -590,9 +590,7 @@ def test_greedy_unseals_the_enclosed_cell_a_rejected_move_goes_into():
     # went through (heldout-n64 task 10: module 2 out and back around 11, then around 60)
     task = flanked_task()
     model = RejectingIntoTheLeftCell(task)
-    plan = greedy(task, model=model)
-    assert plan.solved and rules.check_plan(task, plan.actions).solved
-    assert_every_move_confirmed(model, plan.actions)
+    confirmed_greedy_plan(task, model)
 
 
 class RejectingWhileHeld(RejectingWhileFlanked):
@@ -611,7 +609,5 @@ def test_greedy_s_lookahead_skips_the_state_a_rejected_move_leads_to():
     # first plan: the lookahead offered module 11's rejected move three times, and greedy took it)
     task = flanked_task()
     model = RejectingWhileHeld(task)
-    plan = greedy(task, model=model)
-    assert plan.solved and rules.check_plan(task, plan.actions).solved
+    plan = confirmed_greedy_plan(task, model)
     assert plan.actions[0][0] == 10 and [a[0] for a in plan.actions].count(9) == 1
-    assert_every_move_confirmed(model, plan.actions)
