@@ -438,8 +438,8 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
     def options_of(cells, rots, key, value):
         if value <= 0:
             return iter(())
-        skip = set() if confirm is not None and run.keeps_cells_open else None  # rejected moves' ends
-        options = run.options(cells, rots, key, value, frozenset() if skip is None else skip)
+        skip = set()  # the ends of the rejected moves (filled by _confirmed_first when the model keeps cells open)
+        options = run.options(cells, rots, key, value, skip)
         if confirm is None:
             return options
         keep_open = unseal = free = None
@@ -449,7 +449,8 @@ def _attempt(run: _Greedy, task: Task, move_budget: int | None, nodes: int):
                          run.unopened.update)
             unseal = (run.sealed(cells), lambda goal_cells: run.unsealings(cells, rots, value, goal_cells))
             free = lambda here_cells, here_rots, movers, targets: run.reliefs(here_cells, here_rots, value, movers, targets)  # noqa: E731
-        return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal, free, skip)
+        return _confirmed_first(model, confirm, cells, rots, options, keep_open, unseal, free,
+                                skip if run.keeps_cells_open else None)
 
     # The stack holds, per committed state: (cells, rots, key, h, path that led here, options left).
     stack = [(cells, rots, key, h0, (), options_of(cells, rots, key, h0))]
@@ -533,13 +534,14 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
     if given (``options``' ``skip``: the state's later lookahead paths do not offer the move
     again)."""
     later = []
-    rejected = []  # (checked option, index of its first move confirm rejects)
+    rejected = []  # (checked option, index of its first move confirm rejects, states before and after it)
 
     def rejection(path, here=(cells, rots)):
-        """The index of the first move of ``path`` (from ``here``) that ``confirm`` rejects, or None."""
+        """``(k, state before it)`` of the first move ``k`` of ``path`` (from ``here``) that
+        ``confirm`` rejects, or None."""
         for k, action in enumerate(path):
             if not confirm(*here, action):
-                return k
+                return k, here
             here = model.apply(*here, action)
         return None
 
@@ -561,13 +563,10 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
         if free is None:
             return
         groups: dict[tuple, tuple] = {}  # prefix -> (state after it, movers, target cells), in order
-        for path, k in rejected:
-            here = (cells, rots)
-            for action in path[:k]:
-                here = model.apply(*here, action)
-            _here, movers, targets = groups.setdefault(path[:k], (here, {}, {}))
+        for path, k, before, after in rejected:
+            _here, movers, targets = groups.setdefault(path[:k], (before, {}, {}))
             movers[path[k][0]] = None
-            targets[model.apply(*here, path[k])[0][path[k][0]]] = None
+            targets[after[0][path[k][0]]] = None
         for prefix, (here, movers, targets) in groups.items():
             found = next((alt for alt in free(*here, list(movers), list(targets)) if rejection(alt, here) is None), None)
             if found is not None:
@@ -582,15 +581,14 @@ def _confirmed_first(model: MoveModel, confirm, cells, rots, options, keep_open=
                 yield from freeing()
             yield path
             continue
-        k = rejection(path)
-        if k is not None:
+        found = rejection(path)
+        if found is not None:
+            k, before = found
+            after = model.apply(*before, path[k])
             later.append(path)
-            rejected.append((path, k))
+            rejected.append((path, k, before, after))
             if rejected_ends is not None:
-                here = (cells, rots)
-                for action in path[: k + 1]:
-                    here = model.apply(*here, action)
-                rejected_ends.add(model.key(*here))
+                rejected_ends.add(model.key(*after))
             continue
         closed = keep_open[0](path[0]) if keep_open is not None and len(path) == 1 else []
         openings = list(keep_open[1](closed)) if closed else []
