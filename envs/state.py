@@ -15,6 +15,7 @@ import numpy as np
 from flax import struct
 
 from envs import tables
+from reconfig.core import moves
 from reconfig.core.task import Task
 
 
@@ -132,3 +133,27 @@ def satisfied(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> j
 def distance(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
     """Number of unsatisfied goal entries, () int32."""
     return jnp.sum(~satisfied(task, positions, rotations)).astype(jnp.int32)
+
+
+def distance_after_moves(task: TaskArrays, positions: jax.Array, rotations: jax.Array, n_rolls: int) -> jax.Array:
+    """``distance`` after every action ``(i, j, k, r)``, (N_i, N_j, 6, R) int32, without applying
+    any: the mover's own entry is lost, the entry of the target cell (if any) is met when the
+    mover's type and its rolled facing fit it. Meaningful for legal actions (the target cell
+    is empty)."""
+    at = jnp.all(positions[None, :, :] == task.goal_positions[:, None, :], axis=-1)  # (G, N)
+    typed = task.types[None, :] == task.goal_types[:, None]
+    faced = (task.goal_facing[:, None] < 0) | (facing(task, rotations)[None, :] == task.goal_facing[:, None])
+    meets = at & typed & faced
+    direction, cells = moves.all_targets(positions, rotations)  # (N_j, 6), (N_j, 6, 3)
+    here = jnp.all(cells[:, :, None, :] == task.goal_positions[None, None, :, :], axis=-1)  # (N_j, 6, G)
+    has_entry = jnp.any(here, axis=-1)
+    entry = jnp.argmax(here, axis=-1)
+    turned = moves.all_turned(rotations, direction, n_rolls)  # (N_i, N_j, 6, R)
+    new_facing = jnp.where(task.faces[:, None, None, None] >= 0,
+                           jnp.asarray(tables.FACE_DIRECTION)[turned, jnp.maximum(task.faces, 0)[:, None, None, None]],
+                           -1)
+    want = task.goal_facing[entry][None, :, :, None]
+    fits = (has_entry[None, :, :, None] & (task.types[:, None, None, None] == task.goal_types[entry][None, :, :, None])
+            & ((want < 0) | (new_facing == want)))
+    lost = jnp.any(meets, axis=0)[:, None, None, None]
+    return (jnp.sum(~jnp.any(meets, axis=1)) + lost - fits).astype(jnp.int32)

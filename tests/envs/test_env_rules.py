@@ -118,3 +118,23 @@ def test_compact_structures_exercise_r5_r6_r7(roll):
                               jnp.int32(task.bounds), task.n_rolls)
         assert np.array_equal(np.asarray(got), ref), cells
         assert expected <= _broken_rules(task), cells
+
+
+@pytest.mark.parametrize("n,roll", [(6, True), (12, False)])
+def test_distance_after_moves_equals_the_distance_of_each_legal_successor(n, roll):
+    rng = np.random.default_rng(7 + n)
+    tasks = [generate.scrambled_task(500 + n + t, n, 8, roll_actions=roll, bounds=3).task for t in range(3)]
+    names = envs.from_suite(tasks).type_names
+    rolls = 4 if roll else 1
+    after = jax.jit(lambda task, p, q: st.distance_after_moves(task, p, q, rolls))
+    checked = 0
+    for task in tasks:
+        arrays = st.task_arrays(task, names)
+        for state, mask, *_ in _reference_walk(task, rng, 6):
+            got = np.asarray(after(arrays, jnp.asarray(state.positions, jnp.int32),
+                                   jnp.asarray(state.rotations, jnp.int32))).reshape(mask.shape)
+            for flat in np.flatnonzero(mask.reshape(-1)):
+                nxt = rules.apply(task, state, rules.unflatten(task, int(flat)))
+                assert got.reshape(-1)[flat] == rules.distance(task, nxt), f"{task.name}: action {flat}"
+                checked += 1
+    assert checked > 100

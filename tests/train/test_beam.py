@@ -280,3 +280,20 @@ def test_policy_load_names_the_directory_that_is_not_a_run(checkpoint, tmp_path)
     assert (policy.n_modules, policy.n_rolls) == (4, 1) and policy.network(5) is policy.network(5)
     with pytest.raises(FormatError, match=rf"types \[.*'lidar'.*\] were not seen in training the policy of {checkpoint}"):
         policy.plan(generate.paper_task(0, 4).task)
+
+
+def test_the_distance_ranking_preselects_by_the_goal_distance_of_every_legal_move(checkpoint):
+    from train.policy import Policy
+
+    # one depth, a weight that makes the distance decide: the kept path (slot 0) is a legal move of
+    # least goal distance, whatever the policy's few most likely moves are
+    tasks = _tasks(8, count=8, depth=6, seed=300)
+    policy = Policy.load(checkpoint)
+    out = policy.search(tasks, policy.search_options(max_steps=1, width=2, preselect=1, rank="logp+distance",
+                                                     value_weight=1000.0))
+    for m, task in enumerate(tasks):
+        state = rules.State.of(task)
+        best = min(rules.distance(task, rules.apply(task, state, rules.unflatten(task, int(a))))
+                   for a in np.flatnonzero(rules.legal_mask(task, state).reshape(-1)))
+        taken = rules.apply(task, state, rules.unflatten(task, int(out["actions"][m][0])))
+        assert rules.distance(task, taken) == best, task.name
