@@ -9,14 +9,12 @@ a candidate's score is the cumulative log-probability of its path, the policy's 
 cost-to-go of the successor, ``train.cost_to_go``, ties by log-probability, and ``"logp+cost"``
 by the log-probability minus ``value_weight`` times it; ``"logp+distance"`` by the
 log-probability minus ``value_weight`` times the successor's goal distance, its unmet goal
-entries, which steers the end game; ``"mixed"`` fills the beam half by ``"logp+distance"`` and
-half by ``"logp"``, in turns: the distance finds short plans, the policy's own ranking keeps the
-paths that get out of end games the distance walks into). ``jax.lax.top_k`` over the W x A
+entries, which steers the end game). ``jax.lax.top_k`` over the W x A
 candidate scores preselects ``preselect`` x W of them (8 W by default, by log-probability, or
-for ``"logp+distance"`` and ``"mixed"`` by the ranking itself: every candidate's goal distance follows from
+for ``"logp+distance"`` by that ranking itself: every candidate's goal distance follows from
 its action in closed form, ``envs.state.distance_after_moves``; the other rankings need the
-successors' observations and reorder the preselected ones); among those, duplicates of a better candidate and states already kept at
-an earlier depth (a closed set) are dropped, and the W best distinct successors form the next
+successors' observations and reorder the preselected ones); among those, duplicates of a
+better candidate and states already kept at an earlier depth (a closed set) are dropped, and the W best distinct successors form the next
 beam. When fewer than W remain (the preselection held mostly duplicates and closed states), the
 beam is refilled from the next-best candidates, a round of ``preselect`` x W at a time, until
 it holds W states or no legal move is left (``refill=False`` keeps the first round only: the
@@ -53,7 +51,7 @@ from reconfig.core.task import SuiteEntry, Task
 from train.distributions import masked_logits
 from train.evaluate import revisit_mask
 
-RANKINGS = ("logp", "logp+value", "cost", "logp+cost", "logp+distance", "mixed")
+RANKINGS = ("logp", "logp+value", "cost", "logp+cost", "logp+distance")
 #: Rankings that need a cost-to-go model (``run_search``'s ``cost``).
 COST_RANKINGS = ("cost", "logp+cost")
 #: Candidates preselected by ``top_k`` per beam slot and refill round, before deduplication.
@@ -179,9 +177,9 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
     closed_ok = jnp.zeros((t_max + 1, w), bool).at[0, 0].set(True)
     solved0 = st.distance(task, task.positions, task.rotations) == 0
     ranking = None
-    distance_ranked = opt.rank in ("logp+distance", "mixed") and not sampling and w > 1
+    distance_ranked = opt.rank == "logp+distance" and not sampling and w > 1
     distance_after = jax.vmap(lambda p, q: st.distance_after_moves(task, p, q, rolls).reshape(-1))
-    if opt.rank not in ("logp", "logp+distance", "mixed"):
+    if opt.rank not in ("logp", "logp+distance"):
         ranking = lambda p, q, t, score: _rank_key(opt, ac, params, cost_net, cost_params,  # noqa: E731
                                                    observe(p, q, t), score)
 
@@ -213,11 +211,9 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
         else:
             # width 1 ranks by the masked logits themselves, exactly greedy's argmax
             ranked = masked_logits(logits, mask) if w == 1 else beam.score[:, None] + logp
-            keys = [ranked]
             if distance_ranked:  # every candidate's goal distance in closed form: the ranking preselects
-                by_distance = ranked - opt.value_weight * distance_after(beam.positions, beam.rotations)
-                keys = [by_distance, ranked] if opt.rank == "mixed" else [by_distance]
-            ranked = jnp.stack([jnp.where(mask, key, -jnp.inf).reshape(-1) for key in keys])
+                ranked = ranked - opt.value_weight * distance_after(beam.positions, beam.rotations)
+            ranked = jnp.where(mask, ranked, -jnp.inf).reshape(-1)
             kept, (any_solved, win_parent, win_action) = _select(
                 opt, beam, ranked, logp, closed.reshape(-1, 2), closed_ok.reshape(-1), t, ranking,
                 lambda parent, action: _children(beam, parent, action, n, rolls), hash_many, solved_many)
@@ -260,23 +256,20 @@ def _select(opt: SearchOptions, beam: Beam, ranked, logp, closed_h, closed_ok, t
     slots 0, 1, ... as ``(parent, action, valid, score, positions, rotations, hash)`` (W each),
     and the best solving candidate ``(found, parent, action)``.
 
-    A round takes the ``opt.preselect`` x W best remaining candidates of ``ranked`` (S rows of
-    W x A keys, flat; -inf: illegal or taken; with S = 2, as ``"mixed"`` gives, half of them by
-    each row, taken in turns, row 0 first), orders them by ``ranking`` (None: as preselected), drops duplicates
+    A round takes the ``opt.preselect`` x W best remaining candidates of ``ranked`` (W x A, flat;
+    -inf: illegal or taken), orders them by ``ranking`` (None: as preselected), drops duplicates
     of a better candidate, states of the closed set and states already kept, and appends the
     rest. With ``opt.refill`` (width > 1) rounds repeat, on the next-best candidates, until W
     are kept, one solves, or no legal candidate is left; otherwise one round, whatever it keeps.
     Each round has the same shapes, so this is one ``lax.while_loop`` inside the jitted step."""
-    w, a_count, rows = beam.score.shape[0], logp.shape[1], ranked.shape[0]
-    per_row = 1 if w == 1 else -(-min(w * a_count, opt.preselect * w) // rows)
-    k = rows * per_row
+    w, a_count = beam.score.shape[0], logp.shape[1]
+    k = 1 if w == 1 else min(w * a_count, opt.preselect * w)
     dedup = w > 1
 
     def one_round(state):
         ranked, kept, count, found, win_parent, win_action = state
-        top, flat = jax.lax.top_k(ranked, per_row)  # (rows, per_row), then in turns
-        top, flat = top.T.reshape(-1), flat.T.reshape(-1)
-        ranked = ranked.at[:, flat].set(-jnp.inf)
+        top, flat = jax.lax.top_k(ranked, k)
+        ranked = ranked.at[flat].set(-jnp.inf)
         parent, action = flat // a_count, flat % a_count
         valid = jnp.isfinite(top)
         score = beam.score[parent] + logp[parent, action]

@@ -40,12 +40,10 @@ def add_search_arguments(parser) -> None:
                         help="policy: beam search keeping the W best distinct states per depth (1: greedy)")
     parser.add_argument("--samples", type=int, default=None, metavar="K",
                         help="policy: best of K sampled rollouts (slot 0 greedy), shortest solved plan")
-    parser.add_argument("--rank", choices=("logp", "logp+value", "cost", "logp+cost", "logp+distance", "mixed"),
-                        default=None,
+    parser.add_argument("--rank", choices=("logp", "logp+value", "cost", "logp+cost", "logp+distance"), default=None,
                         help="policy beam ranking: path log-probability, optionally + value-weight x critic; cost: "
                              "a learned cost-to-go of --cost-checkpoint; logp+cost: log-probability - value-weight x "
-                             "it; logp+distance: log-probability - value-weight x the unmet goal entries; mixed: half the "
-                             "beam by logp+distance, half by logp")
+                             "it; logp+distance: log-probability - value-weight x the unmet goal entries")
     parser.add_argument("--cost-checkpoint", default=None, metavar="DIR",
                         help="policy: cost-to-go run folder (train.cost_to_go) for --rank cost / logp+cost")
     parser.add_argument("--value-weight", type=float, default=None, help="policy: weight of the value (default 1)")

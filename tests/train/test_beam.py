@@ -101,8 +101,7 @@ def test_the_beam_is_refilled_when_its_preselection_holds_only_duplicates(checkp
 
 
 @pytest.mark.parametrize("options", [{"beam": 1}, {"beam": 8}, {"beam": 8, "rank": "logp+value"},
-                                     {"beam": 8, "rank": "logp+distance"}, {"beam": 8, "rank": "mixed"},
-                                     {"beam": 8, "temperature": 2.0},
+                                     {"beam": 8, "rank": "logp+distance"}, {"beam": 8, "temperature": 2.0},
                                      {"samples": 8}])
 def test_every_plan_passes_check_plan_and_reports_like_astar(checkpoint, options):
     for task in _tasks(4, count=3, depth=4, seed=20):
@@ -283,15 +282,14 @@ def test_policy_load_names_the_directory_that_is_not_a_run(checkpoint, tmp_path)
         policy.plan(generate.paper_task(0, 4).task)
 
 
-@pytest.mark.parametrize("rank", ["logp+distance", "mixed"])
-def test_the_distance_ranking_preselects_by_the_goal_distance_of_every_legal_move(checkpoint, rank):
+def test_the_distance_ranking_preselects_by_the_goal_distance_of_every_legal_move(checkpoint):
     from train.policy import Policy
 
     # one depth, a weight that makes the distance decide: the kept path (slot 0) is a legal move of
     # least goal distance, whatever the policy's few most likely moves are
     tasks = _tasks(8, count=8, depth=6, seed=300)
     policy = Policy.load(checkpoint)
-    out = policy.search(tasks, policy.search_options(max_steps=1, width=2, preselect=1, rank=rank,
+    out = policy.search(tasks, policy.search_options(max_steps=1, width=2, preselect=1, rank="logp+distance",
                                                      value_weight=1000.0))
     for m, task in enumerate(tasks):
         state = rules.State.of(task)
