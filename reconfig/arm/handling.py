@@ -256,6 +256,59 @@ def is_site(entry) -> bool:
     return entry[0][:1] in (("site",), ("cell",))
 
 
+def needed_by_goal(model: MoveModel, task: Task, entry) -> bool:
+    """Whether the goal puts a module of a ``target_cell`` entry's type into its cell. Such an
+    entry would leave the goal unreachable: no module of the type could fill the cell. On
+    heldout-n64 task 11 (solar into (0, 0, -1)) every replan with it found no plan in its budget,
+    and the fallback without site entries let greedy offer the failed move again after one other
+    module's move, four times."""
+    (_kind, type_id, cell), _none = entry
+    pos = tuple(int(x) for x in model.decode(cell))
+    name = task.type_names[type_id]
+    return any(g.type == name and tuple(g.pos) == pos for g in task.goal)
+
+
+def forbid_failed(model: MoveModel, task: Task, state: rules.State, action, forbidden: set, failures: dict) -> None:
+    """Add to ``forbidden`` what the handling's failure of ``action`` from ``state`` forbids
+    (``execute_plan``), counting failures in ``failures``: the ``move_edge``; the ``module_exit``
+    after two failed moves of the module from the structure; the ``move_site``, and the site
+    entry with None after two sites; the ``target_cell`` after two failed moves of the type into
+    the cell, unless the goal needs the type there (``needed_by_goal``)."""
+    edge = move_edge(model, state, action)
+    forbidden.add(edge)
+    failures[(edge[0], action[0])] = failures.get((edge[0], action[0]), 0) + 1
+    if failures[(edge[0], action[0])] >= 2:  # the module itself is out of the arm's way here
+        forbidden.add(module_exit(model, state, action[0]))
+    site = move_site(model, state, action)
+    forbidden.add(site)
+    failures[site[0]] = failures.get(site[0], 0) + 1
+    if failures[site[0]] >= 2:  # failed at two sites: the move itself is out of the arm's way
+        forbidden.add((site[0], None))
+    cell = target_cell(model, state, action)
+    failures[cell] = failures.get(cell, 0) + 1
+    if failures[cell] >= 2 and not needed_by_goal(model, task, cell):  # the cell is out of the way
+        forbidden.add(cell)
+
+
+def is_everywhere(entry) -> bool:
+    """Whether a forbidden entry holds in every structure: a ``target_cell`` or a ``move_site``
+    with site cells None."""
+    return is_site(entry) and entry[1] is None
+
+
+def relaxations(forbidden: set) -> list[set]:
+    """The forbidden sets replanning tries in turn until one gives a plan: ``forbidden``; without
+    the entries that hold in every structure (``is_everywhere``), so the failed moves stay
+    forbidden at their sites; without any site entry (only the failed steps and module exits
+    of their own structures). Sets equal to the one before are left out."""
+    out = [set(forbidden)]
+    for keep in (lambda e: not is_everywhere(e), lambda e: not is_site(e)):
+        fewer = {e for e in forbidden if keep(e)}
+        if fewer != out[-1]:
+            out.append(fewer)
+    return out
+
+
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
                  replan=None, max_replans: int = 8) -> Motion:
     """Turn a legal plan into a Motion; moves run in order. When one cannot be executed it is
@@ -273,8 +326,10 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     handling stays the judge), and from every structure once it has failed at two sites; once
     two moves of modules of one type into one cell have failed, every move of that type into
     that cell is forbidden (``target_cell``: on heldout-n64 task 1, five of seven failures were
-    moves into one cell, by two modules); where the planner finds no plan with those entries
-    (``is_site``), it plans again without them. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
+    moves into one cell, by two modules), unless the goal needs that type there
+    (``needed_by_goal``); where the planner finds no plan with those entries, it plans again
+    with fewer (``relaxations``: first without those that hold in every structure, then without
+    any site entry). The bookkeeping is ``forbid_failed``. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
     failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
@@ -305,24 +360,12 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
             if replan is None or replans >= max_replans:
                 break
             replans += 1
-            edge = move_edge(model, state, a)
-            forbidden.add(edge)
-            failures[(edge[0], a[0])] = failures.get((edge[0], a[0]), 0) + 1
-            if failures[(edge[0], a[0])] >= 2:  # the module itself is out of the arm's way here
-                forbidden.add(module_exit(model, state, a[0]))
-            site = move_site(model, state, a)
-            forbidden.add(site)
-            failures[site[0]] = failures.get(site[0], 0) + 1
-            if failures[site[0]] >= 2:  # failed at two sites: the move itself is out of the arm's way
-                forbidden.add((site[0], None))
-            cell = target_cell(model, state, a)
-            failures[cell] = failures.get(cell, 0) + 1
-            if failures[cell] >= 2:  # moves of this type failed into this cell twice: the cell is out of the way
-                forbidden.add(cell)
+            forbid_failed(model, task, state, a, forbidden, failures)
             here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
-            result = replan(here, forbidden)
-            if not result.solved:  # the sites may close every way on
-                result = replan(here, {entry for entry in forbidden if not is_site(entry)})
+            for allowed in relaxations(forbidden):
+                result = replan(here, allowed)
+                if result.solved:
+                    break
             by = [list(x) for x in result.actions] if result.solved else None
             rec.event("replan", s, a[0], action=list(a), reason=str(err), replaced=[list(x) for x in pending],
                       by=by, status=result.status, planning_time=result.time_s)

@@ -367,11 +367,15 @@ def test_a_failed_move_stays_forbidden_while_the_cells_around_its_ends_are_the_s
     assert keeps({handling.move_edge(model, state, failed)}, after[True], failed)  # the old rule: one state
 
 
-def test_two_failed_moves_into_one_cell_forbid_the_cell_to_their_type():
-    # execute_plan: after the second failed move into one cell the replanner is asked without
-    # any move of that module type into it (and, where it finds no plan, without the entry)
-    task = line_task(10)
-    move = (9, 0, 2, 0)  # no single foothold: fails at once without relays
+def line_task_off_goal(n: int):
+    """``line_task``, the far end's goal cell (0, 1, 0): (-1, 0, 0) is no goal cell."""
+    task = line_task(n)
+    return dataclasses.replace(task, goal=task.goal[:-1] + (dataclasses.replace(task.goal[-1], pos=(0, 1, 0)),))
+
+
+def asked_after_two_failures(task, move):
+    """The forbidden sets ``execute_plan`` asks its replanner for after ``move`` fails from the
+    start twice: the first replan gives ``move`` again, every later one no plan."""
     asked = []
 
     def replan(here, forbidden):
@@ -380,8 +384,21 @@ def test_two_failed_moves_into_one_cell_forbid_the_cell_to_their_type():
         return PlanResult("again", here.name, "solved" if again else "stuck", (move,) if again else (), 0, 0.0, None, 0)
 
     handling.execute_plan(task, [move], max_relays=0, replan=replan)
-    entry = handling.target_cell(MoveModel(task), rules.State.of(task), move)
-    assert handling.is_site(entry) and [entry in f for f in asked] == [False, True, False]
+    return asked
+
+
+def test_two_failed_moves_into_one_cell_forbid_the_cell_to_their_type():
+    # execute_plan: after the second failed move into one cell (no goal cell of the type) the
+    # replanner is asked without any move of that module type into it; where it finds no plan,
+    # without the entries that hold everywhere (the move's own sites kept), then without sites
+    task = line_task_off_goal(10)
+    move = (9, 0, 2, 0)  # no single foothold: fails at once without relays
+    asked = asked_after_two_failures(task, move)
+    state = rules.State.of(task)
+    entry = handling.target_cell(MoveModel(task), state, move)
+    site = handling.move_site(MoveModel(task), state, move)
+    assert handling.is_site(entry) and [entry in f for f in asked] == [False, True, False, False]
+    assert [site in f for f in asked] == [True, True, True, False]
     # the model drops every move of that type into that cell, and only those
     task = generate.scrambled_task(0, 12, 6).task
     state = rules.State.of(task)
@@ -394,6 +411,30 @@ def test_two_failed_moves_into_one_cell_forbid_the_cell_to_their_type():
     closed = {(i, c) for i, c in kept if model.type_ids[i] == type_id and c == cell}
     forbidding = feasibility.ArmAwareModel(task, {entry}, relays=False)
     assert closed and {(a[0], c) for a, c, _q in forbidding.successors(cells, rots)} == kept - closed
+
+
+def test_two_failed_moves_into_a_goal_cell_of_their_type_keep_the_cell_open():
+    # heldout-n64 task 11: module 4 (solar) failed into (0, 0, -1), which the goal needs a solar
+    # in; forbidding the type there left no plan, and the fallback without any site entry let
+    # greedy offer the move again after one other module's move, four times. The cell stays
+    # open, the failed move is forbidden from every structure, and the first set asked is kept
+    task = line_task(10)
+    move = (9, 0, 2, 0)
+    asked = asked_after_two_failures(task, move)
+    model, state = MoveModel(task), rules.State.of(task)
+    entry = handling.target_cell(model, state, move)
+    site = handling.move_site(model, state, move)
+    assert handling.needed_by_goal(model, task, entry)
+    assert not any(entry in f for f in asked) and (site[0], None) in asked[1]
+    assert [site in f for f in asked] == [True, True, True, False]
+    # the model keeps no move of 9 from here, and after 9 moved elsewhere its move into the cell
+    forbidding = feasibility.ArmAwareModel(task, asked[1], relays=False)
+    cells, rots = forbidding.start()
+    y = entry[0][2]
+    assert not any(a[0] == move[0] for a, _c, _q in forbidding.candidates(cells, rots))
+    away = next(a for a, c, _q in feasibility.ArmAwareModel(task, relays=False).candidates(cells, rots) if c != y)
+    cells, rots = forbidding.apply(cells, rots, away)
+    assert any(a[0] == move[0] and c == y for a, c, _q in forbidding.candidates(cells, rots))
 
 
 def test_env_arm_mask_option_from_the_config():
