@@ -114,20 +114,26 @@ def poses(state: EnvState) -> jax.Array:
 
 
 def facing(task: TaskArrays, rotations: jax.Array) -> jax.Array:
-    """World direction of each module's functional face, (N,), -1 for orientation-free modules."""
-    direction = jnp.take_along_axis(
-        jnp.asarray(tables.FACE_DIRECTION)[rotations], jnp.maximum(task.faces, 0)[:, None], axis=1
-    )[:, 0]
-    return jnp.where(task.faces >= 0, direction, -1)
+    """World direction of each module's functional face, -1 for orientation-free modules, for
+    rotations of shape (N, ...): module i's along the first axis (such as its rotation after
+    every action, ``moves.all_turned``)."""
+    faces = task.faces.reshape(task.faces.shape + (1,) * (rotations.ndim - 1))
+    return jnp.where(faces >= 0, jnp.asarray(tables.FACE_DIRECTION)[rotations, jnp.maximum(faces, 0)], -1)
+
+
+def _meets(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
+    """(G, N) bool: module n holds goal entry g (its type on the entry's cell, with the
+    required facing if the entry has one)."""
+    at = jnp.all(positions[None, :, :] == task.goal_positions[:, None, :], axis=-1)
+    typed = task.types[None, :] == task.goal_types[:, None]
+    faced = (task.goal_facing[:, None] < 0) | (facing(task, rotations)[None, :] == task.goal_facing[:, None])
+    return at & typed & faced
 
 
 def satisfied(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
     """Goal entries that hold (DESIGN "Goal"), (N,) bool: a module of the entry's type on its
     cell, with the required facing if the entry has one."""
-    at = jnp.all(positions[None, :, :] == task.goal_positions[:, None, :], axis=-1)  # (G, N)
-    typed = task.types[None, :] == task.goal_types[:, None]
-    faced = (task.goal_facing[:, None] < 0) | (facing(task, rotations)[None, :] == task.goal_facing[:, None])
-    return jnp.any(at & typed & faced, axis=1)
+    return jnp.any(_meets(task, positions, rotations), axis=1)
 
 
 def distance(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
@@ -140,18 +146,12 @@ def distance_after_moves(task: TaskArrays, positions: jax.Array, rotations: jax.
     any: the mover's own entry is lost, the entry of the target cell (if any) is met when the
     mover's type and its rolled facing fit it. Meaningful for legal actions (the target cell
     is empty)."""
-    at = jnp.all(positions[None, :, :] == task.goal_positions[:, None, :], axis=-1)  # (G, N)
-    typed = task.types[None, :] == task.goal_types[:, None]
-    faced = (task.goal_facing[:, None] < 0) | (facing(task, rotations)[None, :] == task.goal_facing[:, None])
-    meets = at & typed & faced
+    meets = _meets(task, positions, rotations)
     direction, cells = moves.all_targets(positions, rotations)  # (N_j, 6), (N_j, 6, 3)
     here = jnp.all(cells[:, :, None, :] == task.goal_positions[None, None, :, :], axis=-1)  # (N_j, 6, G)
     has_entry = jnp.any(here, axis=-1)
     entry = jnp.argmax(here, axis=-1)
-    turned = moves.all_turned(rotations, direction, n_rolls)  # (N_i, N_j, 6, R)
-    new_facing = jnp.where(task.faces[:, None, None, None] >= 0,
-                           jnp.asarray(tables.FACE_DIRECTION)[turned, jnp.maximum(task.faces, 0)[:, None, None, None]],
-                           -1)
+    new_facing = facing(task, moves.all_turned(rotations, direction, n_rolls))  # (N_i, N_j, 6, R)
     want = task.goal_facing[entry][None, :, :, None]
     fits = (has_entry[None, :, :, None] & (task.types[:, None, None, None] == task.goal_types[entry][None, :, :, None])
             & ((want < 0) | (new_facing == want)))

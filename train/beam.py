@@ -14,9 +14,9 @@ candidate scores preselects ``preselect`` x W of them (8 W by default, by log-pr
 for ``"logp+distance"`` by that ranking itself: every candidate's goal distance follows from
 its action in closed form, ``envs.state.distance_after_moves``; the other rankings need the
 successors' observations and reorder the preselected ones); among those, duplicates of a
-better candidate and states already kept at an earlier depth (a closed set) are dropped, and the W best distinct successors form the next
-beam. When fewer than W remain (the preselection held mostly duplicates and closed states), the
-beam is refilled from the next-best candidates, a round of ``preselect`` x W at a time, until
+better candidate and states already kept at an earlier depth (a closed set) are dropped, and
+the W best distinct successors form the next beam. When fewer than W remain (the preselection
+held mostly duplicates and closed states), the beam is refilled from the next-best candidates, a round of ``preselect`` x W at a time, until
 it holds W states or no legal move is left (``refill=False`` keeps the first round only: the
 behaviour before that fix, for comparison). States are compared by ``state_hash``, which merges
 interchangeable modules the way A* does (``reconfig.core.successors.MoveModel.key``). The search
@@ -177,8 +177,8 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
     closed_ok = jnp.zeros((t_max + 1, w), bool).at[0, 0].set(True)
     solved0 = st.distance(task, task.positions, task.rotations) == 0
     ranking = None
-    distance_ranked = opt.rank == "logp+distance" and not sampling and w > 1
-    distance_after = jax.vmap(lambda p, q: st.distance_after_moves(task, p, q, rolls).reshape(-1))
+    distance_after = (jax.vmap(lambda p, q: st.distance_after_moves(task, p, q, rolls).reshape(-1))
+                      if opt.rank == "logp+distance" and not sampling and w > 1 else None)
     if opt.rank not in ("logp", "logp+distance"):
         ranking = lambda p, q, t, score: _rank_key(opt, ac, params, cost_net, cost_params,  # noqa: E731
                                                    observe(p, q, t), score)
@@ -211,7 +211,7 @@ def _search_one(env: Env, ac, params, task: st.TaskArrays, key: jax.Array, opt: 
         else:
             # width 1 ranks by the masked logits themselves, exactly greedy's argmax
             ranked = masked_logits(logits, mask) if w == 1 else beam.score[:, None] + logp
-            if distance_ranked:  # every candidate's goal distance in closed form: the ranking preselects
+            if distance_after is not None:  # every candidate's goal distance in closed form: the ranking preselects
                 ranked = ranked - opt.value_weight * distance_after(beam.positions, beam.rotations)
             ranked = jnp.where(mask, ranked, -jnp.inf).reshape(-1)
             kept, (any_solved, win_parent, win_action) = _select(
