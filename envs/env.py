@@ -102,7 +102,8 @@ class Env(struct.PyTreeNode):
         return self.observation_of(state.task, state.positions, state.rotations, state.steps)
 
     def init_state(self, key: jax.Array) -> st.EnvState:
-        """A fresh episode's state (its ``stuck`` flag is set by ``observe``'s mask in ``reset``)."""
+        """A fresh episode's state (``stuck`` and ``moves`` are set from its observation by
+        ``observed`` in ``reset``)."""
         key, draw = jax.random.split(key)
         task = self.source.sample(draw)
         return st.EnvState(
@@ -115,10 +116,15 @@ class Env(struct.PyTreeNode):
             key=key,
         )
 
+    def observed(self, state: st.EnvState, obs: Observation) -> st.EnvState:
+        """``state`` with what its observation ``obs`` says: ``stuck``, and ``moves`` where the
+        observation carries them (``FactoredObservation``)."""
+        return state.replace(stuck=~obs.any_legal(), moves=getattr(obs, "moves", None))
+
     def reset(self, key: jax.Array) -> tuple[st.EnvState, TimeStep]:
         state = self.init_state(key)
         obs = self.observe(state)
-        state = state.replace(stuck=~obs.any_legal())
+        state = self.observed(state, obs)
         zero = jnp.float32(0.0)
         no = jnp.bool_(False)
         extras = {"illegal": no, "solved": state.distance == 0, "distance": state.distance, "dead_end": state.stuck}
@@ -126,11 +132,17 @@ class Env(struct.PyTreeNode):
 
     def transition(self, state: st.EnvState, action: jax.Array):
         """The move without the observation: ``(next_state, reward, terminated, truncated,
-        extras)``. Without an arm mask ``stuck`` cannot change (a legal move leaves its inverse
-        legal, an illegal one changes nothing); with one it is recomputed from the next mask."""
+        extras)``; ``next_state.moves`` is ``None`` until ``observed``. The move is checked
+        against ``state.moves`` where the state carries them (O(N)), else against the rules.
+        Without an arm mask ``stuck`` cannot change (a legal move leaves its inverse legal, an
+        illegal one changes nothing); with one it is recomputed from the next mask."""
         n, p = self.n_modules, self.params
         i, j, k, r, in_range = moves.decode(action, n, self.n_rolls)
-        legal = in_range & factored.action_rules(self.actions)[1](state.positions, state.rotations, state.task.bounds, i, j, k)
+        if state.moves is None:
+            allowed = factored.action_rules(self.actions)[1](state.positions, state.rotations, state.task.bounds, i, j, k)
+        else:
+            allowed = factored.words_allow(state.moves, state.positions, state.rotations, i, j, k)
+        legal = in_range & allowed
         moved_p, moved_q = moves.apply(state.positions, state.rotations, i, j, k, r)
         positions = jnp.where(legal, moved_p, state.positions)
         rotations = jnp.where(legal, moved_q, state.rotations)
@@ -151,7 +163,8 @@ class Env(struct.PyTreeNode):
             - p.illegal_penalty * (~legal).astype(jnp.float32)
         ).astype(jnp.float32)
         key, _ = jax.random.split(state.key)
-        nxt = state.replace(positions=positions, rotations=rotations, steps=steps, distance=dist, stuck=stuck, key=key)
+        nxt = state.replace(positions=positions, rotations=rotations, steps=steps, distance=dist, stuck=stuck, key=key,
+                            moves=None)
         extras = {"illegal": ~legal, "solved": solved, "distance": dist, "dead_end": stuck & ~solved}
         return nxt, reward, terminated, truncated, extras
 
@@ -159,6 +172,7 @@ class Env(struct.PyTreeNode):
         """Apply flat action ``action`` (an illegal one is a no-op with a penalty)."""
         nxt, reward, terminated, truncated, extras = self.transition(state, action)
         obs = self.observe(nxt)
+        nxt = nxt.replace(moves=getattr(obs, "moves", None))
         discount = jnp.where(terminated, 0.0, 1.0).astype(jnp.float32)
         return nxt, TimeStep(obs, reward, discount, terminated, truncated, extras)
 

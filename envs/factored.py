@@ -8,13 +8,15 @@ module ``i`` may dock onto; action ``(i, j, k, r)`` is legal iff ``module_mask[i
 target_mask(i)[j, k]`` and ``0 <= r < R``. Both come from O(N) per-module words:
 
 - cells are looked up by sorting the modules' cell keys once (``Occupancy``), so each module's
-  face neighbours and its 24-bit neighbourhood word (``envs.tables``) cost 24 binary searches,
-  not N pair tests; R3, R4, R6 and R7 follow from those words (``envs.mask.target_bits``);
+  face neighbours and its 24-bit neighbourhood word (``envs.tables``) cost 24 binary searches
+  (on a GPU at moderate N, 24 comparisons with every module's key: ``occupants``); R3, R4, R6
+  and R7 follow from those words (``envs.mask.target_bits``);
 - R5 for every module at once is Tarjan and Vishkin's parallel biconnectivity
-  (``cut_vertices``): a breadth-first spanning tree, preorder numbers and the low/high values of
-  its subtrees, and the connected components of the auxiliary graph on tree edges, each a
-  fixed-point iteration of elementwise gathers over the six faces (rounds: the tree's height,
-  or the components' diameter), no sequential search.
+  (``cut_vertices``): a breadth-first spanning tree and the connected components of the
+  auxiliary graph on tree edges, each a fixed-point iteration of elementwise gathers over the
+  six faces (rounds: the tree's height, or the components' diameter); the preorder numbers and
+  subtree sizes by pointer jumping along an Euler tour, the subtrees' low/high values by a
+  sparse table, in O(log N) static rounds; no sequential search.
 
 The flat action index is the dense one (``reconfig.core.moves.encode``): module i's targets are
 the contiguous block ``[i * N * 6 * R, (i + 1) * N * 6 * R)``.
@@ -43,6 +45,8 @@ _FREE_MASK = jnp.asarray(tables.FREE_MASK)
 #: on a GPU; an inner loop, not unrolled: XLA would fuse the rounds and recompute each gather).
 _GPU_ROUNDS_PER_CHECK = 4
 _NEIGHBOURHOOD = jnp.asarray(tables.NEIGHBOURHOOD)
+#: Module counts for which a GPU looks cells up by comparisons (``occupants``).
+_COMPARED_MODULES = range(32, 65)
 
 
 def _take(values: jax.Array, index: jax.Array) -> jax.Array:
@@ -90,10 +94,30 @@ class Occupancy:
         return jnp.where(_take(self.keys, at) == key, _take(self.order, at), -1)
 
 
+def _compares_cells(n_modules: int) -> bool:
+    """Whether ``occupants`` compares every cell with every module instead of sorting and
+    searching: off the CPU for ``_COMPARED_MODULES`` (on an H100 the comparisons took 0.80x the
+    time at N = 32, 0.83x at 64, 1.6x to 3.1x at 16, 128 and 256; on XLA's CPU back end 13x at 64:
+    BENCHMARKS "Scaling in modules")."""
+    return jax.default_backend() != "cpu" and n_modules in _COMPARED_MODULES
+
+
+def occupants(positions: jax.Array, cells: jax.Array, compare: bool | None = None) -> jax.Array:
+    """The module in each cell (..., 3) of the structure at ``positions`` (N, 3), -1 where
+    the cell is empty: by ``Occupancy`` (a sort, then O(log N) gathers a cell) or, with
+    ``compare`` (default ``_compares_cells``), by comparing each cell's key with every
+    module's (O(N), no gathers)."""
+    n = positions.shape[0]
+    if not (_compares_cells(n) if compare is None else compare):
+        return Occupancy.of(positions).occupant(cells)
+    hit = _keys(cells)[..., None] == _keys(positions)
+    return jnp.max(jnp.where(hit, jnp.arange(n, dtype=jnp.int32), -1), axis=-1)
+
+
 def neighbourhood(positions: jax.Array) -> tuple[jax.Array, jax.Array]:
     """``(faces, hood)``: ``faces[m, d]`` the module next to m along world direction d, -1 if
     none, (N, 6) int32; ``hood[m]`` the 24-bit neighbourhood word of ``envs.tables``, (N,)."""
-    near = Occupancy.of(positions).occupant(positions[:, None, :] + _NEIGHBOURHOOD)  # (N, 24)
+    near = occupants(positions, positions[:, None, :] + _NEIGHBOURHOOD)  # (N, 24)
     return near[:, :6], _hood_words(near)
 
 
@@ -131,10 +155,12 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     """R5 for every module at once: ``[m]`` is True when the structure without m falls apart
     (m is a cut vertex), (N,) bool, for a face-connected structure with ``neighbours`` from
     ``module_neighbours``. Tarjan-Vishkin: in a breadth-first spanning tree from module 0 with
-    preorder numbers ``pre`` and subtree sizes, ``low``/``high`` are the least/greatest ``pre``
-    a non-tree edge from a subtree reaches; tree edges (named by their child) are joined when a
-    non-tree edge links two unrelated subtrees, or when the child's subtree reaches outside its
-    parent's; m is a cut vertex exactly when its tree edges fall in two or more components."""
+    preorder numbers ``pre`` and subtree sizes (``_tour_ranks``), ``low``/``high`` are the
+    least/greatest ``pre`` a non-tree edge from a subtree reaches (``_subtree_extremes``); tree
+    edges (named by their child) are joined when a non-tree edge links two unrelated subtrees,
+    or when the child's subtree reaches outside its parent's; m is a cut vertex exactly when its
+    tree edges fall in two or more components. Two fixed points (the tree's height, the
+    components' diameter) and O(log N) static rounds."""
     n = neighbours.shape[0]
     ids = jnp.arange(n, dtype=jnp.int32)
     big = jnp.int32(n + 1)
@@ -154,19 +180,11 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     tree_dir = child | (jnp.arange(6) == parent_dir[:, None]) & ~root[:, None]
     non_tree = has & ~tree_dir
 
-    size = _fixed_point(lambda s: 1 + jnp.sum(jnp.where(child, gather(s), 0), axis=1), jnp.ones(n, jnp.int32))
-    sizes = jnp.where(child, gather(size), 0)
-    before = jnp.cumsum(sizes, axis=1) - sizes  # [p, d]: sizes of p's children across faces < d
+    pre, size = _tour_ranks(nb, parent, parent_dir, tree_dir, root)
     ps = jnp.maximum(parent, 0)
-    offset = 1 + before[ps, _OPPOSITE[parent_dir]]  # parent sees v across the face opposite parent_dir
-    pre = _fixed_point(lambda p: jnp.where(root, 0, _take(p, ps) + offset), jnp.zeros(n, jnp.int32))
-
     low0 = jnp.minimum(pre, jnp.min(jnp.where(non_tree, gather(pre), big), axis=1))
     high0 = jnp.maximum(pre, jnp.max(jnp.where(non_tree, gather(pre), -1), axis=1))
-    low, high = _fixed_point(
-        lambda lh: (jnp.minimum(low0, jnp.min(jnp.where(child, gather(lh[0]), big), axis=1)),
-                    jnp.maximum(high0, jnp.max(jnp.where(child, gather(lh[1]), -1), axis=1))),
-        (low0, high0))
+    low, high = _subtree_extremes(pre, size, low0, high0)
 
     pre_n, size_n = gather(pre), gather(size)
     inside = (pre[:, None] <= pre_n) & (pre_n < (pre + size)[:, None])  # neighbour in v's subtree
@@ -188,54 +206,64 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     return jnp.where(root, root_split & jnp.any(child, axis=1), split_below)
 
 
-def _pack(flags: jax.Array) -> jax.Array:
-    """(..., N) bool -> (..., ceil(N / 32)) uint32 bit sets (bit x % 32 of word x // 32)."""
-    n = flags.shape[-1]
-    words = -(-n // 32)
-    padded = jnp.pad(flags, [(0, 0)] * (flags.ndim - 1) + [(0, 32 * words - n)]).reshape(flags.shape[:-1] + (words, 32))
-    return jnp.sum(jnp.where(padded, jnp.uint32(1) << jnp.arange(32, dtype=jnp.uint32), jnp.uint32(0)),
-                   axis=-1, dtype=jnp.uint32)
+def _next_tree_face(tree_dir: jax.Array) -> jax.Array:
+    """``[u, f]``: the first face after ``f`` in cyclic face order (``f`` itself last) across
+    which module u has a tree edge; (N, 6) int32 from ``tree_dir`` (N, 6) bool."""
+    after = (jnp.arange(6)[:, None] + jnp.arange(1, 7)[None, :]) % 6  # [f, o]: the o-th face after f
+    cand = tree_dir[:, after]  # (N, 6, 6)
+    return jnp.take_along_axis(jnp.broadcast_to(after, cand.shape), jnp.argmax(cand, axis=2)[..., None], axis=2)[..., 0]
 
 
-def cut_vertices_bits(neighbours: jax.Array) -> jax.Array:
-    """``cut_vertices`` for every module but module 0 (which never moves: ``[0]`` is False) by
-    bit sets instead of the Tarjan-Vishkin fixed points: for every removed module v at once, a
-    breadth-first search of the structure without v on ceil(N / 32)-word adjacency rows, one
-    fixed point whose rounds are the search's depth. O(N^2 / 32) word operations a round against
-    O(N) gathers, but no gathers: the form the dense env's R5 (``envs.mask``) takes, for a GPU
-    comparison (``experiments/profile_factored.py``); slower on XLA's CPU back end (2.6x to
-    3.4x at N = 64, BENCHMARKS "Scaling in modules"), so the env does not use it."""
-    n = neighbours.shape[0]
-    ids = jnp.arange(n)
-    rows = _pack(jnp.any(neighbours[:, :, None] == ids, axis=1))  # (N, W): face neighbours of m
-    keep = ids[None, :] != ids[:, None]  # [v, m]: m is in the structure without v
+def _tour_ranks(nb, parent, parent_dir, tree_dir, root):
+    """``(pre, size)`` of the rooted spanning tree, by an Euler tour of its edges ranked by
+    pointer jumping (``ceil(log2 2N)`` rounds, not the tree's height). Slot v is the edge down
+    from v's parent into v, slot N + v the edge back up, slot 2N the tour's end; the tour takes
+    each module's tree faces in cyclic order from the face it entered by."""
+    n = nb.shape[0]
+    ids = jnp.arange(n, dtype=jnp.int32)
+    end = jnp.int32(2 * n)
+    after = _next_tree_face(tree_dir)
+    first = jnp.argmax(tree_dir[0]).astype(jnp.int32)  # the root's first tree face
 
-    def grow(reached):  # (V, N) bool: reached from the start without v
-        touches = jnp.any((rows[None, :, :] & _pack(reached)[:, None, :]) != 0, axis=-1)
-        return reached | (touches & keep)
+    def slot(u, d):  # the tour slot that leaves module u across face d
+        return jnp.where(root[u] & (d == first), end,
+                         jnp.where(~root[u] & (d == parent_dir[u]), n + u, _take(nb.reshape(-1), 6 * u + d)))
 
-    reached = _fixed_point(grow, ids[None, :] == jnp.where(ids == 0, 1, 0)[:, None])
-    return (ids != 0) & ~jnp.all(reached | ~keep, axis=1)
+    ps = jnp.maximum(parent, 0)
+    back = _OPPOSITE[parent_dir]  # the face of the parent that v hangs on
+    down_next = slot(ids, jnp.take_along_axis(after, parent_dir[:, None], axis=1)[:, 0])
+    up_next = slot(ps, _take(after.reshape(-1), 6 * ps + back))
+    succ = jnp.concatenate([jnp.where(root, end, down_next), jnp.where(root, end, up_next), end[None]])
+    count = jnp.concatenate([jnp.where(root, 0, 1), jnp.zeros(n + 1, jnp.int32)]).astype(jnp.int32)
+
+    def jump(_, carry):  # count[s]: down edges in the 2^t slots of the tour from s on
+        count, succ = carry
+        return count + _take(count, succ), _take(succ, succ)
+
+    count = lax.fori_loop(0, (2 * n).bit_length(), jump, (count, succ))[0]
+    pre = jnp.where(root, 0, n - count[:n])
+    size = jnp.where(root, n, count[:n] - count[n:2 * n])
+    return pre, size
 
 
-def cut_vertices_matmul(neighbours: jax.Array) -> jax.Array:
-    """``cut_vertices_bits`` with each search round one (N, N) @ (N, N) product of 0/1 matrices
-    (the reached sets of every removed module times the adjacency): dense-matrix work for a
-    GPU's matrix units, bfloat16 there (sums of at most N ones, exact), float32 on the CPU. A
-    GPU comparison (``experiments/profile_factored.py``), not used by the env."""
-    n = neighbours.shape[0]
-    ids = jnp.arange(n)
-    dtype = jnp.float32 if jax.default_backend() == "cpu" else jnp.bfloat16
-    adjacency = jnp.any(neighbours[:, :, None] == ids, axis=1).astype(dtype)  # [m, x]: x is next to m
-    keep = ids[None, :] != ids[:, None]  # [v, m]: m is in the structure without v
-
-    def grow(reached):  # (V, N) 0/1: reached from the start without v
-        touches = jnp.matmul(reached, adjacency, preferred_element_type=jnp.float32) > 0
-        return jnp.where(touches & keep, jnp.ones((), dtype), reached)
-
-    start = ids[None, :] == jnp.where(ids == 0, 1, 0)[:, None]
-    reached = _fixed_point(grow, start.astype(dtype)) > 0
-    return (ids != 0) & ~jnp.all(reached | ~keep, axis=1)
+def _subtree_extremes(pre, size, low0, high0):
+    """``(low, high)``: the least ``low0`` and greatest ``high0`` over each module's subtree,
+    the preorder interval ``[pre, pre + size)``, by a sparse table (``log2 N`` levels of
+    shifts and two look-ups a module, not a fixed point over the tree's height)."""
+    n = pre.shape[0]
+    order = jnp.zeros(n, jnp.int32).at[pre].set(jnp.arange(n, dtype=jnp.int32))
+    levels = max(n.bit_length() - 1, 0)
+    lows, highs = [_take(low0, order)], [_take(high0, order)]
+    for t in range(levels):
+        span = 1 << t
+        lows.append(jnp.minimum(lows[-1], jnp.concatenate([lows[-1][span:], jnp.full(span, n + 1, jnp.int32)])))
+        highs.append(jnp.maximum(highs[-1], jnp.concatenate([highs[-1][span:], jnp.full(span, -1, jnp.int32)])))
+    level = 31 - lax.clz(size)
+    left = level * n + pre
+    right = level * n + pre + size - (1 << level)
+    low_table, high_table = jnp.concatenate(lows), jnp.concatenate(highs)
+    return (jnp.minimum(_take(low_table, left), _take(low_table, right)),
+            jnp.maximum(_take(high_table, left), _take(high_table, right)))
 
 
 @struct.dataclass
@@ -254,19 +282,14 @@ class Parts:
     neighbours: jax.Array
 
 
-#: R5 of every module as ``parts`` (so the env) computes it when given none: ``cut_vertices``;
-#: rebind to ``cut_vertices_bits`` or ``cut_vertices_matmul`` before tracing to compare them.
-ALL_CUT_VERTICES = cut_vertices
-
-
-def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, r5=None) -> Parts:
-    """The ``Parts`` of a configuration, in O(N log N) work plus R5 of every module (``r5``, a
-    function of ``module_neighbours``; default ``ALL_CUT_VERTICES``)."""
+def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> Parts:
+    """The ``Parts`` of a configuration, in O(N log N) work plus R5 of every module
+    (``cut_vertices``)."""
     n = positions.shape[0]
     faces, hood = neighbourhood(positions)
     open_, free = masks.target_bits(positions, hood, bounds)
     grip = (hood & tables.FACE_MASK) != tables.FACE_MASK
-    movable = (jnp.arange(n) != 0) & grip & ~(r5 or ALL_CUT_VERTICES)(faces)
+    movable = (jnp.arange(n) != 0) & grip & ~cut_vertices(faces)
     # a free target of another module, or an open cell next to i with another neighbour (i leaves it: R7)
     has_free = free != 0
     other_free = jnp.sum(has_free, dtype=jnp.int32) - has_free.astype(jnp.int32) > 0
@@ -357,7 +380,7 @@ def target_mask(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, i
 def separates(neighbours: jax.Array, i) -> jax.Array:
     """R5 for one module: () bool, True when the face-connected structure without module ``i``
     (``i != 0``) falls apart (equal to ``cut_vertices(neighbours)[i]``). One breadth-first fixed
-    point from module 0 (rounds: its distance to the farthest module), not the five of
+    point from module 0 (rounds: its distance to the farthest module), not the two of
     ``cut_vertices``."""
     ids = jnp.arange(neighbours.shape[0], dtype=jnp.int32)
     step = (neighbours >= 0) & (neighbours != i)
@@ -371,9 +394,12 @@ def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, 
     """Whether move ``(i, j, k, r)`` (any valid r) is legal, () bool, for any N: every module's
     face neighbours (O(N log N)), the neighbourhood words of modules ``i`` and ``j`` alone, and R5
     for module ``i`` alone (``separates``)."""
-    occupancy = Occupancy.of(positions)
-    faces = occupancy.occupant(positions[:, None, :] + _NORMALS)
-    hood = _hood_words(occupancy.occupant(positions[jnp.stack([i, j])][:, None, :] + _NEIGHBOURHOOD))
+    n = positions.shape[0]
+    cells = jnp.concatenate([(positions[:, None, :] + _NORMALS).reshape(-1, 3),
+                             (positions[jnp.stack([i, j])][:, None, :] + _NEIGHBOURHOOD).reshape(-1, 3)])
+    near = occupants(positions, cells)
+    faces = near[:6 * n].reshape(n, 6)
+    hood = _hood_words(near[6 * n:].reshape(2, -1))
     open_, free = masks.target_bits(positions[j], hood[1], bounds)
     grip = (hood[0] & tables.FACE_MASK) != tables.FACE_MASK
     movable = (i != 0) & grip & ~separates(faces, i)

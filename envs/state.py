@@ -8,6 +8,7 @@ fixed per environment, so tasks with different ``types`` dicts can share one ban
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -41,7 +42,13 @@ class TaskArrays:
 @struct.dataclass
 class EnvState:
     """The environment state: the task being solved, the current configuration, the step count,
-    the number of unsatisfied goal entries, whether no action is legal, and the key that later resets draw from."""
+    the number of unsatisfied goal entries, whether no action is legal, the key that later resets
+    draw from, and the configuration's legal moves where its observation gave them.
+
+    ``moves`` is the ``envs.factored.MoveWords`` of this configuration once ``Env.reset`` or
+    ``Env.step`` observed it (``actions = "factored"`` without an arm mask), so the next step
+    checks its move in O(N); ``None`` otherwise, and then the step checks the rules in full.
+    Code that changes ``positions`` or ``rotations`` must set ``moves`` to ``None``."""
 
     task: TaskArrays
     positions: jax.Array  # (N, 3) int32
@@ -50,6 +57,7 @@ class EnvState:
     distance: jax.Array  # () int32
     stuck: jax.Array  # () bool: no legal action in this configuration
     key: jax.Array
+    moves: Any = None  # envs.factored.MoveWords of this configuration, or None
 
 
 def type_vocabulary(tasks: Sequence[Task]) -> tuple[str, ...]:

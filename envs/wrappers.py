@@ -37,7 +37,7 @@ class AutoReset(struct.PyTreeNode):
         done = terminated | truncated
         chosen = _select(done, self.env.init_state(nxt.key), nxt)
         obs = self.env.observe(chosen)
-        chosen = chosen.replace(stuck=~obs.any_legal())
+        chosen = self.env.observed(chosen, obs)
         extras = {**extras, "final_observation": self.env.observe(nxt)}
         discount = jnp.where(terminated, 0.0, 1.0).astype(jnp.float32)
         return chosen, TimeStep(obs, reward, discount, terminated, truncated, extras)

@@ -7,21 +7,21 @@ and the env jitted alone, vmapped over a batch of distinct structures, on whatev
 The batch: ``--walk`` uniformly random legal moves (``factored.random_move``) from the bench
 structure of ``bench_scaling_n`` (a random typed polycube), a different walk per lane, so lanes
 differ as they do in training (the R5 fixed points run until the batch's slowest lane is done).
-Pieces: ``neighbourhood`` (cell look-ups: sort + 24N binary searches), ``cut_vertices`` (R5 of
-every module, five fixed points), ``cut_vertices_bits`` and ``cut_vertices_matmul`` (the same by
-bit-set searches or 0/1 matrix products, GPU candidates the env does not use), ``separates`` (R5 of
-one module: the step's rule check), ``parts`` (all the per-module words: the observation's masks;
-``parts_bits`` / ``parts_matmul`` with those R5 forms), ``action_legal`` (the step's whole rule
-check), ``random_move`` (masks and a draw), ``observation`` (``Env.observation_of``) and
-``env.step`` (rule check, move, reward, next observation; the lane's legal move; ``env.step_bits``
-/ ``env.step_matmul`` with the env's R5 rebound to those forms). Per piece: ms per batch (best of
+Pieces: ``neighbourhood`` (the cell look-ups and words the env uses), ``lookup_sorted`` /
+``lookup_compared`` (its 24N look-ups by sort and binary search, or by comparing with every
+module: ``factored.occupants``), ``cut_vertices`` (R5 of every module), ``separates`` (R5 of one
+module), ``parts`` (all the per-module words: the observation's masks), ``distance`` (the goal
+entries met), ``action_legal`` (the rule check of a state without its moves), ``words_allow``
+(the check against the carried ``MoveWords``), ``random_move`` (masks and a draw),
+``observation`` (``Env.observation_of``), ``env.step`` (check, move, reward, next observation;
+the lane's legal move; the state carries its moves, as after ``reset`` or a step) and
+``env.step_unobserved`` (the same from a state without them). Per piece: ms per batch (best of
 ``--repeats`` after a compile), and lanes per second. Prints a table and writes JSON.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 import time
 from pathlib import Path
@@ -39,9 +39,6 @@ import envs  # noqa: E402
 from envs import factored  # noqa: E402
 from envs import state as st  # noqa: E402
 from reconfig.core import moves  # noqa: E402
-
-#: The R5 forms compared with the env's (``*_bits``, ``*_matmul`` pieces).
-R5_FORMS = {"bits": factored.cut_vertices_bits, "matmul": factored.cut_vertices_matmul}
 
 
 def walked_batch(task, batch: int, walk: int, seed: int = 0):
@@ -61,54 +58,48 @@ def walked_batch(task, batch: int, walk: int, seed: int = 0):
     return jax.jit(jax.vmap(one))(jax.random.split(jax.random.key(seed), batch))
 
 
-def pieces(env, task):
-    """name -> function of (positions, rotations, key, legal move (i, j, k, r)) for one lane."""
-    bounds = task.bounds
+def pieces(env):
+    """name -> function of (task, positions, rotations, key, legal move (i, j, k, r), the
+    configuration's ``MoveWords``) for one lane; the task is an argument, not a constant (XLA
+    compiles the goal look-ups for minutes when it is folded in)."""
     template = env.reset(jax.random.key(0))[0]
 
-    def step(p, q, key, move):
-        state = template.replace(positions=p, rotations=q, distance=st.distance(task, p, q), key=key)
+    def step(task, p, q, key, move, words):
+        state = template.replace(task=task, positions=p, rotations=q, distance=st.distance(task, p, q), key=key,
+                                 moves=words)
         return env.step(state, moves.encode(*move, p.shape[0], 1))  # all of it, or XLA drops the observation
 
+    def near(p, compare):
+        return factored.occupants(p, p[:, None, :] + factored._NEIGHBOURHOOD, compare=compare)
+
     return {
-        "neighbourhood": lambda p, q, key, move: factored.neighbourhood(p),
-        "cut_vertices": lambda p, q, key, move: factored.cut_vertices(factored.module_neighbours(p)),
-        "cut_vertices_bits": lambda p, q, key, move: factored.cut_vertices_bits(factored.module_neighbours(p)),
-        "cut_vertices_matmul": lambda p, q, key, move: factored.cut_vertices_matmul(factored.module_neighbours(p)),
-        "separates": lambda p, q, key, move: factored.separates(factored.module_neighbours(p), move[0]),
-        "parts": lambda p, q, key, move: factored.parts(p, q, bounds),
-        "parts_bits": lambda p, q, key, move: factored.parts(p, q, bounds, r5=R5_FORMS["bits"]),
-        "parts_matmul": lambda p, q, key, move: factored.parts(p, q, bounds, r5=R5_FORMS["matmul"]),
-        "action_legal": lambda p, q, key, move: factored.action_legal(p, q, bounds, *move[:3]),
-        "random_move": lambda p, q, key, move: factored.random_move(key, p, q, bounds, 1),
-        "observation": lambda p, q, key, move: env.observation_of(task, p, q, jnp.int32(0)),
+        "neighbourhood": lambda task, p, q, key, move, words: factored.neighbourhood(p),
+        "lookup_sorted": lambda task, p, q, key, move, words: near(p, False),
+        "lookup_compared": lambda task, p, q, key, move, words: near(p, True),
+        "cut_vertices": lambda task, p, q, key, move, words: factored.cut_vertices(factored.module_neighbours(p)),
+        "separates": lambda task, p, q, key, move, words: factored.separates(factored.module_neighbours(p), move[0]),
+        "parts": lambda task, p, q, key, move, words: factored.parts(p, q, task.bounds),
+        "distance": lambda task, p, q, key, move, words: st.distance(task, p, q),
+        "action_legal": lambda task, p, q, key, move, words: factored.action_legal(p, q, task.bounds, *move[:3]),
+        "words_allow": lambda task, p, q, key, move, words: factored.words_allow(words, p, q, *move[:3]),
+        "random_move": lambda task, p, q, key, move, words: factored.random_move(key, p, q, task.bounds, 1),
+        "observation": lambda task, p, q, key, move, words: env.observation_of(task, p, q, jnp.int32(0)),
         "env.step": step,
-        "env.step_bits": step,
-        "env.step_matmul": step,
+        "env.step_unobserved": lambda task, p, q, key, move, words: step(task, p, q, key, move, None),
     }
 
 
-@contextlib.contextmanager
-def env_r5(name: str):
-    """``env.step_bits`` / ``env.step_matmul``: the env traced with that R5 (``factored.ALL_CUT_VERTICES``)."""
-    saved = factored.ALL_CUT_VERTICES
-    factored.ALL_CUT_VERTICES = R5_FORMS.get(name.removeprefix("env.step_"), saved)
-    try:
-        yield
-    finally:
-        factored.ALL_CUT_VERTICES = saved
-
-
-def time_piece(fn, batch, repeats: int) -> tuple[float, float]:
-    """(compile s, best ms per batch) of ``fn`` vmapped over ``batch`` (its arguments)."""
-    run = jax.jit(jax.vmap(fn))
+def time_piece(fn, task, batch, repeats: int) -> tuple[float, float]:
+    """(compile s, best ms per batch) of ``fn`` vmapped over ``batch`` (its arguments after
+    ``task``, which every lane shares)."""
+    run = jax.jit(jax.vmap(fn, in_axes=(None,) + (0,) * len(batch)))
     start = time.perf_counter()
-    jax.block_until_ready(run(*batch))
+    jax.block_until_ready(run(task, *batch))
     compile_s = time.perf_counter() - start
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
-        jax.block_until_ready(run(*batch))
+        jax.block_until_ready(run(task, *batch))
         best = min(best, time.perf_counter() - start)
     return compile_s, 1e3 * best
 
@@ -126,7 +117,7 @@ def main(argv=None) -> int:
     reconfig_task = _reconfig_task(args.n)
     env = envs.from_task(reconfig_task, actions="factored")
     task = st.task_arrays(reconfig_task)
-    table = pieces(env, task)
+    table = pieces(env)
     unknown = sorted(set(args.only or ()) - set(table))
     if unknown:
         parser.error(f"--only: unknown pieces {unknown} (choose from {', '.join(table)})")
@@ -134,12 +125,12 @@ def main(argv=None) -> int:
     print(f"{'N':>4} {'batch':>6} {'piece':19} {'ms/batch':>10} {'lanes/s':>12} {'compile s':>9}", flush=True)
     for batch in args.batch:
         positions, rotations, move = walked_batch(task, batch, args.walk)
-        lanes = (positions, rotations, jax.random.split(jax.random.key(1), batch), move)
+        words = jax.jit(jax.vmap(lambda p, q: factored.move_words(factored.parts(p, q, task.bounds))))(positions, rotations)
+        lanes = (positions, rotations, jax.random.split(jax.random.key(1), batch), move, words)
         for name, fn in table.items():
             if args.only and name not in args.only:
                 continue
-            with env_r5(name):
-                compile_s, ms = time_piece(fn, lanes, args.repeats)
+            compile_s, ms = time_piece(fn, task, lanes, args.repeats)
             rows.append({"n": args.n, "batch": batch, "piece": name, "ms_per_batch": ms,
                          "lanes_per_s": batch / ms * 1e3, "compile_s": compile_s})
             print(f"{args.n:4d} {batch:6d} {name:19} {ms:10.3f} {batch / ms * 1e3:12.0f} {compile_s:9.1f}", flush=True)

@@ -13,7 +13,7 @@ import envs
 from envs import factored
 from envs.generator import from_generator
 from envs.testing import check_env_does_not_smoke
-from envs.wrappers import draw_actions
+from envs.wrappers import AutoReset, draw_actions
 from reconfig.arm.feasibility import with_arm_mask
 from reconfig.core import generate, moves
 
@@ -45,6 +45,28 @@ def test_a_factored_action_steps_to_the_dense_next_state(entries):
         assert np.all(allows(tf.observation, actions)) and np.all(allows(td.observation, actions))
         (sd, td), (sf, tf) = steps[0](sd, actions), steps[1](sf, actions)
         assert not np.any(np.asarray(td.extras["illegal"])) and not np.any(np.asarray(tf.extras["illegal"]))
+
+
+def test_a_step_checks_its_move_against_the_carried_moves_as_against_the_rules(entries):
+    """Every state a factored env returns (reset, step, auto-reset) carries its ``MoveWords``;
+    its transition equals that of the same state without them (the full rule check), for legal
+    and random (mostly illegal) actions, across episode ends."""
+    env = AutoReset(envs.from_suite(entries, actions="factored", params=envs.EnvParams(max_steps=4)))
+    reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+    transition = jax.jit(jax.vmap(env.env.transition))
+    state, ts = reset(jax.random.split(jax.random.key(3), 8))
+    illegal = []
+    for key in jax.random.split(jax.random.key(4), 10):
+        assert state.moves is not None
+        draw, pick = jax.random.split(key)
+        actions = jnp.where(jnp.arange(8) < 4, draw_actions(draw, ts.observation.action_mask),
+                            jax.random.randint(pick, (8,), 0, env.env.num_actions))
+        carried = transition(state, actions)
+        chex.assert_trees_all_equal(carried, transition(state.replace(moves=None), actions))
+        illegal.append(np.asarray(carried[4]["illegal"]))
+        state, ts = step(state, actions)
+    illegal = np.stack(illegal)
+    assert not illegal[:, :4].any() and illegal[:, 4:].any()
 
 
 def test_the_factored_observation_is_linear_in_n_and_composes_every_row(entries):

@@ -45,25 +45,6 @@ def test_composed_masks_equal_reference_and_dense(n, roll):
         assert np.array_equal(np.asarray(modules(p, q, b)), ref.reshape(n, -1).any(axis=1))
 
 
-@pytest.mark.parametrize("form", ["cut_vertices_bits", "cut_vertices_matmul"])
-def test_module_mask_same_with_each_r5_form(form):
-    """``parts`` with another R5 (given, or rebound as ``ALL_CUT_VERTICES``, as the profiler does)
-    gives the same module mask: module 0, which the search forms leave out, never moves."""
-    r5 = getattr(factored, form)
-    states = [_arrays(task, state) for task, state in _states(16, False, count=2)]
-    default = jax.jit(lambda p, q, b: factored.module_mask_of(factored.parts(p, q, b)))
-    expected = [np.asarray(default(*s)) for s in states]  # traced with cut_vertices
-    given = jax.jit(lambda p, q, b: factored.module_mask_of(factored.parts(p, q, b, r5=r5)))
-    rebound = jax.jit(lambda p, q, b: factored.module_mask_of(factored.parts(p, q, b)))
-    saved, factored.ALL_CUT_VERTICES = factored.ALL_CUT_VERTICES, r5
-    try:
-        for s, mask in zip(states, expected):
-            assert np.array_equal(np.asarray(given(*s)), mask)
-            assert np.array_equal(np.asarray(rebound(*s)), mask)
-    finally:
-        factored.ALL_CUT_VERTICES = saved
-
-
 def test_cut_vertices_equal_tarjan_at_64_modules():
     """R5 beyond the 32-module bit sets: the JAX cut vertices equal the planners' Tarjan."""
     cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p)))
@@ -101,16 +82,32 @@ def _grid_structures(n: int, count: int, seed: int = 1):
     return out
 
 
-@pytest.mark.parametrize("form", ["cut_vertices", "cut_vertices_bits", "cut_vertices_matmul"])
-def test_cut_vertices_equal_networkx(form):
-    """R5 (Tarjan-Vishkin fixed points, or the searches of every removed module by bit sets or
-    matrix products, which leave out module 0) against networkx's articulation points on dense
-    random structures, where breadth-first trees have many cross edges; 40 modules take the bit
-    sets past one word."""
-    r5 = getattr(factored, form)
-    cut = jax.jit(lambda p: r5(factored.module_neighbours(p)))
-    for order, graph in [s for n in (2, 7, 24, 40) for s in _grid_structures(n, 60 if n < 40 else 15)]:
-        expected = {order.index(c) for c in nx.articulation_points(graph)} - ({0} if form != "cut_vertices" else set())
+def _tree_structures():
+    """Face-connected structures without cycles, where the spanning tree is the whole graph and
+    deep: a line and a staircase of 64 modules, and a comb (a line with one-module teeth on every
+    other module), each in random module order."""
+    rng = np.random.default_rng(7)
+    line = [(x, 0, 0) for x in range(64)]
+    stairs = [(m // 2 + m % 2, m // 2, 0) for m in range(64)]
+    comb = [(x, 0, 0) for x in range(22)] + [(x, 1, 0) for x in range(0, 22, 2)]
+    out = []
+    for cells in (line, stairs, comb, line[:1], line[:2]):
+        graph = nx.Graph()
+        graph.add_nodes_from(cells)
+        graph.add_edges_from((a, b) for a in cells for b in cells if sum(abs(x - y) for x, y in zip(a, b)) == 1)
+        assert nx.is_tree(graph)
+        out.append(([cells[m] for m in rng.permutation(len(cells))], graph))
+    return out
+
+
+def test_cut_vertices_equal_networkx():
+    """R5 (Tarjan-Vishkin on an Euler tour) against networkx's articulation points on dense
+    random structures, where breadth-first trees have many cross edges, and on trees (lines,
+    staircases, combs), whose tours are long and whose every inner module is a cut vertex."""
+    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p)))
+    structures = [s for n in (2, 7, 24, 40, 64) for s in _grid_structures(n, 60 if n < 40 else 15)]
+    for order, graph in structures + _tree_structures():
+        expected = {order.index(c) for c in nx.articulation_points(graph)}
         got = np.flatnonzero(np.asarray(cut(jnp.asarray(order, jnp.int32))))
         assert set(got.tolist()) == expected, order
 
@@ -179,3 +176,14 @@ def test_r5_on_long_paths_rings_and_trees():
         got = np.asarray(cut(p))
         assert set(np.flatnonzero(got).tolist()) == expected, order
         assert np.array_equal(np.asarray(each(p)), got[1:])
+
+
+def test_both_cell_look_ups_find_the_same_occupants():
+    """``occupants`` by comparisons (a GPU's form at 32 to 64 modules) equals the sorted
+    search on every cell of each module's neighbourhood, empty cells included."""
+    for order, _graph in _grid_structures(40, 4) + _tree_structures()[:2]:
+        p = jnp.asarray(order, jnp.int32)
+        cells = p[:, None, :] + factored._NEIGHBOURHOOD
+        by_sort = np.asarray(factored.occupants(p, cells, compare=False))
+        np.testing.assert_array_equal(np.asarray(factored.occupants(p, cells, compare=True)), by_sort)
+        assert (by_sort == -1).any() and (by_sort >= 0).any()
