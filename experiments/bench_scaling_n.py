@@ -30,7 +30,8 @@ A step is: the mask(s) of the current state, a uniformly random legal move drawn
 move, and the goal distance (``envs.state.distance``), for each ``--batch`` envs at once (vmap) over
 ``--steps`` steps of a ``lax.scan``, compiled once and timed over ``--repeats`` runs (best).
 Structures are random typed polycubes (``reconfig.core.generate.random_goal_task``). Bytes per state:
-the env state (task arrays and configuration) and the action mask of its observation (dense and
+the env state (task arrays and configuration; for the ``env`` forms the ``EnvState`` itself, with
+the factored form's carried moves) and the action mask of its observation (dense and
 composed: N*N*6*R booleans; factorised: N + 6N) and, for the ``env`` forms, the observation's
 bytes (``obs B``: its arrays; ``env-flat`` adds the flat mask and the (N, N) adjacency it would
 hold). Prints a table and writes JSON (default out/bench/scaling_n.json).
@@ -167,8 +168,10 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
     if form in ENV_FORMS:
         env = envs.from_task(_reconfig_task(n), actions="dense" if form == "env-dense" else "factored")
         run = _env_rollout(env, _env_draw(form != "env"), steps)
-        obs = jax.eval_shape(env.reset, jax.random.key(0))[1].observation
-        obs_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(obs))
+        state_shape, first = jax.eval_shape(env.reset, jax.random.key(0))
+        obs_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(first.observation))
+        row["state_bytes"] = sum(8 if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x.size * x.dtype.itemsize
+                                 for x in jax.tree.leaves(state_shape))  # a key is two uint32 words
         row["obs_bytes"] = obs_bytes + (env.num_actions + n * n if form == "env-flat" else 0)
         args = ()
     else:
@@ -186,7 +189,7 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
         best = min(best, time.perf_counter() - start)
     state = _nbytes(task) + task.positions.nbytes + task.rotations.nbytes + 4 * 3  # task, config, steps etc.
     mask = n * n * 6 if form in ("dense", "composed", "env-dense", "env-flat") else n + 6 * n
-    return {**row, "steps_per_s": batch * steps / best, "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
+    return {"state_bytes": state, **row, "steps_per_s": batch * steps / best, "compile_s": compile_s, "mask_bytes": mask}
 
 
 def print_table(rows) -> None:
