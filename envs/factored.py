@@ -181,7 +181,6 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     non_tree = has & ~tree_dir
 
     pre, size = _tour_ranks(nb, parent, parent_dir, tree_dir, root)
-    ps = jnp.maximum(parent, 0)
     low0 = jnp.minimum(pre, jnp.min(jnp.where(non_tree, gather(pre), big), axis=1))
     high0 = jnp.maximum(pre, jnp.max(jnp.where(non_tree, gather(pre), -1), axis=1))
     low, high = _subtree_extremes(pre, size, low0, high0)
@@ -190,6 +189,7 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     inside = (pre[:, None] <= pre_n) & (pre_n < (pre + size)[:, None])  # neighbour in v's subtree
     above = (pre_n <= pre[:, None]) & (pre[:, None] < pre_n + size_n)  # v in the neighbour's subtree
     unrelated = non_tree & ~inside & ~above
+    ps = jnp.maximum(parent, 0)
     escapes = (low < pre[ps]) | (high >= pre[ps] + size[ps])  # v's subtree reaches outside its parent's
     joined_up = ~root & (parent > 0) & escapes  # edge of v joined to the edge of its parent
     joined = unrelated | (joined_up[:, None] & (jnp.arange(6) == parent_dir[:, None])) \

@@ -23,6 +23,7 @@ and the log-log plots of every layer's scaling.
         [--forms dense factored composed factored-dfs env env-flat env-dense] [--out PATH]
         [--baseline OLD.json] [--plot docs/figures/scaling_env.png]
     python experiments/bench_scaling_n.py --preset gpu [--n 64 128 256] [--out PATH]
+    python experiments/bench_scaling_n.py --plot-json after=A.json before=B.json --plot PNG
     python experiments/bench_scaling_n.py --plot-planners out/bench/planners-*.json \\
         --plot docs/figures/scaling_planners.png
 
@@ -261,6 +262,17 @@ def plot_planners(bench_jsons, path) -> None:
     print(f"wrote {path}")
 
 
+def _labelled_rows(parser, specs) -> list[dict]:
+    """The rows of each ``LABEL=PATH`` JSON, their forms tagged with the label."""
+    rows = []
+    for spec in specs:
+        label, sep, path = spec.partition("=")
+        if not sep or not Path(path).is_file():
+            parser.error(f"--plot-json: expected LABEL=PATH of an existing JSON, got {spec!r}")
+        rows += [{**r, "form": f"{r['form']} ({label})"} for r in json.loads(Path(path).read_text())["rows"]]
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--preset", choices=tuple(PRESETS), default=None)
@@ -272,6 +284,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="out/bench/scaling_n.json")
     parser.add_argument("--plot", default=None, help="figure to write (PNG)")
     parser.add_argument("--plot-planners", nargs="+", default=None, help="plot bench_planners.py JSONs instead")
+    parser.add_argument("--plot-json", nargs="+", default=None, metavar="LABEL=PATH",
+                        help="plot JSONs of this script instead of measuring, each row's form tagged 'FORM (LABEL)'")
     parser.add_argument("--baseline", default=None,
                         help="a JSON of this script run in an older checkout: its rows join the table and plot as "
                         "'FORM (before)'")
@@ -281,6 +295,9 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     if args.plot_planners:
         plot_planners(args.plot_planners, args.plot or "docs/figures/scaling_planners.png")
+        return 0
+    if args.plot_json:
+        plot_env(_labelled_rows(parser, args.plot_json), args.plot or "docs/figures/scaling_env.png")
         return 0
     rows = []
     for n in args.n:
