@@ -5,7 +5,9 @@
         [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--replan greedy] [--arm-aware]
         [--out out/bench/scaling_arm.json]
 
-Per suite (first ``--limit`` tasks greedy solves): moves executable (of all, and of those
+Per suite (the first ``--limit`` tasks from ``--start``; a task greedy finds no first plan for
+counts toward the limit, gets its ``per_task`` row and is listed in ``no_first_plan``; the
+other rows count only the planned tasks): moves executable (of all, and of those
 attempted: execution stops at a plan's first move the arm cannot do; with ``--replan``, the
 moves of the executed plan, while ``tried`` and ``executed_of_tried`` also count each move the
 arm failed and replanning replaced), arm time per move (of all,
@@ -17,7 +19,10 @@ replanned around (``execute_plan``'s ``replan``: ``PLANNER`` over the arm-feasib
 where it failed, ``--plan-seconds`` each); the rows then count replans and goals reached. With
 ``--arm-aware`` the first plan is greedy over the arm-feasible moves too (``planners.arm_replanner``:
 the moves the feasibility mask keeps or one relay gets through), not pure greedy; the rows give
-the planning time of the first plans (``plan_s``). Prints a table and writes JSON.
+the planning time of the first plans (``plan_s``). ``per_task`` keeps each task's replans
+(``replan_events``: where, status, planning time, the forbidden set that gave the plan).
+``--suites`` takes names in experiments/suites or paths ending in .json. Prints a table and
+writes JSON.
 """
 
 from __future__ import annotations
@@ -57,22 +62,54 @@ def _attempted(report: dict) -> bool:
     return not (report.get("reason") or "").startswith("not attempted")
 
 
+def replan_rows(motion) -> list[dict]:
+    """The motion's replans as JSON rows: where (move index, module, the failed action), the
+    outcome (``status`` of the last try; ``new_moves``: the new plan's length, None if none),
+    ``planning_s`` (all tries together) and ``tries`` (each forbidden set asked, by name,
+    ``handling.named_relaxations``; ``set``: the one that gave the plan, None if none did)."""
+    rows = []
+    for ev in motion_replans(motion):
+        tries = ev.get("tries", [])
+        rows.append({"move": ev.get("move"), "module": ev.get("module"), "action": ev.get("action"),
+                     "status": ev.get("status"), "new_moves": None if ev.get("by") is None else len(ev["by"]),
+                     "planning_s": sum(t["planning_time"] for t in tries) if tries else ev.get("planning_time"),
+                     "set": tries[-1]["set"] if tries and ev.get("by") is not None else None, "tries": tries})
+    return rows
+
+
+def no_plan_row(task, result) -> dict:
+    """A task whose first plan was not found: its ``per_task`` row (no moves tried)."""
+    return {"task": task.name, "first_plan": result.status, "plan_s": result.time_s,
+            "first_plan_moves": len(result.actions), "moves": 0, "tried": 0, "executable": 0, "replans": 0,
+            "goal_reached": False, "replan_events": [], "failures": []}
+
+
+def suite_path(name: str) -> Path:
+    """A suite by name (``experiments/suites/NAME.json``) or by a path ending in .json."""
+    return Path(name) if name.endswith(".json") else Path("experiments/suites") / f"{name}.json"
+
+
 def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None,
                 arm_aware: bool = False) -> dict:
-    _suite, entries = load_suite(Path("experiments/suites") / f"{name}.json")
+    """The suite's row: tasks ``start`` on until ``limit`` were planned (a task without a first
+    plan counts toward ``limit`` and gets its ``per_task`` row, ``no_plan_row``)."""
+    _suite, entries = load_suite(suite_path(name))
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
-    physics, per_task, tried = [], [], 0
+    physics, per_task, tried, taken, no_plan = [], [], 0, 0, []
     replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds))
     first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds)) if arm_aware
                   else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
     for entry in entries[start:]:
-        if done >= limit:
+        if taken >= limit:
             break
+        taken += 1
         result = first_plan(entry.task)
         print(f"  {entry.task.name}: {'arm-aware ' if arm_aware else ''}greedy {result.status}, "
               f"{len(result.actions)} moves in {result.time_s:.1f} s", flush=True)
         if not result.solved:
+            per_task.append(no_plan_row(entry.task, result))
+            no_plan.append(entry.task.name)
             continue
         plan_s += result.time_s
         done += 1
@@ -105,17 +142,18 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
             print(f"  {entry.task.name}: physics {len(trajectories) - sum(not v.passed for v in verdicts)}/"
                   f"{len(trajectories)} trajectories passed; moves failed: "
                   f"{[(r['move'], r['reason']) for r in failed] or 'none'}", flush=True)
-        per_task.append({"task": entry.task.name, "plan_s": result.time_s, "moves": len(motion.report),
+        per_task.append({"task": entry.task.name, "first_plan": result.status, "plan_s": result.time_s,
+                         "first_plan_moves": len(result.actions), "moves": len(motion.report),
                          "attempted": sum(map(_attempted, motion.report)),
                          "executable": n_executed, "tried": task_tried, "replans": task_replans,
-                         "goal_reached": bool(reached),
+                         "goal_reached": bool(reached), "replan_events": replan_rows(motion),
                          "failures": [{"move": ev.get("move"), "module": ev.get("module"), "reason": ev.get("reason")}
                                       for ev in failed_tries]})
     model = mjmodel.structure_model(n)
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if _attempted(r)]
     return {
-        "suite": name, "n": n, "tasks": done, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
+        "suite": name, "n": n, "tasks": done, "no_first_plan": no_plan, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
         "replans": n_replans, "goals_reached": goals,
         "moves": len(reports), "executable": len(executed),
         "attempted": len(attempted),

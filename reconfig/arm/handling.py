@@ -296,17 +296,27 @@ def is_everywhere(entry) -> bool:
     return is_site(entry) and entry[1] is None
 
 
-def relaxations(forbidden: set) -> list[set]:
-    """The forbidden sets replanning tries in turn until one gives a plan: ``forbidden``; without
-    the entries that hold in every structure (``is_everywhere``), so the failed moves stay
-    forbidden at their sites; without any site entry (only the failed steps and module exits
-    of their own structures). Sets equal to the one before are left out."""
-    out = [set(forbidden)]
-    for keep in (lambda e: not is_everywhere(e), lambda e: not is_site(e)):
+#: The names of ``relaxations``' sets, in order (recorded by the ``replan`` event's ``tries``).
+RELAXATIONS = ("all", "no_everywhere", "no_sites")
+
+
+def named_relaxations(forbidden: set) -> list[tuple[str, set]]:
+    """The forbidden sets replanning tries in turn until one gives a plan, each with its name in
+    ``RELAXATIONS``: ``forbidden`` ("all"); without the entries that hold in every structure
+    (``is_everywhere``), so the failed moves stay forbidden at their sites ("no_everywhere");
+    without any site entry, only the failed steps and module exits of their own structures
+    ("no_sites"). Sets equal to the one before are left out."""
+    out = [(RELAXATIONS[0], set(forbidden))]
+    for name, keep in zip(RELAXATIONS[1:], (lambda e: not is_everywhere(e), lambda e: not is_site(e))):
         fewer = {e for e in forbidden if keep(e)}
-        if fewer != out[-1]:
-            out.append(fewer)
+        if fewer != out[-1][1]:
+            out.append((name, fewer))
     return out
+
+
+def relaxations(forbidden: set) -> list[set]:
+    """``named_relaxations``' sets, without their names."""
+    return [allowed for _name, allowed in named_relaxations(forbidden)]
 
 
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
@@ -329,7 +339,9 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     moves into one cell, by two modules), unless the goal needs that type there
     (``needed_by_goal``); where the planner finds no plan with those entries, it plans again
     with fewer (``relaxations``: first without those that hold in every structure, then without
-    any site entry). The bookkeeping is ``forbid_failed``. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
+    any site entry); the event's ``tries`` lists each set asked (``named_relaxations``' name,
+    its size, the planner's status, time and moves), ``status`` and ``planning_time`` are the
+    last try's. The bookkeeping is ``forbid_failed``. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
     failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
@@ -362,13 +374,16 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
             replans += 1
             forbid_failed(model, task, state, a, forbidden, failures)
             here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
-            for allowed in relaxations(forbidden):
+            tries = []
+            for name, allowed in named_relaxations(forbidden):
                 result = replan(here, allowed)
+                tries.append({"set": name, "forbidden": len(allowed), "status": result.status,
+                              "planning_time": result.time_s, "moves": len(result.actions)})
                 if result.solved:
                     break
             by = [list(x) for x in result.actions] if result.solved else None
             rec.event("replan", s, a[0], action=list(a), reason=str(err), replaced=[list(x) for x in pending],
-                      by=by, status=result.status, planning_time=result.time_s)
+                      by=by, status=result.status, planning_time=result.time_s, tries=tries)
             if by is None:
                 break
             pending = [tuple(x) for x in by]

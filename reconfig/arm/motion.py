@@ -35,7 +35,9 @@ fixed time step ``dt``:
   ``replan`` (after an ``unexecutable`` event, when the handling replans instead of stopping)
   adds ``action`` (the move the arm could not execute), ``reason``, ``replaced`` (the moves
   left of the plan, that one first), ``by`` (the new plan from the structure there, or null if
-  none was found: execution stopped), ``status`` and ``planning_time`` of that planner run;
+  none was found: execution stopped), ``status`` and ``planning_time`` of the last planner
+  run, and ``tries`` (one ``{"set", "forbidden", "status", "planning_time", "moves"}`` per
+  forbidden set asked, ``handling.named_relaxations``; absent in files written before);
   ``move`` is the index the next executed move gets.
 - ``report``: JSON list, one object per move executed, in order (with replanning: the moves of
   the plans actually flown; ``executed_actions``), and after a stop the move that failed and
