@@ -3,6 +3,7 @@
 
     python experiments/bench_scaling_arm.py [--suites heldout-n8 heldout-n16 heldout-n32 heldout-n64]
         [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--replan greedy] [--arm-aware]
+        [--fallback-seconds S]
         [--out out/bench/scaling_arm.json]
 
 Per suite (the first ``--limit`` tasks from ``--start``; a task greedy finds no first plan for
@@ -21,6 +22,8 @@ where it failed, ``--plan-seconds`` each); the rows then count replans and goals
 the moves the feasibility mask keeps or one relay gets through), not pure greedy; the rows give
 the planning time of the first plans (``plan_s``). ``per_task`` keeps each task's replans
 (``replan_events``: where, status, planning time, the forbidden set that gave the plan).
+With ``--fallback-seconds`` a task with no arm-aware first plan is planned by plain greedy and
+that plan executed, replanned around as above (listed in ``fallbacks``; its row's ``fallback``).
 ``--suites`` takes names in experiments/suites or paths ending in .json. Prints a table and
 writes JSON.
 """
@@ -77,10 +80,17 @@ def replan_rows(motion) -> list[dict]:
     return rows
 
 
-def no_plan_row(task, result) -> dict:
-    """A task whose first plan was not found: its ``per_task`` row (no moves tried)."""
+def fallback_row(result) -> dict | None:
+    """The plain greedy first plan made after the arm-aware one failed (None if not asked)."""
+    return None if result is None else {"planner": "greedy", "status": result.status, "time_s": result.time_s,
+                                        "moves": len(result.actions)}
+
+
+def no_plan_row(task, result, fallback=None) -> dict:
+    """A task whose first plan was not found (nor its ``fallback``, if asked): its ``per_task``
+    row (no moves tried)."""
     return {"task": task.name, "first_plan": result.status, "plan_s": result.time_s,
-            "first_plan_moves": len(result.actions), "moves": 0, "tried": 0, "executable": 0, "replans": 0,
+            "first_plan_moves": len(result.actions), "fallback": fallback_row(fallback), "moves": 0, "tried": 0, "executable": 0, "replans": 0,
             "goal_reached": False, "replan_events": [], "failures": []}
 
 
@@ -90,13 +100,16 @@ def suite_path(name: str) -> Path:
 
 
 def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None,
-                arm_aware: bool = False) -> dict:
+                arm_aware: bool = False, fallback_seconds: float | None = None) -> dict:
     """The suite's row: tasks ``start`` on until ``limit`` were planned (a task without a first
-    plan counts toward ``limit`` and gets its ``per_task`` row, ``no_plan_row``)."""
+    plan counts toward ``limit`` and gets its ``per_task`` row, ``no_plan_row``). With
+    ``arm_aware`` and ``fallback_seconds``, where the arm-aware first plan is not found, plain
+    greedy (``fallback_seconds``) plans the task and that plan is executed, the arm's failures
+    replanned around as any (the row's ``fallback``; ``plan_s`` counts both planners)."""
     _suite, entries = load_suite(suite_path(name))
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
-    physics, per_task, tried, taken, no_plan = [], [], 0, 0, []
+    physics, per_task, tried, taken, no_plan, fallbacks = [], [], 0, 0, [], []
     replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds))
     first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds)) if arm_aware
                   else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
@@ -107,14 +120,22 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
         result = first_plan(entry.task)
         print(f"  {entry.task.name}: {'arm-aware ' if arm_aware else ''}greedy {result.status}, "
               f"{len(result.actions)} moves in {result.time_s:.1f} s", flush=True)
-        if not result.solved:
-            per_task.append(no_plan_row(entry.task, result))
+        fallback = None
+        if not result.solved and arm_aware and fallback_seconds is not None:
+            fallback = planners.plan(entry.task, "greedy", time_budget=fallback_seconds)
+            print(f"  {entry.task.name}: fallback to plain greedy: {fallback.status}, "
+                  f"{len(fallback.actions)} moves in {fallback.time_s:.1f} s", flush=True)
+            fallbacks.append(entry.task.name)
+        if not result.solved and not (fallback is not None and fallback.solved):
+            per_task.append(no_plan_row(entry.task, result, fallback))
             no_plan.append(entry.task.name)
             continue
-        plan_s += result.time_s
+        first_s = result.time_s + (0.0 if fallback is None else fallback.time_s)
+        actions = result.actions if fallback is None else fallback.actions
+        plan_s += first_s
         done += 1
         start = time.perf_counter()
-        motion = handling.execute_plan(entry.task, result.actions, dt=dt, replan=replanner, progress=_progress)
+        motion = handling.execute_plan(entry.task, actions, dt=dt, replan=replanner, progress=_progress)
         arm_s += time.perf_counter() - start
         reports += motion.report
         task_replans = len(motion_replans(motion))
@@ -142,8 +163,9 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
             print(f"  {entry.task.name}: physics {len(trajectories) - sum(not v.passed for v in verdicts)}/"
                   f"{len(trajectories)} trajectories passed; moves failed: "
                   f"{[(r['move'], r['reason']) for r in failed] or 'none'}", flush=True)
-        per_task.append({"task": entry.task.name, "first_plan": result.status, "plan_s": result.time_s,
-                         "first_plan_moves": len(result.actions), "moves": len(motion.report),
+        per_task.append({"task": entry.task.name, "first_plan": result.status, "plan_s": first_s,
+                         "first_plan_moves": len(result.actions), "fallback": fallback_row(fallback),
+                         "moves": len(motion.report),
                          "attempted": sum(map(_attempted, motion.report)),
                          "executable": n_executed, "tried": task_tried, "replans": task_replans,
                          "goal_reached": bool(reached), "replan_events": replan_rows(motion),
@@ -153,7 +175,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if _attempted(r)]
     return {
-        "suite": name, "n": n, "tasks": done, "no_first_plan": no_plan, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
+        "suite": name, "n": n, "tasks": done, "no_first_plan": no_plan, "fallbacks": fallbacks, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
         "replans": n_replans, "goals_reached": goals,
         "moves": len(reports), "executable": len(executed),
         "attempted": len(attempted),
@@ -182,13 +204,17 @@ def main(argv=None) -> int:
                         help="replan around unexecutable moves with this planner")
     parser.add_argument("--arm-aware", action="store_true",
                         help="plan greedily over the arm-feasible moves from the start (not pure greedy)")
+    parser.add_argument("--fallback-seconds", type=float, default=None,
+                        help="with --arm-aware: where no arm-aware first plan is found, execute plain greedy's "
+                             "(this budget), replanning around the arm's failures")
     parser.add_argument("--out", default="out/bench/scaling_arm.json")
     args = parser.parse_args(argv)
     rows = []
     print(f"{'suite':14} {'N':>3} {'tasks':>5} {'moves':>5} {'tried':>5} {'exec':>6} {'arm s/move':>10} "
           f"{'s/executed':>10} {'geoms':>6} {'sim steps/s':>11} {'replans':>7} {'goals':>5}")
     for name in args.suites:
-        r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start, args.replan, args.arm_aware)
+        r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start, args.replan, args.arm_aware,
+                        args.fallback_seconds)
         rows.append(r)
         frac = "-" if r["executable_fraction"] is None else f"{r['executable_fraction']:.0%}"
         per = "-" if r["arm_s_per_move"] is None else f"{r['arm_s_per_move']:.3f}"
