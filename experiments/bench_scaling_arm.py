@@ -3,7 +3,7 @@
 
     python experiments/bench_scaling_arm.py [--suites heldout-n8 heldout-n16 heldout-n32 heldout-n64]
         [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--replan greedy] [--arm-aware]
-        [--fallback-seconds S]
+        [--fallback-seconds S] [--fallback unconfirmed|plain]
         [--out out/bench/scaling_arm.json]
 
 Per suite (the first ``--limit`` tasks from ``--start``; a task greedy finds no first plan for
@@ -22,8 +22,10 @@ where it failed, ``--plan-seconds`` each); the rows then count replans and goals
 the moves the feasibility mask keeps or one relay gets through), not pure greedy; the rows give
 the planning time of the first plans (``plan_s``). ``per_task`` keeps each task's replans
 (``replan_events``: where, status, planning time, the forbidden set that gave the plan).
-With ``--fallback-seconds`` a task with no arm-aware first plan is planned by plain greedy and
-that plan executed, replanned around as above (listed in ``fallbacks``; its row's ``fallback``).
+With ``--fallback-seconds`` a task with no arm-aware first plan is planned by ``--fallback``
+(``unconfirmed``: arm-aware greedy without the handling's check of each move it commits to, the
+default; ``plain``: plain greedy) and that plan executed, replanned around as above (listed in
+``fallbacks``; its row's ``fallback``).
 ``--suites`` takes names in experiments/suites or paths ending in .json. Prints a table and
 writes JSON.
 """
@@ -80,17 +82,32 @@ def replan_rows(motion) -> list[dict]:
     return rows
 
 
-def fallback_row(result) -> dict | None:
-    """The plain greedy first plan made after the arm-aware one failed (None if not asked)."""
-    return None if result is None else {"planner": "greedy", "status": result.status, "time_s": result.time_s,
+#: First-plan fallbacks (``--fallback``): greedy over the arm-feasible moves without the
+#: handling's check of the moves committed to (``planners.arm_replanner`` without ``confirm``),
+#: or plain greedy over every legal move.
+FALLBACKS = ("unconfirmed", "plain")
+
+
+def fallback_planner(name: str, seconds: float):
+    """The first planner ``task -> PlanResult`` of fallback ``name`` (``FALLBACKS``)."""
+    if name == "plain":
+        return lambda task: planners.plan(task, "greedy", time_budget=seconds)
+    if name == "unconfirmed":
+        return planners.arm_replanner(planners.search_of("greedy", time_budget=seconds), confirm=False)
+    raise ValueError(f"unknown fallback {name!r} (choose from {', '.join(FALLBACKS)})")
+
+
+def fallback_row(result, name: str | None = None) -> dict | None:
+    """The fallback first plan made after the arm-aware one failed (None if not asked)."""
+    return None if result is None else {"planner": name, "status": result.status, "time_s": result.time_s,
                                         "moves": len(result.actions)}
 
 
-def no_plan_row(task, result, fallback=None) -> dict:
+def no_plan_row(task, result, fallback=None, fallback_name=None) -> dict:
     """A task whose first plan was not found (nor its ``fallback``, if asked): its ``per_task``
     row (no moves tried)."""
     return {"task": task.name, "first_plan": result.status, "plan_s": result.time_s,
-            "first_plan_moves": len(result.actions), "fallback": fallback_row(fallback), "moves": 0, "tried": 0, "executable": 0, "replans": 0,
+            "first_plan_moves": len(result.actions), "fallback": fallback_row(fallback, fallback_name), "moves": 0, "tried": 0, "executable": 0, "replans": 0,
             "goal_reached": False, "replan_events": [], "failures": []}
 
 
@@ -100,12 +117,13 @@ def suite_path(name: str) -> Path:
 
 
 def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None,
-                arm_aware: bool = False, fallback_seconds: float | None = None) -> dict:
+                arm_aware: bool = False, fallback_seconds: float | None = None, fallback: str = "unconfirmed") -> dict:
     """The suite's row: tasks ``start`` on until ``limit`` were planned (a task without a first
     plan counts toward ``limit`` and gets its ``per_task`` row, ``no_plan_row``). With
-    ``arm_aware`` and ``fallback_seconds``, where the arm-aware first plan is not found, plain
-    greedy (``fallback_seconds``) plans the task and that plan is executed, the arm's failures
-    replanned around as any (the row's ``fallback``; ``plan_s`` counts both planners)."""
+    ``arm_aware`` and ``fallback_seconds``, where the arm-aware first plan is not found, the
+    ``fallback`` planner (``fallback_planner``, ``fallback_seconds``) plans the task and that plan
+    is executed, the arm's failures replanned around as any (the row's ``fallback``; ``plan_s``
+    counts both planners)."""
     _suite, entries = load_suite(suite_path(name))
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
@@ -120,18 +138,18 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
         result = first_plan(entry.task)
         print(f"  {entry.task.name}: {'arm-aware ' if arm_aware else ''}greedy {result.status}, "
               f"{len(result.actions)} moves in {result.time_s:.1f} s", flush=True)
-        fallback = None
+        found = None
         if not result.solved and arm_aware and fallback_seconds is not None:
-            fallback = planners.plan(entry.task, "greedy", time_budget=fallback_seconds)
-            print(f"  {entry.task.name}: fallback to plain greedy: {fallback.status}, "
-                  f"{len(fallback.actions)} moves in {fallback.time_s:.1f} s", flush=True)
+            found = fallback_planner(fallback, fallback_seconds)(entry.task)
+            print(f"  {entry.task.name}: fallback to {fallback} greedy: {found.status}, "
+                  f"{len(found.actions)} moves in {found.time_s:.1f} s", flush=True)
             fallbacks.append(entry.task.name)
-        if not result.solved and not (fallback is not None and fallback.solved):
-            per_task.append(no_plan_row(entry.task, result, fallback))
+        if not result.solved and not (found is not None and found.solved):
+            per_task.append(no_plan_row(entry.task, result, found, fallback))
             no_plan.append(entry.task.name)
             continue
-        first_s = result.time_s + (0.0 if fallback is None else fallback.time_s)
-        actions = result.actions if fallback is None else fallback.actions
+        first_s = result.time_s + (0.0 if found is None else found.time_s)
+        actions = result.actions if found is None else found.actions
         plan_s += first_s
         done += 1
         start = time.perf_counter()
@@ -164,7 +182,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
                   f"{len(trajectories)} trajectories passed; moves failed: "
                   f"{[(r['move'], r['reason']) for r in failed] or 'none'}", flush=True)
         per_task.append({"task": entry.task.name, "first_plan": result.status, "plan_s": first_s,
-                         "first_plan_moves": len(result.actions), "fallback": fallback_row(fallback),
+                         "first_plan_moves": len(result.actions), "fallback": fallback_row(found, fallback),
                          "moves": len(motion.report),
                          "attempted": sum(map(_attempted, motion.report)),
                          "executable": n_executed, "tried": task_tried, "replans": task_replans,
@@ -175,7 +193,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if _attempted(r)]
     return {
-        "suite": name, "n": n, "tasks": done, "no_first_plan": no_plan, "fallbacks": fallbacks, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
+        "suite": name, "n": n, "tasks": done, "no_first_plan": no_plan, "fallbacks": fallbacks, "fallback": fallback, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
         "replans": n_replans, "goals_reached": goals,
         "moves": len(reports), "executable": len(executed),
         "attempted": len(attempted),
@@ -205,8 +223,11 @@ def main(argv=None) -> int:
     parser.add_argument("--arm-aware", action="store_true",
                         help="plan greedily over the arm-feasible moves from the start (not pure greedy)")
     parser.add_argument("--fallback-seconds", type=float, default=None,
-                        help="with --arm-aware: where no arm-aware first plan is found, execute plain greedy's "
+                        help="with --arm-aware: where no arm-aware first plan is found, execute --fallback's "
                              "(this budget), replanning around the arm's failures")
+    parser.add_argument("--fallback", choices=FALLBACKS, default="unconfirmed",
+                        help="unconfirmed: greedy over the arm-feasible moves without the handling's check of "
+                             "each move committed to; plain: greedy over every legal move")
     parser.add_argument("--out", default="out/bench/scaling_arm.json")
     args = parser.parse_args(argv)
     rows = []
@@ -214,7 +235,7 @@ def main(argv=None) -> int:
           f"{'s/executed':>10} {'geoms':>6} {'sim steps/s':>11} {'replans':>7} {'goals':>5}")
     for name in args.suites:
         r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start, args.replan, args.arm_aware,
-                        args.fallback_seconds)
+                        args.fallback_seconds, args.fallback)
         rows.append(r)
         frac = "-" if r["executable_fraction"] is None else f"{r['executable_fraction']:.0%}"
         per = "-" if r["arm_s_per_move"] is None else f"{r['arm_s_per_move']:.3f}"

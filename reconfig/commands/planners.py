@@ -38,13 +38,16 @@ def search_of(name: str, **options) -> Callable[..., PlanResult]:
     return functools.partial(_SEARCHES[name], **options)
 
 
-def arm_replanner(search: Callable[..., PlanResult], relays: bool = True) -> Callable[[Task, set], PlanResult]:
+def arm_replanner(search: Callable[..., PlanResult], relays: bool = True,
+                  confirm: bool = True) -> Callable[[Task, set], PlanResult]:
     """``handling.execute_plan``'s ``replan``: ``search`` over the moves of
     ``feasibility.ArmAwareModel`` (arm-feasible, not forbidden; ``relays``: also the moves one
-    relay gets through, for a handling that relays)."""
+    relay gets through, for a handling that relays; without ``confirm``, no move committed to
+    is checked by the handling's transfer planning: the mask and relay checks only, several
+    times cheaper at N = 64 and less often executable)."""
     from reconfig.arm.feasibility import ArmAwareModel
 
-    return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden, relays))
+    return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden, relays, confirm))
 
 
 def plan_arm_aware(task: Task, search: Callable[..., PlanResult]) -> PlanResult:

@@ -60,20 +60,23 @@ def test_replan_rows_give_each_replan_s_status_time_and_the_forbidden_set_that_p
     assert second["planning_s"] == 1.5
 
 
-def test_a_task_without_an_arm_aware_first_plan_falls_back_to_plain_greedy_s(tmp_path):
-    # heldout-n64 task 13: no arm-aware first plan in 900 s. With --fallback-seconds plain
-    # greedy's plan is executed instead (the arm's failures replanned around), reported as such
+def test_a_task_without_an_arm_aware_first_plan_falls_back_to_another_planner_s(tmp_path):
+    # heldout-n64 task 13: no arm-aware first plan in 900 s. With --fallback-seconds the
+    # fallback's plan (arm-aware greedy without the handling's check, or plain greedy) is
+    # executed instead, the arm's failures replanned around, and reported as such
     suite = tiny_suite(tmp_path, count=2)
     name = load_suite(suite)[1][0].task.name
     out = tmp_path / "arm.json"
     args = ["--suites", str(suite), "--limit", "1", "--plan-seconds", "0", "--arm-aware", "--replan", "greedy",
-            "--fallback-seconds", "60", "--out", str(out)]
-    assert bench_scaling_arm.main(args) == 0
-    (row,) = json.loads(out.read_text())["rows"]
-    assert row["tasks"] == 1 and row["fallbacks"] == [name] and row["no_first_plan"] == []
-    (task,) = row["per_task"]
-    assert task["first_plan"] == "time_budget" and task["fallback"]["status"] == "solved"
-    assert task["moves"] >= task["fallback"]["moves"] > 0 and task["plan_s"] >= task["fallback"]["time_s"]
+            "--out", str(out), "--fallback-seconds", "60"]
+    for fallback in ("unconfirmed", "plain"):
+        assert bench_scaling_arm.main(args + ["--fallback", fallback]) == 0
+        (row,) = json.loads(out.read_text())["rows"]
+        assert row["tasks"] == 1 and row["fallbacks"] == [name] and row["no_first_plan"] == []
+        (task,) = row["per_task"]
+        assert task["first_plan"] == "time_budget" and task["fallback"]["status"] == "solved"
+        assert task["fallback"]["planner"] == row["fallback"] == fallback
+        assert task["moves"] >= task["fallback"]["moves"] > 0 and task["plan_s"] >= task["fallback"]["time_s"]
     # without the fallback the task has no first plan
-    assert bench_scaling_arm.main(args[:-4] + ["--out", str(out)]) == 0
+    assert bench_scaling_arm.main(args[:-2]) == 0
     assert json.loads(out.read_text())["rows"][0]["no_first_plan"] == [name]
