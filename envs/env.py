@@ -172,7 +172,7 @@ class Env(struct.PyTreeNode):
         """Apply flat action ``action`` (an illegal one is a no-op with a penalty)."""
         nxt, reward, terminated, truncated, extras = self.transition(state, action)
         obs = self.observe(nxt)
-        nxt = nxt.replace(moves=getattr(obs, "moves", None))
+        nxt = self.observed(nxt, obs)  # its moves; stuck stays what transition gave (the same mask)
         discount = jnp.where(terminated, 0.0, 1.0).astype(jnp.float32)
         return nxt, TimeStep(obs, reward, discount, terminated, truncated, extras)
 

@@ -97,18 +97,22 @@ def fallback_planner(name: str, seconds: float):
     raise ValueError(f"unknown fallback {name!r} (choose from {', '.join(FALLBACKS)})")
 
 
-def fallback_row(result, name: str | None = None) -> dict | None:
-    """The fallback first plan made after the arm-aware one failed (None if not asked)."""
-    return None if result is None else {"planner": name, "status": result.status, "time_s": result.time_s,
-                                        "moves": len(result.actions)}
+def first_plan_row(task, result, fallback=None, fallback_name=None) -> dict:
+    """The first-plan fields of a task's ``per_task`` row: the arm-aware (or plain) first plan's
+    status and length, ``plan_s`` of both planners, and the ``fallback`` first plan made where
+    that one was not found (None if not asked)."""
+    extra = None if fallback is None else {"planner": fallback_name, "status": fallback.status,
+                                           "time_s": fallback.time_s, "moves": len(fallback.actions)}
+    return {"task": task.name, "first_plan": result.status,
+            "plan_s": result.time_s + (0.0 if fallback is None else fallback.time_s),
+            "first_plan_moves": len(result.actions), "fallback": extra}
 
 
 def no_plan_row(task, result, fallback=None, fallback_name=None) -> dict:
     """A task whose first plan was not found (nor its ``fallback``, if asked): its ``per_task``
     row (no moves tried)."""
-    return {"task": task.name, "first_plan": result.status, "plan_s": result.time_s,
-            "first_plan_moves": len(result.actions), "fallback": fallback_row(fallback, fallback_name), "moves": 0, "tried": 0, "executable": 0, "replans": 0,
-            "goal_reached": False, "replan_events": [], "failures": []}
+    return {**first_plan_row(task, result, fallback, fallback_name), "moves": 0, "tried": 0, "executable": 0,
+            "replans": 0, "goal_reached": False, "replan_events": [], "failures": []}
 
 
 def suite_path(name: str) -> Path:
@@ -148,9 +152,9 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
             per_task.append(no_plan_row(entry.task, result, found, fallback))
             no_plan.append(entry.task.name)
             continue
-        first_s = result.time_s + (0.0 if found is None else found.time_s)
+        first = first_plan_row(entry.task, result, found, fallback)
         actions = result.actions if found is None else found.actions
-        plan_s += first_s
+        plan_s += first["plan_s"]
         done += 1
         start = time.perf_counter()
         motion = handling.execute_plan(entry.task, actions, dt=dt, replan=replanner, progress=_progress)
@@ -181,9 +185,7 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
             print(f"  {entry.task.name}: physics {len(trajectories) - sum(not v.passed for v in verdicts)}/"
                   f"{len(trajectories)} trajectories passed; moves failed: "
                   f"{[(r['move'], r['reason']) for r in failed] or 'none'}", flush=True)
-        per_task.append({"task": entry.task.name, "first_plan": result.status, "plan_s": first_s,
-                         "first_plan_moves": len(result.actions), "fallback": fallback_row(found, fallback),
-                         "moves": len(motion.report),
+        per_task.append({**first, "moves": len(motion.report),
                          "attempted": sum(map(_attempted, motion.report)),
                          "executable": n_executed, "tried": task_tried, "replans": task_replans,
                          "goal_reached": bool(reached), "replan_events": replan_rows(motion),
@@ -193,7 +195,8 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     executed = [r for r in reports if r["executable"]]
     attempted = [r for r in reports if _attempted(r)]
     return {
-        "suite": name, "n": n, "tasks": done, "no_first_plan": no_plan, "fallbacks": fallbacks, "fallback": fallback, "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
+        "suite": name, "n": n, "tasks": done, "no_first_plan": no_plan, "fallbacks": fallbacks, "fallback": fallback,
+        "replan": replan, "arm_aware": arm_aware, "plan_s": plan_s,
         "replans": n_replans, "goals_reached": goals,
         "moves": len(reports), "executable": len(executed),
         "attempted": len(attempted),

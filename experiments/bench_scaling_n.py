@@ -171,13 +171,14 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
         run = _env_rollout(env, _env_draw(form != "env"), steps)
         state_shape, first = jax.eval_shape(env.reset, jax.random.key(0))
         obs_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(first.observation))
-        row["state_bytes"] = sum(8 if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x.size * x.dtype.itemsize
-                                 for x in jax.tree.leaves(state_shape))  # a key is two uint32 words
+        state = sum(8 if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x.size * x.dtype.itemsize
+                    for x in jax.tree.leaves(state_shape))  # the EnvState itself; a key is two uint32 words
         row["obs_bytes"] = obs_bytes + (env.num_actions + n * n if form == "env-flat" else 0)
         args = ()
     else:
         run = _rollout(form, 1, steps)
         args = (jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), task),)
+        state = _nbytes(task) + task.positions.nbytes + task.rotations.nbytes + 4 * 3  # task, config, steps etc.
     keys = jax.random.split(jax.random.key(n), batch)
     start = time.perf_counter()
     run(keys, *args).block_until_ready()
@@ -188,9 +189,8 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
         start = time.perf_counter()
         run(keys, *args).block_until_ready()
         best = min(best, time.perf_counter() - start)
-    state = _nbytes(task) + task.positions.nbytes + task.rotations.nbytes + 4 * 3  # task, config, steps etc.
     mask = n * n * 6 if form in ("dense", "composed", "env-dense", "env-flat") else n + 6 * n
-    return {"state_bytes": state, **row, "steps_per_s": batch * steps / best, "compile_s": compile_s, "mask_bytes": mask}
+    return {**row, "steps_per_s": batch * steps / best, "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
 
 
 def print_table(rows) -> None:

@@ -296,7 +296,7 @@ def is_everywhere(entry) -> bool:
     return is_site(entry) and entry[1] is None
 
 
-#: The names of ``relaxations``' sets, in order (recorded by the ``replan`` event's ``tries``).
+#: The names of ``named_relaxations``' sets, in order (recorded by the ``replan`` event's ``tries``).
 RELAXATIONS = ("all", "no_everywhere", "no_sites")
 
 
@@ -312,11 +312,6 @@ def named_relaxations(forbidden: set) -> list[tuple[str, set]]:
         if fewer != out[-1][1]:
             out.append((name, fewer))
     return out
-
-
-def relaxations(forbidden: set) -> list[set]:
-    """``named_relaxations``' sets, without their names."""
-    return [allowed for _name, allowed in named_relaxations(forbidden)]
 
 
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
@@ -338,7 +333,7 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     that cell is forbidden (``target_cell``: on heldout-n64 task 1, five of seven failures were
     moves into one cell, by two modules), unless the goal needs that type there
     (``needed_by_goal``); where the planner finds no plan with those entries, it plans again
-    with fewer (``relaxations``: first without those that hold in every structure, then without
+    with fewer (``named_relaxations``: first without those that hold in every structure, then without
     any site entry); the event's ``tries`` lists each set asked (``named_relaxations``' name,
     its size, the planner's status, time and moves), ``status`` and ``planning_time`` are the
     last try's. The bookkeeping is ``forbid_failed``. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
