@@ -97,7 +97,7 @@ class Occupancy:
 def _compares_cells(n_modules: int) -> bool:
     """Whether ``occupants`` compares every cell with every module instead of sorting and
     searching: off the CPU for ``_COMPARED_MODULES`` (on an H100 the comparisons took 0.80x the
-    time at N = 32, 0.83x at 64, 1.6x to 3.1x at 16, 128 and 256; on XLA's CPU back end 13x at 64:
+    time at N = 32, 0.83x at 64, 1.6x to 3.1x at 16, 128 and 256; on XLA's CPU back end 7.3x at 64:
     BENCHMARKS "Scaling in modules")."""
     return jax.default_backend() != "cpu" and n_modules in _COMPARED_MODULES
 
