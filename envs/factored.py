@@ -114,10 +114,31 @@ def occupants(positions: jax.Array, cells: jax.Array, compare: bool | None = Non
     return jnp.max(jnp.where(hit, jnp.arange(n, dtype=jnp.int32), -1), axis=-1)
 
 
-def neighbourhood(positions: jax.Array) -> tuple[jax.Array, jax.Array]:
+#: How ``neighbourhood`` finds the modules around each module: ``sorted`` / ``compared``, the
+#: 24N cells' occupants by ``occupants``; ``pairwise``, every pair's offset in
+#: ``tables.OFFSET_BITS`` (``envs.mask.offset_words``: N^2 elementwise look-ups, no search).
+LOOKUPS = ("sorted", "compared", "pairwise")
+
+
+def _lookup(n_modules: int) -> str:
+    """``neighbourhood``'s default ``LOOKUPS`` form on this backend."""
+    return "compared" if _compares_cells(n_modules) else "sorted"
+
+
+def neighbourhood(positions: jax.Array, lookup: str | None = None) -> tuple[jax.Array, jax.Array]:
     """``(faces, hood)``: ``faces[m, d]`` the module next to m along world direction d, -1 if
-    none, (N, 6) int32; ``hood[m]`` the 24-bit neighbourhood word of ``envs.tables``, (N,)."""
-    near = occupants(positions, positions[:, None, :] + _NEIGHBOURHOOD)  # (N, 24)
+    none, (N, 6) int32; ``hood[m]`` the 24-bit neighbourhood word of ``envs.tables``, (N,).
+    ``lookup``: one of ``LOOKUPS`` (default ``_lookup``); the same words each way."""
+    n = positions.shape[0]
+    lookup = _lookup(n) if lookup is None else lookup
+    if lookup == "pairwise":
+        bits = masks.offset_words(positions)  # [m, x]: OFFSET_BITS of pos[x] - pos[m]
+        across = ((bits[:, :, None] >> jnp.arange(6)) & 1) != 0  # [m, x, d]: x is next to m along d
+        faces = jnp.max(jnp.where(across, jnp.arange(n, dtype=jnp.int32)[None, :, None], -1), axis=1)
+        return faces, jnp.sum(bits & tables.NEIGHBOURHOOD_MASK, axis=1, dtype=jnp.int32)  # distinct bits
+    if lookup not in LOOKUPS:
+        raise ValueError(f"lookup: expected one of {LOOKUPS}, got {lookup!r}")
+    near = occupants(positions, positions[:, None, :] + _NEIGHBOURHOOD, compare=lookup == "compared")  # (N, 24)
     return near[:, :6], _hood_words(near)
 
 
@@ -130,6 +151,16 @@ def module_neighbours(positions: jax.Array) -> jax.Array:
     """``[m, d]``: the module in the cell next to module m along world direction d, -1 if
     none; (N, 6) int32."""
     return neighbourhood(positions)[0]
+
+
+def r5_dtypes(n_modules: int) -> tuple[str, ...]:
+    """The integer types ``cut_vertices`` can number ``n_modules`` modules' tour slots in."""
+    return tuple(t for t in ("int8", "int16", "int32") if 2 * n_modules + 1 <= jnp.iinfo(t).max)
+
+
+def _r5_dtype(n_modules: int):
+    """``cut_vertices``' default integer type: int32 (see ``cut_vertices``' ``dtype``)."""
+    return jnp.dtype(jnp.int32)
 
 
 def _fixed_point(f, x):
@@ -151,7 +182,7 @@ def _fixed_point(f, x):
     return lax.while_loop(lambda c: c[1], body, (x, jnp.bool_(True)))[0]
 
 
-def cut_vertices(neighbours: jax.Array) -> jax.Array:
+def cut_vertices(neighbours: jax.Array, dtype=None) -> jax.Array:
     """R5 for every module at once: ``[m]`` is True when the structure without m falls apart
     (m is a cut vertex), (N,) bool, for a face-connected structure with ``neighbours`` from
     ``module_neighbours``. Tarjan-Vishkin: in a breadth-first spanning tree from module 0 with
@@ -160,12 +191,16 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     edges (named by their child) are joined when a non-tree edge links two unrelated subtrees,
     or when the child's subtree reaches outside its parent's; m is a cut vertex exactly when its
     tree edges fall in two or more components. Two fixed points (the tree's height, the
-    components' diameter) and O(log N) static rounds."""
+    components' diameter) and O(log N) static rounds. ``dtype``: the integer type of the module
+    numbers, depths and tour slots the rounds gather (default ``_r5_dtype``; the same result)."""
     n = neighbours.shape[0]
-    ids = jnp.arange(n, dtype=jnp.int32)
-    big = jnp.int32(n + 1)
+    dtype = _r5_dtype(n) if dtype is None else jnp.dtype(dtype)
+    if dtype.name not in r5_dtypes(n):
+        raise ValueError(f"cut_vertices: {dtype} cannot number the {2 * n + 1} tour slots of {n} modules")
+    ids = jnp.arange(n, dtype=dtype)
+    big = jnp.asarray(n + 1, dtype)
     has = neighbours >= 0
-    nb = jnp.maximum(neighbours, 0)
+    nb = jnp.maximum(neighbours, 0).astype(dtype)
     root = ids == 0
 
     def gather(x):  # x[neighbour] per face, (N, 6)
@@ -174,15 +209,15 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     depth = _fixed_point(lambda d: jnp.minimum(d, jnp.min(jnp.where(has, gather(d) + 1, big), axis=1)),
                          jnp.where(root, 0, big))
     up = has & (gather(depth) == depth[:, None] - 1)
-    parent_dir = jnp.argmax(up, axis=1).astype(jnp.int32)
-    parent = jnp.where(root, -1, jnp.take_along_axis(nb, parent_dir[:, None], axis=1)[:, 0])
+    parent_dir = jnp.argmax(up, axis=1).astype(dtype)
+    parent = jnp.where(root, jnp.asarray(-1, dtype), jnp.take_along_axis(nb, parent_dir[:, None], axis=1)[:, 0])
     child = has & (gather(parent) == ids[:, None])  # [v, d]: the neighbour across d is v's child
     tree_dir = child | (jnp.arange(6) == parent_dir[:, None]) & ~root[:, None]
     non_tree = has & ~tree_dir
 
     pre, size = _tour_ranks(nb, parent, parent_dir, tree_dir, root)
     low0 = jnp.minimum(pre, jnp.min(jnp.where(non_tree, gather(pre), big), axis=1))
-    high0 = jnp.maximum(pre, jnp.max(jnp.where(non_tree, gather(pre), -1), axis=1))
+    high0 = jnp.maximum(pre, jnp.max(jnp.where(non_tree, gather(pre), jnp.asarray(-1, dtype)), axis=1))
     low, high = _subtree_extremes(pre, size, low0, high0)
 
     pre_n, size_n = gather(pre), gather(size)
@@ -202,7 +237,8 @@ def cut_vertices(neighbours: jax.Array) -> jax.Array:
     label = _fixed_point(spread, ids)
     child_label = gather(label)
     split_below = jnp.any(child & (child_label != label[:, None]), axis=1)
-    root_split = jnp.min(jnp.where(child, child_label, big), axis=1) != jnp.max(jnp.where(child, child_label, -1), axis=1)
+    root_split = (jnp.min(jnp.where(child, child_label, big), axis=1)
+                  != jnp.max(jnp.where(child, child_label, jnp.asarray(-1, dtype)), axis=1))
     return jnp.where(root, root_split & jnp.any(child, axis=1), split_below)
 
 
@@ -219,22 +255,25 @@ def _tour_ranks(nb, parent, parent_dir, tree_dir, root):
     pointer jumping (``ceil(log2 2N)`` rounds, not the tree's height). Slot v is the edge down
     from v's parent into v, slot N + v the edge back up, slot 2N the tour's end; the tour takes
     each module's tree faces in cyclic order from the face it entered by."""
-    n = nb.shape[0]
-    ids = jnp.arange(n, dtype=jnp.int32)
-    end = jnp.int32(2 * n)
-    after = _next_tree_face(tree_dir)
-    first = jnp.argmax(tree_dir[0]).astype(jnp.int32)  # the root's first tree face
+    n, dtype = nb.shape[0], nb.dtype
+    ids = jnp.arange(n, dtype=dtype)
+    end = jnp.asarray(2 * n, dtype)
+    after = _next_tree_face(tree_dir).astype(dtype)
+    first = jnp.argmax(tree_dir[0]).astype(dtype)  # the root's first tree face
+
+    def flat(u, d):  # the index of face d of module u in an (N, 6) array (int32: 6N is beyond int8)
+        return 6 * u.astype(jnp.int32) + d
 
     def slot(u, d):  # the tour slot that leaves module u across face d
         return jnp.where(root[u] & (d == first), end,
-                         jnp.where(~root[u] & (d == parent_dir[u]), n + u, _take(nb.reshape(-1), 6 * u + d)))
+                         jnp.where(~root[u] & (d == parent_dir[u]), n + u, _take(nb.reshape(-1), flat(u, d))))
 
     ps = jnp.maximum(parent, 0)
-    back = _OPPOSITE[parent_dir]  # the face of the parent that v hangs on
+    back = _OPPOSITE.astype(dtype)[parent_dir]  # the face of the parent that v hangs on
     down_next = slot(ids, jnp.take_along_axis(after, parent_dir[:, None], axis=1)[:, 0])
-    up_next = slot(ps, _take(after.reshape(-1), 6 * ps + back))
+    up_next = slot(ps, _take(after.reshape(-1), flat(ps, back)))
     succ = jnp.concatenate([jnp.where(root, end, down_next), jnp.where(root, end, up_next), end[None]])
-    count = jnp.concatenate([jnp.where(root, 0, 1), jnp.zeros(n + 1, jnp.int32)]).astype(jnp.int32)
+    count = jnp.concatenate([jnp.where(root, 0, 1), jnp.zeros(n + 1, jnp.int32)]).astype(dtype)
 
     def jump(_, carry):  # count[s]: down edges in the 2^t slots of the tour from s on
         count, succ = carry
@@ -250,14 +289,15 @@ def _subtree_extremes(pre, size, low0, high0):
     """``(low, high)``: the least ``low0`` and greatest ``high0`` over each module's subtree,
     the preorder interval ``[pre, pre + size)``, by a sparse table (``log2 N`` levels of
     shifts and two look-ups a module, not a fixed point over the tree's height)."""
-    n = pre.shape[0]
-    order = jnp.zeros(n, jnp.int32).at[pre].set(jnp.arange(n, dtype=jnp.int32))
+    n, dtype = pre.shape[0], pre.dtype
+    order = jnp.zeros(n, dtype).at[pre].set(jnp.arange(n, dtype=dtype))
     levels = max(n.bit_length() - 1, 0)
     lows, highs = [_take(low0, order)], [_take(high0, order)]
     for t in range(levels):
         span = 1 << t
-        lows.append(jnp.minimum(lows[-1], jnp.concatenate([lows[-1][span:], jnp.full(span, n + 1, jnp.int32)])))
-        highs.append(jnp.maximum(highs[-1], jnp.concatenate([highs[-1][span:], jnp.full(span, -1, jnp.int32)])))
+        lows.append(jnp.minimum(lows[-1], jnp.concatenate([lows[-1][span:], jnp.full(span, n + 1, dtype)])))
+        highs.append(jnp.maximum(highs[-1], jnp.concatenate([highs[-1][span:], jnp.full(span, -1, dtype)])))
+    size = size.astype(jnp.int32)  # table indices reach levels * N
     level = 31 - lax.clz(size)
     left = level * n + pre
     right = level * n + pre + size - (1 << level)

@@ -7,10 +7,10 @@ and the env jitted alone, vmapped over a batch of distinct structures, on whatev
 The batch: ``--walk`` uniformly random legal moves (``factored.random_move``) from the bench
 structure of ``bench_scaling_n`` (a random typed polycube), a different walk per lane, so lanes
 differ as they do in training (the R5 fixed points run until the batch's slowest lane is done).
-Pieces: ``neighbourhood`` (the cell look-ups and words the env uses), ``lookup_sorted`` /
-``lookup_compared`` (its 24N look-ups by sort and binary search, or by comparing with every
-module: ``factored.occupants``), ``cut_vertices`` (R5 of every module), ``separates`` (R5 of one
-module), ``parts`` (all the per-module words: the observation's masks), ``distance`` (the goal
+Pieces: ``neighbourhood`` (the look-ups and words the env uses), ``neighbourhood.FORM`` (by
+each of ``factored.LOOKUPS``: sort and binary search, comparing with every module, every pair's
+offset), ``cut_vertices`` (R5 of every module, the env's), ``cut_vertices.DTYPE`` (with each
+integer type that numbers N modules: ``factored.r5_dtypes``), ``separates`` (R5 of one module), ``parts`` (all the per-module words: the observation's masks), ``distance`` (the goal
 entries met), ``action_legal`` (the rule check of a state without its moves), ``words_allow``
 (the check against the carried ``MoveWords``), ``random_move`` (masks and a draw),
 ``observation`` (``Env.observation_of``), ``env.step`` (check, move, reward, next observation;
@@ -69,14 +69,18 @@ def pieces(env):
                                  moves=words)
         return env.step(state, moves.encode(*move, p.shape[0], 1))  # all of it, or XLA drops the observation
 
-    def near(p, compare):
-        return factored.occupants(p, p[:, None, :] + factored._NEIGHBOURHOOD, compare=compare)
+    def lookup(form):
+        return lambda task, p, q, key, move, words: factored.neighbourhood(p, form)
 
+    def r5(dtype):
+        return lambda task, p, q, key, move, words: factored.cut_vertices(factored.module_neighbours(p), dtype)
+
+    n = template.positions.shape[0]
     return {
         "neighbourhood": lambda task, p, q, key, move, words: factored.neighbourhood(p),
-        "lookup_sorted": lambda task, p, q, key, move, words: near(p, False),
-        "lookup_compared": lambda task, p, q, key, move, words: near(p, True),
+        **{f"neighbourhood.{form}": lookup(form) for form in factored.LOOKUPS},
         "cut_vertices": lambda task, p, q, key, move, words: factored.cut_vertices(factored.module_neighbours(p)),
+        **{f"cut_vertices.{dtype}": r5(dtype) for dtype in factored.r5_dtypes(n)},
         "separates": lambda task, p, q, key, move, words: factored.separates(factored.module_neighbours(p), move[0]),
         "parts": lambda task, p, q, key, move, words: factored.parts(p, q, task.bounds),
         "distance": lambda task, p, q, key, move, words: st.distance(task, p, q),

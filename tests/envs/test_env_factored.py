@@ -100,13 +100,17 @@ def _tree_structures():
     return out
 
 
-def test_cut_vertices_equal_networkx():
+@pytest.mark.parametrize("dtype", ["int8", "int16", "int32"])
+def test_cut_vertices_equal_networkx(dtype):
     """R5 (Tarjan-Vishkin on an Euler tour) against networkx's articulation points on dense
     random structures, where breadth-first trees have many cross edges, and on trees (lines,
-    staircases, combs), whose tours are long and whose every inner module is a cut vertex."""
-    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p)))
+    staircases, combs), whose tours are long and whose every inner module is a cut vertex; in
+    each integer type that numbers the structure's tour slots (int8: up to 63 modules)."""
+    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p), dtype))
     structures = [s for n in (2, 7, 24, 40, 64) for s in _grid_structures(n, 60 if n < 40 else 15)]
     for order, graph in structures + _tree_structures():
+        if dtype not in factored.r5_dtypes(len(order)):
+            continue
         expected = {order.index(c) for c in nx.articulation_points(graph)}
         got = np.flatnonzero(np.asarray(cut(jnp.asarray(order, jnp.int32))))
         assert set(got.tolist()) == expected, order
@@ -178,12 +182,27 @@ def test_r5_on_long_paths_rings_and_trees():
         assert np.array_equal(np.asarray(each(p)), got[1:])
 
 
-def test_both_cell_look_ups_find_the_same_occupants():
-    """``occupants`` by comparisons (a GPU's form at 32 to 64 modules) equals the sorted
-    search on every cell of each module's neighbourhood, empty cells included."""
+def test_every_look_up_finds_the_same_neighbours():
+    """``occupants`` by comparisons equals the sorted search on every cell of each module's
+    neighbourhood, empty cells included; and ``neighbourhood`` gives the same face neighbours
+    and neighbourhood words by each of ``LOOKUPS`` (pairs' offsets included)."""
     for order, _graph in _grid_structures(40, 4) + _tree_structures()[:2]:
         p = jnp.asarray(order, jnp.int32)
         cells = p[:, None, :] + factored._NEIGHBOURHOOD
         by_sort = np.asarray(factored.occupants(p, cells, compare=False))
         np.testing.assert_array_equal(np.asarray(factored.occupants(p, cells, compare=True)), by_sort)
         assert (by_sort == -1).any() and (by_sort >= 0).any()
+        faces, hood = factored.neighbourhood(p, "sorted")
+        np.testing.assert_array_equal(np.asarray(faces), by_sort[:, :6])
+        for form in factored.LOOKUPS:
+            other_faces, other_hood = factored.neighbourhood(p, form)
+            np.testing.assert_array_equal(np.asarray(other_faces), np.asarray(faces), err_msg=form)
+            np.testing.assert_array_equal(np.asarray(other_hood), np.asarray(hood), err_msg=form)
+
+
+def test_unknown_look_ups_and_too_narrow_integer_types_are_refused():
+    p = jnp.zeros((64, 3), jnp.int32).at[:, 0].set(jnp.arange(64))
+    with pytest.raises(ValueError, match="lookup"):
+        factored.neighbourhood(p, "hashed")
+    with pytest.raises(ValueError, match="int8 cannot number the 129 tour slots"):
+        factored.cut_vertices(factored.module_neighbours(p), "int8")
