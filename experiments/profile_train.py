@@ -6,7 +6,9 @@ in training): the env steps alone (``num_steps`` steps of ``AutoReset`` with uni
 legal actions), the policy forward alone (logits and value on one step's observations, times
 ``num_steps``), the whole rollout (env plus network, as ``train.rollout.collect`` runs it), the
 returns (GAE), the gradient step(s) with the optimiser (``a2c.update`` / ``ppo.update`` on a
-rollout-sized batch), and the whole iteration as the training chunk runs it. Also XLA's cost
+rollout-sized batch), and the whole iteration as the training chunk runs it. The parts step the
+env a chunk steps (``train.trainer.train_env``: over generated walks, a bank of them, drawn once
+per chunk; the whole iteration draws its own, once per ``--inner`` updates). Also XLA's cost
 analysis (flops, bytes accessed) of the whole iteration. Prints a table, writes JSON.
 
     python experiments/profile_train.py --config experiments/a3c.toml --envs 32 8192
@@ -37,7 +39,7 @@ from train.algorithms import make_train  # noqa: E402
 from train.networks import env_spec, make_actor_critic  # noqa: E402
 from train.on_policy import actor_critic_optimizer  # noqa: E402
 from train.rollout import collect  # noqa: E402
-from train.trainer import flat  # noqa: E402
+from train.trainer import flat, train_env  # noqa: E402
 
 PARTS = ("env steps", "policy forward", "rollout", "returns (GAE)", "gradient + optimiser", "whole update")
 
@@ -62,7 +64,10 @@ def _repeat(body, inner: int):
 
 def profile(config, inner: int, reps: int) -> dict:
     trainer = make_train(config)
-    a, env = config.algo, trainer.env
+    a = config.algo
+    # the env a training chunk steps: over generated walks, a bank of them drawn once a chunk (stepping
+    # the generator itself would draw a whole walk at every auto-reset, as training never does)
+    env = train_env(trainer.env, jax.random.PRNGKey(1), config.env.bank_size)
     ac = make_actor_critic(config.network, env_spec(env))
     h = hyper.constants(config)
     runner = jax.jit(trainer.init)(jax.random.PRNGKey(0), env, trainer.expert, h)
