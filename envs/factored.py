@@ -159,8 +159,10 @@ def r5_dtypes(n_modules: int) -> tuple[str, ...]:
 
 
 def _r5_dtype(n_modules: int):
-    """``cut_vertices``' default integer type: int32 (see ``cut_vertices``' ``dtype``)."""
-    return jnp.dtype(jnp.int32)
+    """``cut_vertices``' default integer type: int16 where it numbers the tour slots (half the
+    bytes every round gathers: on an H100 at N = 64, B = 65,536, the env 1.12x as fast as with
+    int32; on this CPU about as fast or faster, BENCHMARKS "Scaling in modules"), else int32."""
+    return jnp.dtype("int16" if "int16" in r5_dtypes(n_modules) else "int32")
 
 
 def _fixed_point(f, x):
