@@ -114,31 +114,19 @@ def occupants(positions: jax.Array, cells: jax.Array, compare: bool | None = Non
     return jnp.max(jnp.where(hit, jnp.arange(n, dtype=jnp.int32), -1), axis=-1)
 
 
-#: How ``neighbourhood`` finds the modules around each module: ``sorted`` / ``compared``, the
-#: 24N cells' occupants by ``occupants``; ``pairwise``, every pair's offset in
-#: ``tables.OFFSET_BITS`` (``envs.mask.offset_words``: N^2 elementwise look-ups, no search).
-LOOKUPS = ("sorted", "compared", "pairwise")
-
-
-def _lookup(n_modules: int) -> str:
-    """``neighbourhood``'s default ``LOOKUPS`` form on this backend."""
-    return "compared" if _compares_cells(n_modules) else "sorted"
+#: How ``neighbourhood`` finds the occupants of each module's 24 neighbouring cells
+#: (``occupants``): ``sorted``, a sort and binary searches; ``compared``, every module's key.
+LOOKUPS = ("sorted", "compared")
 
 
 def neighbourhood(positions: jax.Array, lookup: str | None = None) -> tuple[jax.Array, jax.Array]:
     """``(faces, hood)``: ``faces[m, d]`` the module next to m along world direction d, -1 if
     none, (N, 6) int32; ``hood[m]`` the 24-bit neighbourhood word of ``envs.tables``, (N,).
-    ``lookup``: one of ``LOOKUPS`` (default ``_lookup``); the same words each way."""
-    n = positions.shape[0]
-    lookup = _lookup(n) if lookup is None else lookup
-    if lookup == "pairwise":
-        bits = masks.offset_words(positions)  # [m, x]: OFFSET_BITS of pos[x] - pos[m]
-        across = ((bits[:, :, None] >> jnp.arange(6)) & 1) != 0  # [m, x, d]: x is next to m along d
-        faces = jnp.max(jnp.where(across, jnp.arange(n, dtype=jnp.int32)[None, :, None], -1), axis=1)
-        return faces, jnp.sum(bits & tables.NEIGHBOURHOOD_MASK, axis=1, dtype=jnp.int32)  # distinct bits
-    if lookup not in LOOKUPS:
+    ``lookup``: one of ``LOOKUPS`` (default ``_compares_cells``' choice); the same words each way."""
+    if lookup is not None and lookup not in LOOKUPS:
         raise ValueError(f"lookup: expected one of {LOOKUPS}, got {lookup!r}")
-    near = occupants(positions, positions[:, None, :] + _NEIGHBOURHOOD, compare=lookup == "compared")  # (N, 24)
+    compare = None if lookup is None else lookup == "compared"
+    near = occupants(positions, positions[:, None, :] + _NEIGHBOURHOOD, compare=compare)  # (N, 24)
     return near[:, :6], _hood_words(near)
 
 
@@ -160,8 +148,9 @@ def r5_dtypes(n_modules: int) -> tuple[str, ...]:
 
 def _r5_dtype(n_modules: int):
     """``cut_vertices``' default integer type: int16 where it numbers the tour slots (half the
-    bytes every round gathers: on an H100 at N = 64, B = 65,536, the env 1.12x as fast as with
-    int32; on this CPU about as fast or faster, BENCHMARKS "Scaling in modules"), else int32."""
+    bytes every round gathers: on an H100 at B = 65,536 the env 1.11x as fast as with int32 at
+    N = 64 and 1.38x at 32; on this CPU about as fast or faster: BENCHMARKS "Scaling in
+    modules"), else int32."""
     return jnp.dtype("int16" if "int16" in r5_dtypes(n_modules) else "int32")
 
 

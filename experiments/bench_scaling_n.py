@@ -200,11 +200,20 @@ def print_table(rows) -> None:
               f"{r['state_bytes']:8d} {r['mask_bytes']:8d} {r.get('obs_bytes', '-'):>8}")
 
 
+def _one_per_n(rows) -> list[dict]:
+    """The first row of each module count, in order of N (bytes do not depend on the batch)."""
+    first: dict[int, dict] = {}
+    for r in rows:
+        first.setdefault(r["n"], r)
+    return [first[n] for n in sorted(first)]
+
+
 def plot_env(rows, path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
     forms = list(dict.fromkeys(r["form"] for r in rows))
@@ -213,16 +222,19 @@ def plot_env(rows, path) -> None:
             sel = [r for r in rows if r["form"] == form and r["batch"] == batch]
             if sel:
                 ax1.loglog([r["n"] for r in sel], [r["steps_per_s"] for r in sel], "o-", label=f"{form}, B={batch}")
-        sel = [r for r in rows if r["form"] == form and r["batch"] == rows[0]["batch"]]
+        sel = _one_per_n([r for r in rows if r["form"] == form])
         if sel and form in ("dense", "factored"):
             ax2.loglog([r["n"] for r in sel], [r["mask_bytes"] for r in sel], "o-", label=f"{form} mask")
         if sel and "obs_bytes" in sel[0] and not form.startswith("env-dense"):
             ax2.loglog([r["n"] for r in sel], [r["obs_bytes"] for r in sel], "^:", label=f"{form} observation")
-    sel = [r for r in rows if r["form"] == "factored" and r["batch"] == rows[0]["batch"]] or rows
+    sel = _one_per_n([r for r in rows if r["form"] == "factored"] or rows)
     ax2.loglog([r["n"] for r in sel], [r["state_bytes"] for r in sel], "s--", label="env state")
     ax1.set(xlabel="modules N", ylabel="env steps / s", title="random legal steps (mask every step)")
     ax2.set(xlabel="modules N", ylabel="bytes per env", title="memory per env")
+    ns = sorted({r["n"] for r in rows})
     for ax in (ax1, ax2):
+        ax.set_xticks(ns, [str(n) for n in ns])
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.legend(fontsize=6)
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()

@@ -8,8 +8,7 @@ The batch: ``--walk`` uniformly random legal moves (``factored.random_move``) fr
 structure of ``bench_scaling_n`` (a random typed polycube), a different walk per lane, so lanes
 differ as they do in training (the R5 fixed points run until the batch's slowest lane is done).
 Pieces: ``neighbourhood`` (the look-ups and words the env uses), ``neighbourhood.FORM`` (by
-each of ``factored.LOOKUPS``: sort and binary search, comparing with every module, every pair's
-offset), ``cut_vertices`` (R5 of every module, the env's), ``cut_vertices.DTYPE`` (with each
+each of ``factored.LOOKUPS``: sort and binary search, or comparing with every module), ``cut_vertices`` (R5 of every module, the env's), ``cut_vertices.DTYPE`` (with each
 integer type that numbers N modules: ``factored.r5_dtypes``), ``separates`` (R5 of one module), ``parts`` (all the per-module words: the observation's masks), ``distance`` (the goal
 entries met), ``action_legal`` (the rule check of a state without its moves), ``words_allow``
 (the check against the carried ``MoveWords``), ``random_move`` (masks and a draw),

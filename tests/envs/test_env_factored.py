@@ -185,7 +185,7 @@ def test_r5_on_long_paths_rings_and_trees():
 def test_every_look_up_finds_the_same_neighbours():
     """``occupants`` by comparisons equals the sorted search on every cell of each module's
     neighbourhood, empty cells included; and ``neighbourhood`` gives the same face neighbours
-    and neighbourhood words by each of ``LOOKUPS`` (pairs' offsets included)."""
+    and neighbourhood words by each of ``LOOKUPS``."""
     for order, _graph in _grid_structures(40, 4) + _tree_structures()[:2]:
         p = jnp.asarray(order, jnp.int32)
         cells = p[:, None, :] + factored._NEIGHBOURHOOD
