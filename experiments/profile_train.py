@@ -8,8 +8,9 @@ legal actions), the policy forward alone (logits and value on one step's observa
 returns (GAE), the gradient step(s) with the optimiser (``a2c.update`` / ``ppo.update`` on a
 rollout-sized batch), and the whole iteration as the training chunk runs it. The parts step the
 env a chunk steps (``train.trainer.train_env``: over generated walks, a bank of them, drawn once
-per chunk; the whole iteration draws its own, once per ``--inner`` updates). Also XLA's cost
-analysis (flops, bytes accessed) of the whole iteration. Prints a table, writes JSON.
+per chunk; the whole iteration draws its own, once per ``--inner`` updates). Prints a table,
+writes JSON. (No XLA cost analysis: it counts a loop's body once, so it is no total of an
+update, whose rollout, epochs and minibatches are all loops.)
 
     python experiments/profile_train.py --config experiments/a3c.toml --envs 32 8192
 """
@@ -125,15 +126,10 @@ def profile(config, inner: int, reps: int) -> dict:
     }
     per_update = {k: 1e3 * v / inner for k, v in rows.items()}
     per_update["policy forward"] *= a.num_steps  # the rollout's num_steps forwards
-    compiled = jax.jit(lambda r: one_update.chunk(r, env, trainer.expert)[0]).lower(runner).compile()
-    cost = compiled.cost_analysis()
-    cost = cost[0] if isinstance(cost, list) else cost
     steps = a.num_envs * a.num_steps
     return {"algo": a.name, "network": config.network.kind, "n_modules": env.n_modules, "num_envs": a.num_envs,
             "num_steps": a.num_steps, "inner": inner, "ms_per_update": per_update,
-            "env_steps_per_s": steps / (per_update["whole update"] / 1e3),
-            "flops_per_update": float(cost.get("flops", float("nan"))) / inner,
-            "bytes_per_update": float(cost.get("bytes accessed", float("nan"))) / inner}
+            "env_steps_per_s": steps / (per_update["whole update"] / 1e3)}
 
 
 def main(argv=None) -> int:
@@ -148,7 +144,7 @@ def main(argv=None) -> int:
     device = jax.devices()[0]
     machine = f"{device.platform}: {getattr(device, 'device_kind', '')} ({platform.node()})"
     print(f"profile_train {args.config} on {machine}, jax {jax.__version__}")
-    print(f"{'envs':>6} " + " ".join(f"{p:>21}" for p in PARTS) + f" {'env steps/s':>12} {'GFLOP/upd':>10} {'MB/upd':>8}")
+    print(f"{'envs':>6} " + " ".join(f"{p:>21}" for p in PARTS) + f" {'env steps/s':>12}")
     rows = []
     for envs in args.envs:
         config = train_config.load(args.config, args.overrides + [f"algo.num_envs={envs}", "train.num_seeds=1",
@@ -157,7 +153,7 @@ def main(argv=None) -> int:
         rows.append(row)
         ms = row["ms_per_update"]
         print(f"{envs:>6} " + " ".join(f"{ms[p]:>18.3f} ms" for p in PARTS)
-              + f" {row['env_steps_per_s']:>12,.0f} {row['flops_per_update'] / 1e9:>10.2f} {row['bytes_per_update'] / 1e6:>8.1f}",
+              + f" {row['env_steps_per_s']:>12,.0f}",
               flush=True)
     write_json_atomic(Path(args.out), {"machine": machine, "jax": jax.__version__, "commit": git_commit(),
                                        "config": args.config, "overrides": args.overrides, "rows": rows})
