@@ -111,6 +111,9 @@ def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     pose_index, cell_index = np.nonzero(np.max(np.abs(delta), axis=2) < 1.0 + np.sqrt(3) / 2)
     if len(pose_index) == 0:
         return False
+    # the axes of the poses with a near cell only (each pose's are its own)
+    near, pose_index = np.unique(pose_index, return_inverse=True)
+    delta, poses = delta[near], poses[near]
     rot = poses[:, :3, :3]
     world = np.broadcast_to(np.eye(3), rot.shape)
     body = np.swapaxes(rot, 1, 2)  # rows: the cube's axes in the world

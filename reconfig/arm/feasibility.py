@@ -50,6 +50,7 @@ from reconfig.arm.reach import (  # noqa: F401  (re-exported: the tables and Sta
     reach_table,
     world_reach_table,
 )
+from reconfig.arm.transfer import Scenes
 from reconfig.core import lattice, moves, rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
@@ -198,6 +199,7 @@ class ArmAwareModel(MoveModel):
         self.relays = relays
         self.confirm = confirm
         self._confirmed: dict[tuple, bool] = {}
+        self._scenes = Scenes()
         self._rejected: set[tuple] = set()
         self._relayed: dict[tuple, bool] = {}
         self._masks: dict[tuple, np.ndarray] = {}
@@ -296,7 +298,8 @@ class ArmAwareModel(MoveModel):
 
     def relayed(self, cells, rotations, action) -> bool:
         """Whether the move can go by one relay of those the handling tries (``handling.relays``):
-        the relay kept by ``StateReach`` here, the move legal after it and kept there."""
+        the relay kept by ``StateReach`` here, the move legal after it and kept there (the
+        surface map without the module from the state's kept ``transfer.Scene``)."""
         key = (cells, rotations, action)
         verdict = self._relayed.get(key)
         if verdict is None:
@@ -304,8 +307,9 @@ class ArmAwareModel(MoveModel):
                 self._relayed.clear()
             before = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
             here = self.state_reach(cells, rotations)
+            surf_without = self._scenes.of(before).without(action[0])[0]
             verdict = any(StateReach(mid.positions, mid.rotations).feasible(action)
-                          for _relay, mid in handling.kept_relays(self.task, before, action, here))
+                          for _relay, mid in handling.kept_relays(self.task, before, action, here, surf_without))
             self._relayed[key] = verdict
         return verdict
 
@@ -319,7 +323,9 @@ class ArmAwareModel(MoveModel):
         True without ``confirm``. Cached per move; a
         rejected move is also remembered by its ``handling.move_site`` and a move with the same
         one is rejected without asking (greedy returns to the same move after every other move:
-        on heldout-n64 task 1, 3 to 25 s each time; a rule of thumb, as in replanning)."""
+        on heldout-n64 task 1, 3 to 25 s each time; a rule of thumb, as in replanning). The
+        structures' ``transfer.Scene`` objects are kept (``transfer.Scenes``) for the next moves
+        asked from the same state."""
         if not self.confirm or (self.n <= self.CONFIRM_DIRECT_ABOVE
                                 and self.state_reach(cells, rotations).feasible(action)):
             return True
@@ -328,7 +334,7 @@ class ArmAwareModel(MoveModel):
         if verdict is None:
             state = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
             site = handling.move_site(self, state, action)
-            verdict = site not in self._rejected and handling.plans(self.task, state, action)
+            verdict = site not in self._rejected and handling.plans(self.task, state, action, self._scenes)
             if not verdict:
                 self._rejected.add(site)
             self._confirmed[key] = verdict

@@ -20,7 +20,7 @@ from reconfig.arm.geometry import foothold_frame
 from reconfig.arm.motion import Motion
 from reconfig.arm.reach import StateReach
 from reconfig.arm.recorder import ArmState, MoveReport, Recorder
-from reconfig.arm.transfer import Scene, carry_waypoints, transfer_move, transfer_plans
+from reconfig.arm.transfer import Scene, Scenes, carry_waypoints, transfer_move, transfer_plans
 from reconfig.core import rules
 from reconfig.core.successors import MoveModel
 from reconfig.core.task import Task
@@ -71,12 +71,12 @@ def relays(task: Task, before: rules.State, action, surf_without=None) -> tuple[
     return relay_actions(task, before, action, carry_waypoints(surf_without, before, i, j, k), surf_without)
 
 
-def kept_relays(task: Task, before: rules.State, action, reach: StateReach | None = None):
+def kept_relays(task: Task, before: rules.State, action, reach: StateReach | None = None, surf_without=None):
     """``(relay, structure after it)`` for the ``relays`` of ``action`` that ``reach``
     (``before``'s ``StateReach``, made if None) keeps and after which ``action`` is still legal,
-    in order."""
+    in order (``surf_without`` as in ``relays``)."""
     reach = StateReach(before.positions, before.rotations) if reach is None else reach
-    for relay in (r for side in relays(task, before, action) for r in side):
+    for relay in (r for side in relays(task, before, action, surf_without) for r in side):
         if reach.feasible(relay):
             mid = rules.apply(task, before, relay)
             if rules.broken_rule(task, mid, action) is None:
@@ -95,7 +95,7 @@ def may_work(task: Task, before: rules.State, action, max_relays: int) -> bool:
                                   for _relay, mid in kept_relays(task, before, action, reach))
 
 
-def plans(task: Task, before: rules.State, action) -> bool:
+def plans(task: Task, before: rules.State, action, scenes: Scenes | None = None) -> bool:
     """Whether the handling's transfer planning gets ``action`` through from ``before``, wherever
     the arm stands: the move's transfer plans (``transfer.transfer_plans``: key poses, grasp and
     dock lines, carry, link collisions), or, after one of the ``relays`` that ``StateReach``
@@ -104,12 +104,16 @@ def plans(task: Task, before: rules.State, action) -> bool:
     than ``may_work`` and dearer (seconds a move at N = 64), so searches ask it of the moves they
     commit to (``feasibility.ArmAwareModel.confirmed``). Walks are not planned (nor, at most
     ``PLAN_RELAYS_ABOVE`` modules, the relay's own transfer), and two nested relays are not
-    tried: the handling stays the judge."""
-    if transfer_plans(task, before, action):
+    tried: the handling stays the judge. ``scenes``: the ``transfer.Scenes`` to take each
+    structure's ``Scene`` from (kept by a caller that asks again from the same structures), or
+    None for new ones; the move's and the relays' own transfers share ``before``'s."""
+    scenes = Scenes() if scenes is None else scenes
+    scene = scenes.of(before)
+    if transfer_plans(task, before, action, scene):
         return True
     own = task.n_modules > PLAN_RELAYS_ABOVE
-    return any(transfer_plans(task, mid, action) and (not own or transfer_plans(task, before, relay))
-               for relay, mid in kept_relays(task, before, action))
+    return any(transfer_plans(task, mid, action, scenes.of(mid)) and (not own or transfer_plans(task, before, relay, scene))
+               for relay, mid in kept_relays(task, before, action, scene.reach, scene.without(action[0])[0]))
 
 
 #: Largest structure on which ``plans`` takes a relay's own transfer on trust (heldout-n64 task

@@ -78,12 +78,17 @@ def _transfer_options(before: rules.State, after: rules.State, i: int, axis: int
     return out
 
 
-def _reaches(base: np.ndarray, poses: list[np.ndarray]) -> bool:
-    """Whether the closed-form IK reaches every one of the world tool ``poses`` from ``base``."""
-    local = np.stack([to_local(base, pose) for pose in poses])
-    if np.any(np.linalg.norm(local[:, :3, 3], axis=1) > kin.REACH + 1e-9):
-        return False
-    return not kin.inverse_kinematics_batch(local)[2].any()
+def _reaches(bases: np.ndarray, poses: list[np.ndarray]) -> np.ndarray:
+    """(F,) whether the closed-form IK reaches every one of the world tool ``poses`` from each
+    foothold frame of ``bases`` (F, 4, 4), all in one IK batch (each pose's answer is its own:
+    the batch changes none)."""
+    local = np.linalg.solve(bases[:, None], np.stack(poses)[None])  # (F, P, 4, 4), as to_local
+    near = np.all(np.linalg.norm(local[..., :3, 3], axis=-1) <= kin.REACH + 1e-9, axis=1)
+    out = np.zeros(len(bases), dtype=bool)
+    if near.any():
+        reason = kin.inverse_kinematics_batch(local[near].reshape(-1, 4, 4))[2].reshape(-1, len(poses))
+        out[near] = ~reason.any(axis=1)
+    return out
 
 
 def _grasp_lines(base, t: Transfer, local: dict, world: dict, dt: float) -> list:
@@ -104,12 +109,13 @@ def _grasp_lines(base, t: Transfer, local: dict, world: dict, dt: float) -> list
     return out
 
 
-def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, dt: float, grasps: dict):
+def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, scene: Scene):
     """Joint samples of each phase of transfer ``t`` from the foothold frame ``base``, or
     raise HandlingError. ``world`` holds the occupied cells ``before``, ``without`` (the
     carried module) and ``after``; ``carry_cells`` are the A* waypoint cells of a blocked carry;
-    ``grasps`` keeps ``_grasp_lines`` per module, foothold and grasp face."""
-    cells = world["without"]
+    ``scene`` keeps ``_grasp_lines`` per module, foothold and grasp face (``Scene.grasps``) and
+    the carry, dock and lift-off checks (``Scene.kept``)."""
+    cells, dt, grasps, kept = world["without"], scene.dt, scene.grasps, scene.kept
     local = {name: to_local(base, pose) for name, pose in t.poses.items()}
     key = (t.module, base.tobytes(), t.grasp_dir)
     if key not in grasps:
@@ -126,36 +132,38 @@ def _plan_transfer(base, t: Transfer, world: dict, carry_cells: list, dt: float,
             continue
         q_pre, approach, retreat = branch
         try:
-            carry = _plan_carry(base, t, local, retreat[-1], cells, carry_cells, dt)
-            dock = clear_line(local["p2"], local["dock"], carry[-1][-1], dt, "dock", base, cells)
-            lift = clear_line(local["dock"], local["post_dock"], dock[-1], dt, "lift-off", base, world["after"])
+            carry = _plan_carry(base, t, local, retreat[-1], cells, carry_cells, dt, kept)
+            dock = kept(clear_line, local["p2"], local["dock"], carry[-1][-1], dt, "dock", base, cells)
+            lift = kept(clear_line, local["dock"], local["post_dock"], dock[-1], dt, "lift-off", base, world["after"])
             return q_pre, approach, retreat, carry, dock, lift
         except (traj.SegmentError, HandlingError) as err:
             last_error = str(err)
     raise HandlingError(last_error)
 
 
-def _plan_carry(base, t: Transfer, local, q_p1, cells, carry_cells, dt) -> list[np.ndarray]:
-    """Quintic joint segments from P1 to P2; through waypoint cells when the direct way hits."""
+def _plan_carry(base, t: Transfer, local, q_p1, cells, carry_cells, dt, kept) -> list[np.ndarray]:
+    """Quintic joint segments from P1 to P2; through waypoint cells when the direct way hits.
+    ``kept(fn, *args)`` answers ``fn(*args)`` (``Scene.kept``: the same carry checks come again
+    for the approach directions of one grasp face)."""
     p2 = kin.inverse_kinematics(local["p2"])
     if not p2.reachable:
         raise HandlingError(f"carry: P2 unreachable: {p2.reason}")
     targets = sorted((kin.shift_rolls(q, q_p1) for q in p2.solutions), key=lambda q: np.max(np.abs(q - q_p1)))
     for q_p2 in targets:
-        if carry_clear(base, t.grip, q_p1, q_p2, cells):
+        if kept(carry_clear, base, t.grip, q_p1, q_p2, cells):
             return [traj.joint_segment(q_p1, q_p2, dt)]
     # Blocked: hop through the free cells of the surface path, farthest clear hop first.
-    waypoints = [_waypoint_solutions(base, t, c, cells) for c in carry_cells]
+    waypoints = [kept(_waypoint_solutions, base, t.grip, c, cells) for c in carry_cells]
     q, segments, at = np.asarray(q_p1), [], -1
     while True:
         for q_p2 in targets:
-            if carry_clear(base, t.grip, q, q_p2, cells):
+            if kept(carry_clear, base, t.grip, q, q_p2, cells):
                 segments.append(traj.joint_segment(q, q_p2, dt))
                 return segments
         hop = None
         for w in range(len(waypoints) - 1, at, -1):
             for q_w in sorted((kin.shift_rolls(s, q) for s in waypoints[w]), key=lambda s: np.max(np.abs(s - q))):
-                if carry_clear(base, t.grip, q, q_w, cells):
+                if kept(carry_clear, base, t.grip, q, q_w, cells):
                     hop = (w, q_w)
                     break
             if hop:
@@ -167,11 +175,11 @@ def _plan_carry(base, t: Transfer, local, q_p1, cells, carry_cells, dt) -> list[
         q = q_w
 
 
-def _waypoint_solutions(base, t: Transfer, cell, cells) -> list[np.ndarray]:
-    """IK solutions holding the module at ``cell`` in any lattice orientation with the tool
-    on a side whose neighbouring cell is free."""
+def _waypoint_solutions(base, grip, cell, cells) -> list[np.ndarray]:
+    """IK solutions holding the module (``grip``: its pose in the tool frame) at ``cell`` in any
+    lattice orientation with the tool on a side whose neighbouring cell is free."""
     occupied = {tuple(int(x) for x in c) for c in cells}
-    release = np.linalg.inv(t.grip)
+    release = np.linalg.inv(grip)
     tools = []
     for rotation in range(len(lattice.ROTATIONS)):
         tool = module_pose(cell, rotation) @ release
@@ -200,18 +208,55 @@ def _candidate_footholds(surf: surface.SurfaceMap, t: Transfer, dist: dict | Non
     return sorted(out, key=lambda f: (dist[f], f)) if dist is not None else sorted(out)
 
 
+def _arg_key(arg):
+    """An argument of ``Scene.kept`` as part of a dict key: an array by dtype, shape and bytes."""
+    return (arg.dtype.str, arg.shape, arg.tobytes()) if isinstance(arg, np.ndarray) else arg
+
+
 class Scene:
     """What the transfers tried from one arm state on one structure share (``handle_move``: the
-    move and its relays): the surface map and occupied cells, per carried module the map and
-    cells without it, the grasp lines (``_grasp_lines``), one ``StepSearch`` and the walk to each
-    foothold (its steps or why there are none). Each is a function of the structure and the arm
-    state, so keeping it changes no answer."""
+    move and its relays; ``handling.plans``: the move and the relays' own transfers): the surface
+    map, occupied cells and ``StateReach``, per carried module the map and cells without it, the
+    grasp lines (``_grasp_lines``), the carry, dock and lift-off checks (``kept``), the verdict of
+    ``transfer_plans`` per action, one ``StepSearch`` and the walk to each foothold (its steps or
+    why there are none). Each is a function of the structure and the arm state, so keeping it
+    changes no answer."""
 
-    def __init__(self, before: rules.State, arm: ArmState, dt: float):
+    def __init__(self, before: rules.State, arm: ArmState | None, dt: float):
         self.before, self.arm, self.dt = before, arm, dt
         self.grasps: dict = {}
+        self.plans: dict = {}
+        self._frames: dict = {}
+        self._kept: dict = {}
         self._walks: dict = {}
         self._without: dict = {}
+
+    def kept(self, fn, *args):
+        """``fn(*args)`` of a pure function of the transfer planning (``carry_clear``,
+        ``clear_line``, ``_waypoint_solutions``), kept per function and argument values (arrays
+        by their bytes); an error it raised is raised again. The transfer options of one grasp
+        face from one foothold (its approach directions) ask the same carry checks: on heldout-n64
+        task 13, 7101 ``carry_clear`` calls of 8 ``handling.plans`` had 1813 distinct arguments."""
+        key = (fn.__name__, *map(_arg_key, args))
+        if key not in self._kept:
+            try:
+                self._kept[key] = (True, fn(*args))
+            except (traj.SegmentError, HandlingError) as err:
+                self._kept[key] = (False, err)
+        ok, value = self._kept[key]
+        if not ok:
+            raise value
+        return value
+
+    def frame(self, face: int) -> np.ndarray:
+        """``geometry.foothold_frame`` of ``face`` on ``surf`` (kept)."""
+        if face not in self._frames:
+            self._frames[face] = foothold_frame(self.surf, face)
+        return self._frames[face]
+
+    @functools.cached_property
+    def reach(self) -> StateReach:
+        return StateReach(self.before.positions, self.before.rotations)
 
     @functools.cached_property
     def surf(self) -> surface.SurfaceMap:
@@ -265,9 +310,13 @@ def _planned_transfers(task: Task, before: rules.State, action, scene: Scene, di
     world = {"before": scene.cells, "without": without, "after": after.positions.astype(np.float64)}
     carry_cells = carry_waypoints(surf_without, before, i, j, k)
     for t in _transfer_options(before, after, i, axis):
-        for f in _candidate_footholds(surf_before, t, dist):
-            base = foothold_frame(surf_before, f)
-            if not _reaches(base, [t.poses[n] for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")]):
+        footholds = _candidate_footholds(surf_before, t, dist)
+        if not footholds:
+            continue
+        bases = np.stack([scene.frame(f) for f in footholds])
+        reached = _reaches(bases, [t.poses[n] for n in ("pre_grasp", "grasp", "p1", "p2", "dock", "post_dock")])
+        for f, base, reaches in zip(footholds, bases, reached):
+            if not reaches:
                 reasons["ends out of reach"] += 1
                 continue
             failed_walk = scene.failed_walk(f)
@@ -276,7 +325,7 @@ def _planned_transfers(task: Task, before: rules.State, action, scene: Scene, di
                 reasons[key] += 1
                 continue
             try:
-                planned = _plan_transfer(base, t, world, carry_cells, scene.dt, scene.grasps)
+                planned = _plan_transfer(base, t, world, carry_cells, scene)
             except HandlingError as err:
                 key = str(err).split(":")[0]
                 reasons[key] += 1
@@ -288,11 +337,35 @@ def transfer_plans(task: Task, before: rules.State, action, scene: Scene | None 
     """Whether some foothold plans the whole transfer of ``action`` (key poses, grasp lines,
     carry, dock, lift-off), wherever the arm stands: ``transfer_move`` without the walk there
     and the move to the pre-grasp pose, so a necessary condition of it that does not depend on
-    the arm. ``scene``: a ``Scene`` of ``before`` (its arm unused) to share, or None."""
-    if not StateReach(before.positions, before.rotations).feasible(action):
-        return False
+    the arm. ``scene``: a ``Scene`` of ``before`` (its arm unused) to share, or None; it keeps the
+    verdict (``Scene.plans``)."""
     scene = Scene(before, None, 0.05) if scene is None else scene
-    return next(_planned_transfers(task, before, action, scene, None, Counter()), None) is not None
+    action = tuple(int(x) for x in action)
+    if action not in scene.plans:
+        scene.plans[action] = scene.reach.feasible(action) and \
+            next(_planned_transfers(task, before, action, scene, None, Counter()), None) is not None
+    return scene.plans[action]
+
+
+class Scenes:
+    """``Scene`` objects without an arm (dt 0.05, as ``transfer_plans`` makes) per structure, the
+    last ``size`` asked kept: ``handling.plans`` asks the transfers of a move and of its relays
+    from one structure, and a search asks several moves from one state
+    (``feasibility.ArmAwareModel.confirmed``)."""
+
+    def __init__(self, size: int = 32):
+        self.size = size
+        self._scenes: dict = {}
+
+    def of(self, state: rules.State) -> Scene:
+        key = (_arg_key(np.asarray(state.positions)), _arg_key(np.asarray(state.rotations)))
+        scene = self._scenes.pop(key, None)
+        if scene is None:
+            scene = Scene(state, None, 0.05)
+            if len(self._scenes) >= self.size:
+                del self._scenes[next(iter(self._scenes))]
+        self._scenes[key] = scene
+        return scene
 
 
 #: Largest structure on which ``transfer_move`` takes the first foothold that plans, whatever
