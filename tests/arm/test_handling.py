@@ -448,3 +448,29 @@ def test_above_16_modules_plans_asks_the_relay_s_own_transfer_too(monkeypatch):
     assert not handling.plans(task, before, move)
     monkeypatch.setattr(handling, "PLAN_RELAYS_ABOVE", 64)  # the relay on trust, as at N <= 16
     assert handling.plans(task, before, move)
+
+
+@pytest.mark.slow
+def test_plans_keeps_its_verdicts_on_heldout_n64_moves_whether_scenes_are_shared_or_not():
+    # handling.plans' verdicts at 192737e, before its Scene sharing (transfer.Scenes), its kept
+    # carry, dock and lift-off checks (Scene.kept) and the reach check of all footholds in one
+    # IK batch: moves arm-aware greedy asked on heldout-n64 task 13 and legal moves sampled at
+    # its states (tests/arm/data; 4 of 10 False, two of them moves of module 3 from one state).
+    # All with one Scenes shared, as ArmAwareModel.confirmed asks them, and the second of those
+    # two with a new one too (the first left its structure's Scene behind)
+    import json
+    from pathlib import Path
+
+    from reconfig.arm import transfer
+    from reconfig.core.task import load_suite
+
+    data = json.loads((Path(__file__).parent / "data" / "plans_verdicts_n64_task13.json").read_text())
+    task = load_suite(f"experiments/suites/{data['suite']}.json")[1][data["task"]].task
+    moves = [(rules.State(np.array(m["positions"], dtype=np.int64), np.array(m["rotations"], dtype=np.int64)),
+              tuple(m["action"]), m["plans"]) for m in data["moves"]]
+    expected = [verdict for _s, _a, verdict in moves]
+    assert True in expected and False in expected
+    scenes = transfer.Scenes()
+    assert [handling.plans(task, state, action, scenes) for state, action, _v in moves] == expected
+    state, action, verdict = moves[-2]
+    assert action == (3, 46, 2, 0) and handling.plans(task, state, action) == verdict
