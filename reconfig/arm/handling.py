@@ -74,12 +74,16 @@ def relays(task: Task, before: rules.State, action, surf_without=None) -> tuple[
 def kept_relays(task: Task, before: rules.State, action, reach: StateReach | None = None, surf_without=None):
     """``(relay, structure after it)`` for the ``relays`` of ``action`` that ``reach``
     (``before``'s ``StateReach``, made if None) keeps and after which ``action`` is still legal,
-    in order (``surf_without`` as in ``relays``)."""
+    in order (``surf_without`` as in ``relays``). A relay moves only the module, so the structure
+    without it (R5) is ``before``'s after every relay: found once."""
     reach = StateReach(before.positions, before.rotations) if reach is None else reach
+    connected = None
     for relay in (r for side in relays(task, before, action, surf_without) for r in side):
         if reach.feasible(relay):
             mid = rules.apply(task, before, relay)
-            if rules.broken_rule(task, mid, action) is None:
+            if connected is None:
+                connected = rules.connected_without(before, int(action[0]))
+            if rules.broken_rule(task, mid, action, connected) is None:
                 yield relay, mid
 
 

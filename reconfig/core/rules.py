@@ -92,11 +92,13 @@ def has_free_neighbour(cell, occupied: set) -> bool:
     return any(tuple(int(x) for x in nb) not in occupied for nb in lattice.neighbours(cell))
 
 
-def broken_rule(task: Task, state: State, action) -> str | None:
+def broken_rule(task: Task, state: State, action, connected: bool | None = None) -> str | None:
     """The first of R1..R8 that ``action = (i, j, k, r)`` breaks in ``state``, or None if legal.
 
     Indices outside ``[0, N)`` for ``i``/``j`` or ``[0, 6)`` for ``k`` are not actions at all
-    and raise ValueError.
+    and raise ValueError. ``connected``: R5's answer where the caller knows it
+    (``connected_without(state, i)``: e.g. of a state that differs only in module i's cell),
+    else None (found here).
     """
     i, j, k, r = (int(x) for x in action)
     n = task.n_modules
@@ -112,7 +114,7 @@ def broken_rule(task: Task, state: State, action) -> str | None:
     everyone = _occupied(state.positions)
     if tuple(int(x) for x in t) in everyone:
         return "R4"
-    if not connected_without(state, i):
+    if not (connected_without(state, i) if connected is None else connected):
         return "R5"
     if not has_free_neighbour(state.positions[i], everyone):
         return "R6"
