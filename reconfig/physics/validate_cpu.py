@@ -201,6 +201,19 @@ def envelope_gaps(batch: Batch, q: np.ndarray, payload: np.ndarray | None = None
     return gap, self_gap
 
 
+def payload_gaps(batch: Batch, payload: np.ndarray, sensors: np.ndarray, rows: int = 4096) -> np.ndarray:
+    """(B, T) ``verdict.payload_gap`` of the carried module at its simulated poses ``payload``
+    (B, T, 7) against the batch's slots, at the steps whose envelope reads a penetration deeper
+    than ``PENETRATION_TOL`` (from ``sensors`` (B, T, ns)) only; -inf elsewhere (not needed
+    there: ``verdict.step_metrics``)."""
+    out = np.full(payload.shape[:2], -np.inf)
+    b, t = np.nonzero(verdict.contact_gaps(np, sensors)[..., verdict.PAYLOAD] < -verdict.PENETRATION_TOL)
+    for start in range(0, len(b), rows):  # bounded memory: (rows, S, 15) at a time
+        bb, tt = b[start : start + rows], t[start : start + rows]
+        out[bb, tt] = verdict.payload_gap(np, payload[bb, tt], batch.slot_pos[bb], batch.slot_quat[bb])
+    return out
+
+
 def _park(batch: Batch, keep: np.ndarray, n_slots: int) -> Batch:
     """``batch`` over ``n_slots`` slots holding, in order, the slots ``keep`` (B, S) marks; the
     rest parked (the payload's parking place is kept)."""
@@ -353,7 +366,10 @@ class Simulator:
         # after a warning (divergence, bad controls) the rollout repeats the state: time stops
         time = np.concatenate([states0[:, None, 0], state[..., 0]], axis=1)
         stalled = np.diff(time, axis=1) < 0.5 * self.model.opt.timestep
-        return verdict.step_metrics(np, qpos, qvel, batch.q_ref, batch.qd_ref, prev_q, prev_qd, sensors, stalled)
+        pay = self._qpos0 + self.layout.payload_qpos
+        payload = payload_gaps(batch, state[..., pay : pay + 7], sensors)
+        return verdict.step_metrics(np, qpos, qvel, batch.q_ref, batch.qd_ref, prev_q, prev_qd, sensors, stalled,
+                                    payload)
 
     def reduce(self, batch: Batch, chunk: int = 64) -> dict:
         """Folded metrics (B,) of the whole batch, simulated at most ``chunk`` trajectories at a

@@ -2,7 +2,8 @@
 
 The compiled model is the one of ``reconfig.physics.mjmodel``; each trajectory only sets data fields
 (arm and payload ``qpos``, slot ``mocap_pos``/``mocap_quat``, the weld's ``eq_active``). Per-step metrics come out of the scan and are folded on the device, so only
-(B,) numbers leave it. Works in float32, as MJX does by default.
+(B,) numbers leave it. The carried module's exact gap (``verdict.payload_gap``) is taken at
+every step (the C back end takes it only where its envelope reads a penetration). Works in float32, as MJX does by default.
 """
 
 from __future__ import annotations
@@ -56,7 +57,9 @@ def make_validator(n_slots: int, model=None):
             q, qd = ref
             prev_q, prev_qd = d.qpos[arm], d.qvel[arm]
             d = mjx.step(mx, d.replace(ctrl=jnp.concatenate([q, qd])))
-            m = verdict.step_metrics(jnp, d.qpos[arm], d.qvel[arm], q, qd, prev_q, prev_qd, d.sensordata)
+            payload = verdict.payload_gap(jnp, d.qpos[pay], slot_pos, slot_quat)
+            m = verdict.step_metrics(jnp, d.qpos[arm], d.qvel[arm], q, qd, prev_q, prev_qd, d.sensordata,
+                                     payload=payload)
             return d, m
 
         _, metrics = jax.lax.scan(step, d, (q_ref, qd_ref))

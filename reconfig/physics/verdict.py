@@ -15,7 +15,11 @@ counts (the carry transit), measured up to ``ENVELOPE`` (ENVELOPE means "at leas
 carried module is left out of it since it slides face to face along its neighbours by design.
 The carried module's envelope is a box grown by ENVELOPE, not a rounded box, so its depth is
 exact against a face and over-read by up to ENVELOPE * (sqrt(3) - 1) at its edges and corners
-(conservative); capsule envelopes are exact.
+(conservative); capsule envelopes are exact. Where it reads a penetration deeper than
+``PENETRATION_TOL``, the carried module is checked again as what it is, a unit cube at its
+simulated pose against the structure's unit cubes (``payload_gap``: the separating-axis test on
+the 15 axes, exact for a penetration), and the smaller depth of the two counts: heldout-n64
+task 2, move 6 read 0.034 at a module turned 31.6 degrees whose true cubes were apart.
 """
 
 from __future__ import annotations
@@ -49,22 +53,71 @@ _SENSOR_OFFSET = np.array([
     for name in mjmodel.SENSOR_GEOMS
 ])
 _SELF = len(mjmodel.ENVELOPE_GEOMS)
+#: The carried module's sensor (``COLLIDERS`` index).
+PAYLOAD = mjmodel.SENSOR_GEOMS.index("payload_envelope")
 
 
-def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata, stalled=None) -> dict:
+def contact_gaps(xp, sensordata):
+    """(..., G) gap of the true geometry of each probed part (``COLLIDERS`` order) from the
+    sensors' (found, dist) pairs (..., 2G); ``mjmodel.ENVELOPE`` where a sensor found nothing."""
+    found = sensordata[..., 0::2] > 0
+    dist = sensordata[..., 1::2]
+    return xp.where(found, xp.asarray(_SENSOR_OFFSET) + dist, mjmodel.ENVELOPE)
+
+
+def _quat_matrix(xp, quat):
+    """Rotation matrices (..., 3, 3) of MuJoCo quaternions (w, x, y, z) (..., 4)."""
+    quat = quat / xp.linalg.norm(quat, axis=-1, keepdims=True)
+    w, x, y, z = (quat[..., k] for k in range(4))
+    rows = ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    return xp.stack([xp.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def payload_gap(xp, payload_qpos, slot_pos, slot_quat):
+    """(...,) signed gap of the carried module, a unit cube at its simulated pose
+    (``payload_qpos`` (..., 7): the frame at the grasped face's centre, the cube 0.5 along its
+    z), from the nearest structure cube (``slot_pos`` (..., S, 3), ``slot_quat`` (..., 4): the
+    lattice's orientation), by the separating-axis test on the 15 axes (both cubes' axes and
+    their cross products): minus the depth where they overlap (exact), else a lower bound of the
+    distance."""
+    rot = _quat_matrix(xp, payload_qpos[..., 3:])
+    centre = payload_qpos[..., :3] + 0.5 * rot[..., :, 2]
+    own = xp.swapaxes(rot, -1, -2)  # rows: the cube's axes
+    lattice = xp.swapaxes(_quat_matrix(xp, slot_quat), -1, -2)  # rows: the structure's axes
+    cross = xp.cross(own[..., :, None, :], lattice[..., None, :, :])
+    cross = cross.reshape(cross.shape[:-3] + (9, 3))
+    norm = xp.linalg.norm(cross, axis=-1, keepdims=True)
+    # parallel edges give no axis of their own: a lattice axis again (any unit axis bounds the gap)
+    cross = xp.where(norm > 1e-6, cross / xp.maximum(norm, 1e-12), lattice[..., :1, :])
+    axes = xp.concatenate([own, lattice, cross], axis=-2)  # (..., 15, 3)
+    radii = 0.5 * (xp.sum(xp.abs(axes @ xp.swapaxes(own, -1, -2)), axis=-1)
+                   + xp.sum(xp.abs(axes @ xp.swapaxes(lattice, -1, -2)), axis=-1))  # (..., 15)
+    delta = slot_pos - centre[..., None, :]  # (..., S, 3)
+    proj = xp.abs(xp.einsum("...sd,...ad->...sa", delta, axes))  # (..., S, 15)
+    return xp.min(xp.max(proj - radii[..., None, :], axis=-1), axis=-1)
+
+
+def step_metrics(xp, qpos, qvel, q_ref, qd_ref, qpos_prev, qvel_prev, sensordata, stalled=None,
+                 payload=None) -> dict:
     """Metrics of one step (any leading shape): joint arrays (..., 5), contact sensors (..., 2G).
 
     ``qpos_prev``/``qvel_prev`` is the state the servos saw when they applied ``q_ref``/``qd_ref``;
     ``sensordata`` holds (found, dist) of each envelope's deepest contact; ``stalled`` (...)
-    marks steps at which the simulation did not advance (C MuJoCo's rollout after a warning).
+    marks steps at which the simulation did not advance (C MuJoCo's rollout after a warning);
+    ``payload`` (...) the carried module's ``payload_gap``, needed only where its envelope
+    reads a penetration deeper than ``PENETRATION_TOL`` (there the smaller depth counts).
     """
     lo, hi = xp.asarray(JOINT_LIMITS[:, 0]), xp.asarray(JOINT_LIMITS[:, 1])
     error = xp.abs(qpos - q_ref)
     beyond = xp.maximum(xp.maximum(lo - qpos, qpos - hi), xp.maximum(lo - q_ref, q_ref - hi))
     demand = mjmodel.KP * (q_ref - qpos_prev) + mjmodel.KV * (qd_ref - qvel_prev)
-    found = sensordata[..., 0::2] > 0
-    dist = sensordata[..., 1::2]
-    gap = xp.where(found, xp.asarray(_SENSOR_OFFSET) + dist, mjmodel.ENVELOPE)
+    gap = contact_gaps(xp, sensordata)
+    if payload is not None:
+        read = gap[..., PAYLOAD]
+        exact = xp.where(read < -PENETRATION_TOL, xp.maximum(read, payload), read)
+        gap = xp.concatenate([gap[..., :PAYLOAD], exact[..., None], gap[..., PAYLOAD + 1:]], axis=-1)
     arm_gap = gap[..., : len(mjmodel.PROBED_LINKS)]
     return {
         "error": xp.max(error, axis=-1),

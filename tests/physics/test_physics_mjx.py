@@ -1,6 +1,6 @@
 """MJX and C MuJoCo give the same verdicts and numbers within ``verdict.AGREEMENT`` on the same
 batch, and MJX split over 4 devices gives the unsharded MJX numbers. MJX compiles slowly on a CPU:
-one tiny batch (7 trajectories of 5 steps), one compile here and one sharded compile in a
+one tiny batch (9 trajectories of 5 steps), one compile here and one sharded compile in a
 subprocess (tests/physics/mjx_sharded_check.py; about 45 s of CPU time each, most of it XLA
 compiling one MJX step; marked slow)."""
 
@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from four_devices import run_on_four_devices
+from test_physics_validate import held_turned
 
 from reconfig.physics import batch as physics_batch
 from reconfig.physics import mjmodel, validate_mjx, verdict
@@ -28,8 +29,9 @@ def edge_pose(distance: float) -> np.ndarray:
 
 
 def mjx_batch() -> physics_batch.Batch:
-    """7 trajectories of 5 steps: free space, an edge 0.05 into and clear of the arm, a held module,
-    and the collision model's cases MJX can probe."""
+    """9 trajectories of 5 steps: free space, an edge 0.05 into and clear of the arm, a held module,
+    the collision model's cases MJX can probe, and a held module turned 31.6 deg 0.012 clear of a
+    cube (its envelope reads 0.025 into it) and 0.05 into it."""
     steps = 5
     cases = [
         (np.array([0.5, -1.2, -0.6, -0.3, 0.4]), False),  # in free space
@@ -46,6 +48,9 @@ def mjx_batch() -> physics_batch.Batch:
         physics_batch.Trajectory(np.tile([0, 0.16, 1.56, 2.47, 0.0], (steps, 1)), BASE, foothold, True),
         physics_batch.Trajectory(np.zeros((steps, 5)), BASE, np.array([[0, 0, 0], [0, 0, 1]]), False),
     ]
+    corner = 0.5 * (np.cos(np.radians(31.6)) + np.sin(np.radians(31.6)))
+    trajectories += [physics_batch.Trajectory(np.tile(held_turned(0.5 - corner - gap), (steps, 1)), BASE,
+                                              np.array([[0, 0, 0], [1, 0, 5]]), True) for gap in (0.012, -0.05)]
     return physics_batch.make_batch(trajectories)
 
 
@@ -65,12 +70,13 @@ def mjx(batch):
 
 
 def test_expected_verdicts(cpu):
-    assert [v.passed for v in cpu] == [True, False, True, True, False, False, False]
-    assert [v.reason.split(" penetrates")[0] for v in cpu[4:]] == [
+    assert [v.passed for v in cpu] == [True, False, True, True, False, False, False, True, False]
+    assert [v.reason.split(" penetrates")[0] for v in cpu[4:7]] == [
         "collision: link1 (self-collision)", "collision: link2 (self-collision)", "collision: link1"]
     assert cpu[1].reason.startswith("collision: link2")
     assert cpu[1].penetration == pytest.approx(0.05, abs=2e-3)
     assert cpu[2].clearance == pytest.approx(0.05, abs=2e-3)
+    assert cpu[8].reason.startswith("collision: carried module") and cpu[8].penetration == pytest.approx(0.05, abs=2e-3)
 
 
 def test_backends_agree(cpu, mjx):
@@ -79,16 +85,16 @@ def test_backends_agree(cpu, mjx):
         assert (a.reason or "").split(" by ")[0] == (b.reason or "").split(" by ")[0]
         # deep penetrations (the collision model's cases, 0.1 and more) read differently in
         # MJX's capsule-box collision; only their verdicts are compared
-        for key, tol in verdict.AGREEMENT.items() if k < 4 else ():
+        for key, tol in verdict.AGREEMENT.items() if k < 4 or k >= 7 else ():
             assert getattr(a, key) == pytest.approx(getattr(b, key), abs=tol), key
 
 
 def test_mjx_split_over_four_devices_gives_the_unsharded_numbers(batch, mjx):
-    """``reconfig.core.sharding`` on MJX validation: the 7 rows, padded to 8 over 4 devices, come
-    back as 7 with the unsharded run's metrics (float32 rounding) and verdicts."""
+    """``reconfig.core.sharding`` on MJX validation: the 9 rows, padded to 12 over 4 devices, come
+    back as 9 with the unsharded run's metrics (float32 rounding) and verdicts."""
     split = run_on_four_devices(Path(__file__).parent / "mjx_sharded_check.py")
     plain = validate_mjx.reduce(batch)  # compiled already, for the `mjx` fixture
-    assert split.keys() == plain.keys() and all(len(v) == 7 for v in split.values())
+    assert split.keys() == plain.keys() and all(len(v) == 9 for v in split.values())
     diff = max(float(np.max(np.abs(plain[k].astype(float) - np.asarray(split[k], float)))) for k in plain)
     assert diff < 1e-4, diff
     assert [v.passed for v in verdict.verdicts(split)] == [v.passed for v in mjx]

@@ -102,10 +102,65 @@ def test_carried_module_face_to_face_passes_but_rolled_into_its_neighbour_fails(
     assert ok.passed, ok.reason
     assert ok.penetration < verdict.PENETRATION_TOL
     assert not bad.passed and bad.reason.startswith("collision: carried module")
-    # a box envelope is a bigger box, not a rounded one: at an edge it over-reads the depth
-    # by ENVELOPE * (sqrt(2) - 1) (conservative), on a face it is exact
+    # the box envelope (a bigger box, not a rounded one) over-reads the depth at an edge by
+    # ENVELOPE * (sqrt(2) - 1); a penetration above the tolerance is read again on the cubes
+    # themselves (verdict.payload_gap), which gives the true depth
     true_depth = np.sqrt(0.5) - 0.5
-    assert bad.penetration == pytest.approx(true_depth + mjmodel.ENVELOPE * (np.sqrt(2) - 1), abs=5e-3)
+    assert bad.penetration == pytest.approx(true_depth, abs=1e-3)
+
+
+def held_turned(x: float, turn: float = np.radians(31.6)) -> np.ndarray:
+    """Joint angles of the arm on module 0's top face holding a module by its bottom face (the
+    tool pointing straight up, 4 above the base), its centre at (x, 0, 5) in the world, turned
+    ``turn`` about z."""
+    tool = np.eye(4)
+    c, s = np.cos(turn), np.sin(turn)
+    tool[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    tool[:3, 3] = [x, 0.0, 4.0]
+    return kin.inverse_kinematics(tool).solutions[0]
+
+
+def test_a_turned_module_beside_a_cube_is_judged_by_the_cubes_not_the_envelope():
+    # heldout-n64 task 2, move 6: a module turned 31.6 deg, its vertical edge towards the face of
+    # a cube. 0.012 clear of it, the grown box reads 0.025 into it (ENVELOPE * (cos + sin - 1)
+    # over-read): that failed the move before the recheck of the cubes themselves; 0.05 into it,
+    # the recheck reads 0.05 (the envelope 0.087) and it fails
+    cells = np.array([[0, 0, 0], [1, 0, 5]])
+    corner = 0.5 * (np.cos(np.radians(31.6)) + np.sin(np.radians(31.6)))  # the edge's reach along x
+    clear, into = run([physics_batch.Trajectory(np.tile(held_turned(0.5 - corner - gap), (20, 1)), BASE, cells, True)
+                       for gap in (0.012, -0.05)])
+    assert clear.passed, clear.reason
+    assert not into.passed and into.reason.startswith("collision: carried module")
+    assert into.penetration == pytest.approx(0.05, abs=2e-3)
+
+
+def test_payload_gap_is_the_handling_s_cube_test():
+    # verdict.payload_gap against collision.module_hits (the handling's separating-axis test) at
+    # random poses near a cube, in NumPy and in jax.numpy (the MJX back end's)
+    import jax.numpy as jnp
+
+    from reconfig.arm import collision
+
+    rng = np.random.default_rng(3)
+    quat = rng.normal(size=(400, 4))
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    rot = np.stack([verdict._quat_matrix(np, q) for q in quat])
+    centre = rng.uniform(-1.6, 1.6, size=(400, 3))
+    face = centre - 0.5 * rot[:, :, 2]  # the payload frame: the grasped face's centre
+    qpos = np.concatenate([face, quat], axis=1)
+    slots = np.array([[0.0, 0.0, 0.0], [9.0, 9.0, 9.0]])
+    gap = verdict.payload_gap(np, qpos, np.broadcast_to(slots, (400, 2, 3)), np.tile([1.0, 0, 0, 0], (400, 1)))
+    pose = np.tile(np.eye(4), (400, 1, 1))
+    pose[:, :3, :3], pose[:, :3, 3] = rot, centre
+    hits = np.array([collision.module_hits(p[None], slots) for p in pose])
+    clear = np.abs(gap) > 1e-6
+    assert hits[clear].tolist() == (gap[clear] < 0).tolist() and hits.any() and not hits.all()
+    # a cube 0.05 into a face of the other reads 0.05 deep
+    assert verdict.payload_gap(np, np.array([0.95, 0, -0.5, 1, 0, 0, 0]), slots, np.array([1.0, 0, 0, 0])) \
+        == pytest.approx(-0.05)
+    as_jax = verdict.payload_gap(jnp, jnp.asarray(qpos), jnp.asarray(np.broadcast_to(slots, (400, 2, 3))),
+                                 jnp.tile(jnp.array([1.0, 0, 0, 0]), (400, 1)))
+    np.testing.assert_allclose(np.asarray(as_jax), gap, atol=1e-5)
 
 
 def test_structure_is_placed_in_the_base_frame():
