@@ -9,15 +9,20 @@ returns (GAE), the gradient step(s) with the optimiser (``a2c.update`` / ``ppo.u
 rollout-sized batch), and the whole iteration as the training chunk runs it. The parts step the
 env a chunk steps (``train.trainer.train_env``: over generated walks, a bank of them, drawn once
 per chunk; the whole iteration draws its own, once per ``--inner`` updates). Prints a table,
-writes JSON. (No XLA cost analysis: it counts a loop's body once, so it is no total of an
-update, whose rollout, epochs and minibatches are all loops.)
+writes JSON. ``--trace DIR`` also runs the whole update once more under ``jax.profiler`` (a
+perfetto trace in ``DIR/<envs>``) and lists its costliest kernels (ops on a CPU). No XLA cost
+analysis: it counts a loop's body once, so it is no total of an update, whose rollout, epochs
+and minibatches are all loops.
 
-    python experiments/profile_train.py --config experiments/a3c.toml --envs 32 8192
+    python experiments/profile_train.py --config experiments/a3c.toml --envs 32 8192 [--trace DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import gzip
+import json
 import platform
 import sys
 import time
@@ -56,6 +61,33 @@ def _timed(fn, args, reps: int) -> float:
     return float(np.median(times))
 
 
+def _kernel_times(trace_dir: Path, top: int) -> list[dict]:
+    """The ``top`` ops by total time in the newest perfetto trace under ``trace_dir``: a GPU's
+    kernels (processes ``/device:*``), else the XLA ops of the CPU client's threads (``tf_XLA*``;
+    a loop's op there includes the ops inside it). Each: name, ms, count, share of the sum."""
+    path = max(trace_dir.rglob("perfetto_trace.json.gz"), key=lambda q: q.stat().st_mtime)
+    data = json.loads(gzip.open(path).read())
+    events = data["traceEvents"] if isinstance(data, dict) else data
+    process, thread = {}, {}
+    for e in events:
+        if e.get("ph") == "M" and e.get("name") == "process_name":
+            process[e["pid"]] = e["args"]["name"]
+        elif e.get("ph") == "M" and e.get("name") == "thread_name":
+            thread[(e["pid"], e["tid"])] = e["args"]["name"]
+    spans = [e for e in events if e.get("ph") == "X"]
+    on_device = [e for e in spans if process.get(e["pid"], "").startswith("/device:")]
+    chosen = on_device or [e for e in spans if thread.get((e["pid"], e.get("tid")), "").startswith("tf_XLA")
+                           and not e["name"].startswith("ThunkExecutor")]
+    total, count = collections.Counter(), collections.Counter()
+    for e in chosen:
+        total[e["name"]] += e.get("dur", 0.0) / 1e3
+        count[e["name"]] += 1
+    whole = sum(total.values()) or 1.0
+    if not chosen:
+        raise RuntimeError(f"{path}: no device kernels or XLA ops in the trace (processes: {sorted(set(process.values()))})")
+    return [{"name": name, "ms": ms, "count": count[name], "share": ms / whole} for name, ms in total.most_common(top)]
+
+
 def _repeat(body, inner: int):
     """``body(carry) -> carry`` ``inner`` times in one scan (the carry keeps each pass live)."""
     def run(carry):
@@ -63,7 +95,7 @@ def _repeat(body, inner: int):
     return run
 
 
-def profile(config, inner: int, reps: int) -> dict:
+def profile(config, inner: int, reps: int, trace_dir: Path | None = None) -> dict:
     trainer = make_train(config)
     a = config.algo
     # the env a training chunk steps: over generated walks, a bank of them drawn once a chunk (stepping
@@ -127,9 +159,16 @@ def profile(config, inner: int, reps: int) -> dict:
     per_update = {k: 1e3 * v / inner for k, v in rows.items()}
     per_update["policy forward"] *= a.num_steps  # the rollout's num_steps forwards
     steps = a.num_envs * a.num_steps
-    return {"algo": a.name, "network": config.network.kind, "n_modules": env.n_modules, "num_envs": a.num_envs,
-            "num_steps": a.num_steps, "inner": inner, "ms_per_update": per_update,
-            "env_steps_per_s": steps / (per_update["whole update"] / 1e3)}
+    row = {"algo": a.name, "network": config.network.kind, "n_modules": env.n_modules, "num_envs": a.num_envs,
+           "num_steps": a.num_steps, "inner": inner, "ms_per_update": per_update,
+           "env_steps_per_s": steps / (per_update["whole update"] / 1e3)}
+    if trace_dir is not None:  # one more run of the whole update (inner updates) under the profiler
+        whole = jax.jit(lambda r: one_update.chunk(r, env, trainer.expert)[0])
+        jax.block_until_ready(whole(runner))
+        with jax.profiler.trace(str(trace_dir), create_perfetto_trace=True):
+            jax.block_until_ready(whole(runner))
+        row["kernels"] = _kernel_times(trace_dir, 25)
+    return row
 
 
 def main(argv=None) -> int:
@@ -140,6 +179,8 @@ def main(argv=None) -> int:
     parser.add_argument("--inner", type=int, default=20, help="updates per timed program")
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--out", default="out/bench/profile_train.json")
+    parser.add_argument("--trace", default=None, metavar="DIR",
+                        help="also trace one whole update (jax.profiler, perfetto) into DIR/<envs> and list its costliest ops")
     args = parser.parse_args(argv)
     device = jax.devices()[0]
     machine = f"{device.platform}: {getattr(device, 'device_kind', '')} ({platform.node()})"
@@ -149,12 +190,14 @@ def main(argv=None) -> int:
     for envs in args.envs:
         config = train_config.load(args.config, args.overrides + [f"algo.num_envs={envs}", "train.num_seeds=1",
                                                                   "imitation.kind=\"none\""])
-        row = profile(config, args.inner, args.reps)
+        row = profile(config, args.inner, args.reps, None if args.trace is None else Path(args.trace) / str(envs))
         rows.append(row)
         ms = row["ms_per_update"]
         print(f"{envs:>6} " + " ".join(f"{ms[p]:>18.3f} ms" for p in PARTS)
               + f" {row['env_steps_per_s']:>12,.0f}",
               flush=True)
+        for k in row.get("kernels", [])[:12]:
+            print(f"         {k['ms'] / args.inner:10.3f} ms/update {100 * k['share']:5.1f} % {k['count']:>7}x  {k['name'][:90]}")
     write_json_atomic(Path(args.out), {"machine": machine, "jax": jax.__version__, "commit": git_commit(),
                                        "config": args.config, "overrides": args.overrides, "rows": rows})
     print(f"wrote {args.out}")
