@@ -94,6 +94,24 @@ class Occupancy:
         return some[index], cells[index, which].astype(np.float64)
 
 
+def separating_axes(xp, a, b, parallel: float):
+    """``(axes (..., 15, 3), radii (..., 15))``: the separating axes of two unit cubes whose axes
+    are the rows of ``a`` and ``b`` (..., 3, 3), both sets and their cross products (a cross of
+    norm below ``parallel``, of two parallel edges, adds no axis and is ``a``'s first again), and
+    the cubes' summed half-extents along each. Cubes whose centres differ by ``delta`` overlap
+    where ``|delta . axis| < radius`` on all 15; ``max(|delta . axis| - radius)`` is minus the
+    overlap depth there (exact), else a lower bound of their distance. ``xp``: NumPy or
+    ``jax.numpy``."""
+    cross = xp.cross(a[..., :, None, :], b[..., None, :, :])
+    cross = cross.reshape(cross.shape[:-3] + (9, 3))
+    norm = xp.linalg.norm(cross, axis=-1, keepdims=True)
+    cross = xp.where(norm > parallel, cross / xp.maximum(norm, 1e-12), a[..., :1, :])
+    axes = xp.concatenate([a, b, cross], axis=-2)
+    radii = 0.5 * (xp.sum(xp.abs(axes @ xp.swapaxes(a, -1, -2)), axis=-1)
+                   + xp.sum(xp.abs(axes @ xp.swapaxes(b, -1, -2)), axis=-1))
+    return axes, radii
+
+
 def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     """Whether a unit cube at any of ``poses`` (S, 4, 4) overlaps any unit cube at ``cells``
     (K, 3) deeper than ``CONTACT_TOLERANCE`` (separating-axis test on the 15 axes)."""
@@ -116,12 +134,7 @@ def module_hits(poses: np.ndarray, cells: np.ndarray) -> bool:
     delta, poses = delta[near], poses[near]
     rot = poses[:, :3, :3]
     world = np.broadcast_to(np.eye(3), rot.shape)
-    body = np.swapaxes(rot, 1, 2)  # rows: the cube's axes in the world
-    crosses = np.cross(world[:, :, None, :], body[:, None, :, :]).reshape(-1, 9, 3)
-    axes = np.concatenate([world, body, crosses], axis=1)  # (S, 15, 3)
-    norms = np.linalg.norm(axes, axis=2, keepdims=True)
-    axes = np.where(norms > 1e-9, axes / np.maximum(norms, 1e-12), [1.0, 0.0, 0.0])  # parallel pairs: repeat x
-    radii = 0.5 * (np.abs(axes).sum(2) + np.abs(axes @ rot).sum(2))  # (S, 15)
+    axes, radii = separating_axes(np, world, np.swapaxes(rot, 1, 2), parallel=1e-9)  # (S, 15, 3), (S, 15)
     # the separating-axis test on the near (pose, cell) pairs only (M of them)
     proj = np.abs(np.einsum("md,mad->ma", delta[pose_index, cell_index], axes[pose_index]))  # (M, 15)
     radii = radii[pose_index]

@@ -333,13 +333,17 @@ def _planned_transfers(task: Task, before: rules.State, action, scene: Scene, di
             yield after, t, f, planned
 
 
+#: The sample period of the transfers ``transfer_plans`` plans (``handling.execute_plan``'s default).
+PLANNING_DT = 0.05
+
+
 def transfer_plans(task: Task, before: rules.State, action, scene: Scene | None = None) -> bool:
     """Whether some foothold plans the whole transfer of ``action`` (key poses, grasp lines,
     carry, dock, lift-off), wherever the arm stands: ``transfer_move`` without the walk there
     and the move to the pre-grasp pose, so a necessary condition of it that does not depend on
     the arm. ``scene``: a ``Scene`` of ``before`` (its arm unused) to share, or None; it keeps the
     verdict (``Scene.plans``)."""
-    scene = Scene(before, None, 0.05) if scene is None else scene
+    scene = Scene(before, None, PLANNING_DT) if scene is None else scene
     action = tuple(int(x) for x in action)
     if action not in scene.plans:
         scene.plans[action] = scene.reach.feasible(action) and \
@@ -348,7 +352,7 @@ def transfer_plans(task: Task, before: rules.State, action, scene: Scene | None 
 
 
 class Scenes:
-    """``Scene`` objects without an arm (dt 0.05, as ``transfer_plans`` makes) per structure, the
+    """``Scene`` objects without an arm (``PLANNING_DT``, as ``transfer_plans`` makes) per structure, the
     last ``size`` asked kept: ``handling.plans`` asks the transfers of a move and of its relays
     from one structure, and a search asks several moves from one state
     (``feasibility.ArmAwareModel.confirmed``)."""
@@ -361,7 +365,7 @@ class Scenes:
         key = (_arg_key(np.asarray(state.positions)), _arg_key(np.asarray(state.rotations)))
         scene = self._scenes.pop(key, None)
         if scene is None:
-            scene = Scene(state, None, 0.05)
+            scene = Scene(state, None, PLANNING_DT)
             if len(self._scenes) >= self.size:
                 del self._scenes[next(iter(self._scenes))]
         self._scenes[key] = scene

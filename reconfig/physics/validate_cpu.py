@@ -64,16 +64,6 @@ _MODULE_RADIUS = float(np.sqrt(2 * _ENVELOPE_HALF**2 + (0.5 + _ENVELOPE_HALF) **
 _MODULE_REACH = _CHAIN + _MODULE_RADIUS
 
 
-def _rotations(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4), MuJoCo order (w, x, y, z)."""
-    w, x, y, z = np.moveaxis(quat / np.linalg.norm(quat, axis=-1, keepdims=True), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
-
-
 def _blocks(x: np.ndarray, every: int) -> np.ndarray:
     """(B, T, ...) -> (B, K, every, ...): consecutive blocks of ``every`` samples, the last
     block padded with the last sample."""
@@ -131,7 +121,7 @@ def _module_pose(payload: np.ndarray | None, q_mid, tool, turned, held, every: i
     pos, quat = blocks[:, :, mid, :3], blocks[:, :, mid, 3:]
     shift = np.linalg.norm(blocks[..., :3] - pos[:, :, None], axis=-1).max(axis=2)
     cos = np.abs(np.sum(blocks[..., 3:] * quat[:, :, None], axis=-1)).min(axis=2)
-    return pos, _rotations(quat), shift + _MODULE_RADIUS * 2.0 * np.arccos(np.clip(cos, -1.0, 1.0))
+    return pos, verdict.quat_matrix(np, quat), shift + _MODULE_RADIUS * 2.0 * np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def envelope_gaps(batch: Batch, q: np.ndarray, payload: np.ndarray | None = None,
@@ -154,7 +144,7 @@ def envelope_gaps(batch: Batch, q: np.ndarray, payload: np.ndarray | None = None
     q_blocks = _blocks(q, every)  # (B, K, every, 5)
     q_mid = q_blocks[:, :, mid]
     turned = np.abs(q_blocks - q_mid[:, :, None]).max(axis=2)  # (B, K, 5)
-    to_lattice = np.swapaxes(_rotations(batch.slot_quat), -1, -2)  # (B, 3, 3)
+    to_lattice = np.swapaxes(verdict.quat_matrix(np, batch.slot_quat), -1, -2)  # (B, 3, 3)
     centres = np.einsum("bij,bsj->bis", to_lattice, batch.slot_pos)  # (B, 3, S)
     joints = kinematics.joint_positions(q_mid)  # (B, K, 5, 3) base frame
     tool = kinematics.forward_kinematics(q_mid)  # (B, K, 4, 4)

@@ -28,6 +28,7 @@ import dataclasses
 
 import numpy as np
 
+from reconfig.arm.collision import separating_axes
 from reconfig.arm.constants import PENETRATION_TOL
 from reconfig.arm.kinematics import JOINT_LIMITS
 from reconfig.physics import mjmodel
@@ -65,8 +66,9 @@ def contact_gaps(xp, sensordata):
     return xp.where(found, xp.asarray(_SENSOR_OFFSET) + dist, mjmodel.ENVELOPE)
 
 
-def _quat_matrix(xp, quat):
-    """Rotation matrices (..., 3, 3) of MuJoCo quaternions (w, x, y, z) (..., 4)."""
+def quat_matrix(xp, quat):
+    """Rotation matrices (..., 3, 3) of MuJoCo quaternions (w, x, y, z) (..., 4), normalised
+    first; ``xp``: NumPy or ``jax.numpy``."""
     quat = quat / xp.linalg.norm(quat, axis=-1, keepdims=True)
     w, x, y, z = (quat[..., k] for k in range(4))
     rows = ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
@@ -82,18 +84,12 @@ def payload_gap(xp, payload_qpos, slot_pos, slot_quat):
     lattice's orientation), by the separating-axis test on the 15 axes (both cubes' axes and
     their cross products): minus the depth where they overlap (exact), else a lower bound of the
     distance."""
-    rot = _quat_matrix(xp, payload_qpos[..., 3:])
+    rot = quat_matrix(xp, payload_qpos[..., 3:])
     centre = payload_qpos[..., :3] + 0.5 * rot[..., :, 2]
     own = xp.swapaxes(rot, -1, -2)  # rows: the cube's axes
-    lattice = xp.swapaxes(_quat_matrix(xp, slot_quat), -1, -2)  # rows: the structure's axes
-    cross = xp.cross(own[..., :, None, :], lattice[..., None, :, :])
-    cross = cross.reshape(cross.shape[:-3] + (9, 3))
-    norm = xp.linalg.norm(cross, axis=-1, keepdims=True)
-    # parallel edges give no axis of their own: a lattice axis again (any unit axis bounds the gap)
-    cross = xp.where(norm > 1e-6, cross / xp.maximum(norm, 1e-12), lattice[..., :1, :])
-    axes = xp.concatenate([own, lattice, cross], axis=-2)  # (..., 15, 3)
-    radii = 0.5 * (xp.sum(xp.abs(axes @ xp.swapaxes(own, -1, -2)), axis=-1)
-                   + xp.sum(xp.abs(axes @ xp.swapaxes(lattice, -1, -2)), axis=-1))  # (..., 15)
+    lattice = xp.swapaxes(quat_matrix(xp, slot_quat), -1, -2)  # rows: the structure's axes
+    # float32 under MJX: crosses below 1e-6 are parallel edges (a lattice axis again)
+    axes, radii = separating_axes(xp, lattice, own, parallel=1e-6)  # (..., 15, 3), (..., 15)
     delta = slot_pos - centre[..., None, :]  # (..., S, 3)
     proj = xp.abs(xp.einsum("...sd,...ad->...sa", delta, axes))  # (..., S, 15)
     return xp.min(xp.max(proj - radii[..., None, :], axis=-1), axis=-1)

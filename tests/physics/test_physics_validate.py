@@ -144,7 +144,7 @@ def test_payload_gap_is_the_handling_s_cube_test():
     rng = np.random.default_rng(3)
     quat = rng.normal(size=(400, 4))
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    rot = np.stack([verdict._quat_matrix(np, q) for q in quat])
+    rot = np.stack([verdict.quat_matrix(np, q) for q in quat])
     centre = rng.uniform(-1.6, 1.6, size=(400, 3))
     face = centre - 0.5 * rot[:, :, 2]  # the payload frame: the grasped face's centre
     qpos = np.concatenate([face, quat], axis=1)
