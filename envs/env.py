@@ -88,22 +88,31 @@ class Env(struct.PyTreeNode):
     def n_types(self) -> int:
         return len(self.type_names)
 
+    @property
+    def keeps_neighbourhood(self) -> bool:
+        """Whether states carry their ``factored.Neighbourhood`` (the factorised form without an
+        arm mask, whose observation reads it)."""
+        return self.actions == "factored" and self.arm_mask_fn is None
+
     def observation_of(
-        self, task: st.TaskArrays, positions: jax.Array, rotations: jax.Array, steps: jax.Array | int = 0
+        self, task: st.TaskArrays, positions: jax.Array, rotations: jax.Array, steps: jax.Array | int = 0,
+        neighbourhood: factored.Neighbourhood | None = None,
     ) -> Observation:
-        """The observation of any configuration of ``task`` (e.g. expert states)."""
+        """The observation of any configuration of ``task`` (e.g. expert states);
+        ``neighbourhood`` as in ``observe``."""
         arm = None if self.arm_mask_fn is None else self.arm_mask_fn(task, positions, rotations)
         return observe(
             task, positions, rotations, n_types=self.n_types, n_rolls=self.n_rolls,
             steps=steps, max_steps=self.params.max_steps, arm_mask=arm, actions=self.actions,
+            neighbourhood=neighbourhood,
         )
 
     def observe(self, state: st.EnvState) -> Observation:
-        return self.observation_of(state.task, state.positions, state.rotations, state.steps)
+        return self.observation_of(state.task, state.positions, state.rotations, state.steps, state.neighbourhood)
 
     def init_state(self, key: jax.Array) -> st.EnvState:
         """A fresh episode's state (``stuck`` and ``moves`` are set from its observation by
-        ``observed`` in ``reset``)."""
+        ``observed`` in ``reset``; ``neighbourhood`` is looked up here where the env keeps it)."""
         key, draw = jax.random.split(key)
         task = self.source.sample(draw)
         return st.EnvState(
@@ -114,6 +123,7 @@ class Env(struct.PyTreeNode):
             distance=st.distance(task, task.positions, task.rotations),
             stuck=jnp.bool_(False),
             key=key,
+            neighbourhood=factored.Neighbourhood.of(task.positions) if self.keeps_neighbourhood else None,
         )
 
     def observed(self, state: st.EnvState, obs: Observation) -> st.EnvState:
@@ -133,7 +143,8 @@ class Env(struct.PyTreeNode):
     def transition(self, state: st.EnvState, action: jax.Array):
         """The move without the observation: ``(next_state, reward, terminated, truncated,
         extras)``; ``next_state.moves`` is ``None`` until ``observed``. The move is checked
-        against ``state.moves`` where the state carries them (O(N)), else against the rules.
+        against ``state.moves`` where the state carries them (O(N)), else against the rules;
+        a carried ``neighbourhood`` is moved with the module (O(N), ``Neighbourhood.moved``).
         Without an arm mask ``stuck`` cannot change (a legal move leaves its inverse legal, an
         illegal one changes nothing); with one it is recomputed from the next mask."""
         n, p = self.n_modules, self.params
@@ -146,6 +157,9 @@ class Env(struct.PyTreeNode):
         moved_p, moved_q = moves.apply(state.positions, state.rotations, i, j, k, r)
         positions = jnp.where(legal, moved_p, state.positions)
         rotations = jnp.where(legal, moved_q, state.rotations)
+        near = state.neighbourhood
+        if near is not None:
+            near = jax.tree.map(lambda a, b: jnp.where(legal, a, b), near.moved(state.positions, i, moved_p[i]), near)
         dist = st.distance(state.task, positions, rotations)
         solved = dist == 0
         steps = state.steps + 1
@@ -164,7 +178,7 @@ class Env(struct.PyTreeNode):
         ).astype(jnp.float32)
         key, _ = jax.random.split(state.key)
         nxt = state.replace(positions=positions, rotations=rotations, steps=steps, distance=dist, stuck=stuck, key=key,
-                            moves=None)
+                            moves=None, neighbourhood=near)
         extras = {"illegal": ~legal, "solved": solved, "distance": dist, "dead_end": stuck & ~solved}
         return nxt, reward, terminated, truncated, extras
 

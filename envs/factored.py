@@ -130,6 +130,45 @@ def neighbourhood(positions: jax.Array, lookup: str | None = None) -> tuple[jax.
     return near[:, :6], _hood_words(near)
 
 
+def _hood_bits(offsets: jax.Array) -> jax.Array:
+    """The neighbourhood bit (``1 << b`` of ``tables.NEIGHBOURHOOD[b]``) of each offset
+    (..., 3), 0 where it is not in the neighbourhood; (...) int32, no search."""
+    return masks.offset_bits(offsets) & tables.NEIGHBOURHOOD_MASK
+
+
+@struct.dataclass
+class Neighbourhood:
+    """``neighbourhood``'s words of a configuration: ``faces`` (N, 6) int32, the module next to
+    each module along each world direction (-1 none), and ``hood`` (N,) int32, the 24-bit
+    neighbourhood words. ``moved`` keeps them up to date move by move in O(N), with no look-up."""
+
+    faces: jax.Array
+    hood: jax.Array
+
+    @classmethod
+    def of(cls, positions: jax.Array, lookup: str | None = None) -> Neighbourhood:
+        """The words of the structure at ``positions`` (N, 3), looked up (``neighbourhood``)."""
+        return cls(*neighbourhood(positions, lookup))
+
+    def moved(self, positions: jax.Array, i, cell: jax.Array) -> Neighbourhood:
+        """The words after module ``i`` leaves ``positions[i]`` for the empty ``cell`` (3,),
+        every other module staying at ``positions``; equal to ``of`` the moved structure, in
+        O(N): each module's bits of the two cells flip, and module ``i``'s own row is read from
+        every module's offset to ``cell``."""
+        n = positions.shape[0]
+        others = jnp.arange(n) != i
+        left = jnp.where(others, _hood_bits(positions[i] - positions), 0)  # (N,): bit of i's old cell
+        arrived = jnp.where(others, _hood_bits(cell - positions), 0)  # (N,): bit of its new cell
+        hood = (self.hood & ~left) | arrived
+        own = jnp.where(others, _hood_bits(positions - cell), 0)  # i's bit of each module
+        hood = hood.at[i].set(jnp.sum(own, dtype=jnp.int32))  # distinct cells: distinct bits
+        next_to = ((arrived[:, None] >> jnp.arange(6)) & 1) != 0  # [m, d]: cell is next to m along d
+        faces = jnp.where(next_to, i, jnp.where(self.faces == i, -1, self.faces))
+        beside = ((own[:, None] >> jnp.arange(6)) & 1) != 0  # [m, d]: m is next to cell along d
+        row = jnp.max(jnp.where(beside, jnp.arange(n, dtype=faces.dtype)[:, None], -1), axis=0)
+        return Neighbourhood(faces.at[i].set(row), hood)
+
+
 def _hood_words(near: jax.Array) -> jax.Array:
     """The neighbourhood words (...) of the occupants (..., 24) of ``tables.NEIGHBOURHOOD``."""
     return jnp.sum(jnp.where(near >= 0, 1 << jnp.arange(24, dtype=jnp.int32), 0), axis=-1, dtype=jnp.int32)
@@ -313,11 +352,12 @@ class Parts:
     neighbours: jax.Array
 
 
-def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array) -> Parts:
+def parts(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, near: Neighbourhood | None = None) -> Parts:
     """The ``Parts`` of a configuration, in O(N log N) work plus R5 of every module
-    (``cut_vertices``)."""
+    (``cut_vertices``); ``near``, the configuration's ``Neighbourhood`` where the caller keeps
+    it (O(N) then, plus R5), else looked up."""
     n = positions.shape[0]
-    faces, hood = neighbourhood(positions)
+    faces, hood = (near.faces, near.hood) if near is not None else neighbourhood(positions)
     open_, free = masks.target_bits(positions, hood, bounds)
     grip = (hood & tables.FACE_MASK) != tables.FACE_MASK
     movable = (jnp.arange(n) != 0) & grip & ~cut_vertices(faces)

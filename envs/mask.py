@@ -25,7 +25,7 @@ def _u32(x):
     return jnp.asarray(x, jnp.uint32)
 
 
-def _offset_bits(diff: jax.Array) -> jax.Array:
+def offset_bits(diff: jax.Array) -> jax.Array:
     """``OFFSET_BITS`` of offsets (..., 3): 0 beyond lattice distance 2 in any coordinate (not
     the zero offset's entry, whose bits 24..29 say it is next to every ``n[d]``)."""
     near = jnp.all(jnp.abs(diff) <= 2, axis=-1)
@@ -35,7 +35,7 @@ def _offset_bits(diff: jax.Array) -> jax.Array:
 
 def offset_words(positions: jax.Array) -> jax.Array:
     """``OFFSET_BITS`` of ``pos[m] - pos[j]`` for every pair, (N, N) int32, rows j."""
-    return _offset_bits(positions[None, :, :] - positions[:, None, :])
+    return offset_bits(positions[None, :, :] - positions[:, None, :])
 
 
 def _bit_rows(touch: jax.Array) -> jax.Array:
@@ -128,8 +128,8 @@ def action_legal(positions: jax.Array, rotations: jax.Array, bounds: jax.Array, 
     """Whether the move ``(i, j, k, r)`` (any valid r) is legal, () bool: the rules for one
     action, so a step need not build the whole mask. Only the offset words of modules i and j
     are formed (2N pairs), and the face adjacency for R5 straight from the positions."""
-    near_i = _offset_bits(positions - positions[i])
-    near_j = _offset_bits(positions - positions[j])
+    near_i = offset_bits(positions - positions[i])
+    near_j = offset_bits(positions - positions[j])
     hood_i = jnp.sum(near_i & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
     hood_j = jnp.sum(near_j & tables.NEIGHBOURHOOD_MASK, dtype=jnp.int32)
     open_, free = target_bits(positions[j], hood_j, bounds)

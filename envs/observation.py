@@ -138,6 +138,7 @@ def observe(
     max_steps: jax.Array | int = 1,
     arm_mask: jax.Array | None = None,
     actions: str = "dense",
+    neighbourhood: factored.Neighbourhood | None = None,
 ) -> Observation | FactoredObservation:
     """The observation of configuration ``(positions, rotations)`` of ``task``.
 
@@ -145,7 +146,8 @@ def observe(
     execute); ``None`` keeps the rules' mask. ``actions`` (``envs.factored.ACTION_FORMS``) picks
     how the mask is computed (the same mask either way): ``"factored"`` without an arm mask gives
     a ``FactoredObservation`` (O(N) per state; its ``action_mask`` is composed on demand), any
-    other an ``Observation``. Usable on its own to turn expert (state, action) pairs into
+    other an ``Observation``; ``neighbourhood``, the configuration's ``envs.factored.Neighbourhood``
+    where the caller keeps it, spares that form its cell look-ups. Usable on its own to turn expert (state, action) pairs into
     observations.
     """
     n = positions.shape[0]
@@ -209,7 +211,7 @@ def observe(
         time_left=time_left,
     )
     if actions == "factored" and arm_mask is None:
-        p = factored.parts(positions, rotations, task.bounds)
+        p = factored.parts(positions, rotations, task.bounds, neighbourhood)
         return FactoredObservation(**shared, moves=factored.move_words(p), neighbours=p.neighbours, n_rolls=n_rolls)
     legal = factored.action_rules(actions)[0](positions, rotations, task.bounds, n_rolls).reshape(-1)
     if arm_mask is not None:

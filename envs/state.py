@@ -48,7 +48,10 @@ class EnvState:
     ``moves`` is the ``envs.factored.MoveWords`` of this configuration once ``Env.reset`` or
     ``Env.step`` observed it (``actions = "factored"`` without an arm mask), so the next step
     checks its move in O(N); ``None`` otherwise, and then the step checks the rules in full.
-    Code that changes ``positions`` or ``rotations`` must set ``moves`` to ``None``."""
+    ``neighbourhood`` is the configuration's ``envs.factored.Neighbourhood`` in the same envs
+    (looked up at reset, then kept up to date by each step in O(N)); ``None`` otherwise, and then
+    the next observation looks it up. Code that changes ``positions`` or ``rotations`` must set
+    ``moves`` and ``neighbourhood`` to ``None``."""
 
     task: TaskArrays
     positions: jax.Array  # (N, 3) int32
@@ -58,6 +61,7 @@ class EnvState:
     stuck: jax.Array  # () bool: no legal action in this configuration
     key: jax.Array
     moves: Any = None  # envs.factored.MoveWords of this configuration, or None
+    neighbourhood: Any = None  # envs.factored.Neighbourhood of this configuration, or None
 
 
 def type_vocabulary(tasks: Sequence[Task]) -> tuple[str, ...]:

@@ -69,6 +69,26 @@ def test_a_step_checks_its_move_against_the_carried_moves_as_against_the_rules(e
     assert not illegal[:, :4].any() and illegal[:, 4:].any()
 
 
+@pytest.mark.parametrize("n_modules", [7, 40])
+def test_a_carried_neighbourhood_equals_the_looked_up_one_after_every_step(n_modules):
+    """Every state of a factored env (reset, legal and illegal steps, auto-resets) carries the
+    ``Neighbourhood`` that a look-up of its cells gives, and its observation equals the one
+    looked up from scratch."""
+    tasks = generate.make_suite("scramble", n_modules, 3, seed=5, depth=6, bounds=6)
+    env = AutoReset(envs.from_suite(tasks, actions="factored", params=envs.EnvParams(max_steps=5)))
+    reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+    look_up = jax.jit(jax.vmap(lambda p: factored.Neighbourhood.of(p, "sorted")))
+    afresh = jax.jit(jax.vmap(lambda s: env.observe(s.replace(neighbourhood=None))))
+    state, ts = reset(jax.random.split(jax.random.key(6), 6))
+    for key in jax.random.split(jax.random.key(7), 12):
+        chex.assert_trees_all_equal(state.neighbourhood, look_up(state.positions))
+        chex.assert_trees_all_equal(ts.observation, afresh(state))
+        draw, pick = jax.random.split(key)
+        actions = jnp.where(jnp.arange(6) < 4, draw_actions(draw, ts.observation.action_mask),
+                            jax.random.randint(pick, (6,), 0, env.env.num_actions))
+        state, ts = step(state, actions)
+
+
 def test_the_factored_observation_is_linear_in_n_and_composes_every_row(entries):
     """No field of the factorised observation has two axes of N; its rows agree with the dense
     mask, and so does the one-move rule check (R5 for the mover alone) on every action."""
