@@ -54,6 +54,11 @@ import jax.numpy as jnp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import traces  # noqa: E402
+
+if traces.tracing(sys.argv[1:]):  # before the imports below start JAX's backend
+    traces.no_command_buffers()
+
 import baseline_factored_dfs as factored_dfs  # noqa: E402
 from benchlib import git_commit  # noqa: E402
 
@@ -163,7 +168,10 @@ def _nbytes(tree) -> int:
     return sum(x.nbytes for x in jax.tree.leaves(tree))
 
 
-def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
+def measure(n: int, form: str, batch: int, steps: int, repeats: int, trace_dir: Path | None = None) -> dict:
+    """One row: steps per second of ``form`` at N = ``n`` (best of ``repeats``), its compile time
+    and bytes; with ``trace_dir``, also one more run traced (``traces.traced``): its costliest
+    kernels and their time by source line (``kernels``, ``sources``)."""
     task = _task(n)
     row = {"n": n, "form": form, "batch": batch, "steps": steps}
     if form in ENV_FORMS:
@@ -181,6 +189,7 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
         state = _nbytes(task) + task.positions.nbytes + task.rotations.nbytes + 4 * 3  # task, config, steps etc.
     keys = jax.random.split(jax.random.key(n), batch)
     start = time.perf_counter()
+    run = run.lower(keys, *args).compile()
     run(keys, *args).block_until_ready()
     compile_s = time.perf_counter() - start
     best = float("inf")
@@ -190,7 +199,21 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int) -> dict:
         run(keys, *args).block_until_ready()
         best = min(best, time.perf_counter() - start)
     mask = n * n * 6 if form in ("dense", "composed", "env-dense", "env-flat") else n + 6 * n
-    return {**row, "steps_per_s": batch * steps / best, "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
+    row = {**row, "steps_per_s": batch * steps / best, "compile_s": compile_s, "state_bytes": state, "mask_bytes": mask}
+    if trace_dir is not None:
+        kernels = traces.traced(run, (keys, *args), trace_dir / f"{form}-n{n}-b{batch}")
+        row.update(kernels=kernels[:60], sources=traces.by_source(kernels))
+    return row
+
+
+def print_trace(row, top: int = 12) -> None:
+    """A traced row's costliest source lines and kernels, ms per step of the batch."""
+    per_step = 1.0 / row["steps"]
+    print(f"  traced {row['form']} N={row['n']} B={row['batch']}: ms per step of the batch")
+    for k in row["sources"][:top]:
+        print(f"    {k['ms'] * per_step:8.3f} {100 * k['share']:5.1f} %  {k['source'][-100:]}")
+    for k in row["kernels"][:top]:
+        print(f"    {k['ms'] * per_step:8.3f} {100 * k['share']:5.1f} %  {k['name'][:36]:36} {k['source']:22} {k['op'][-60:]}")
 
 
 def print_table(rows) -> None:
@@ -301,6 +324,9 @@ def main(argv=None) -> int:
     parser.add_argument("--baseline", default=None,
                         help="a JSON of this script run in an older checkout: its rows join the table and plot as "
                         "'FORM (before)'")
+    parser.add_argument("--trace", default=None, metavar="DIR",
+                        help="also trace one more run of each row (jax.profiler, perfetto, into DIR/<row>) and "
+                        "list its costliest kernels and source lines")
     args = parser.parse_args(argv)
     if args.preset:  # the preset's values are defaults: flags given on the command line win
         parser.set_defaults(**PRESETS[args.preset])
@@ -315,8 +341,11 @@ def main(argv=None) -> int:
     for n in args.n:
         for batch in args.batch:
             for form in [f for f in args.forms if applies(f, n)]:
-                rows.append(measure(n, form, batch, args.steps, args.repeats))
+                rows.append(measure(n, form, batch, args.steps, args.repeats,
+                                    None if args.trace is None else Path(args.trace)))
                 print_table(rows[-1:])
+                if args.trace is not None:
+                    print_trace(rows[-1])
                 sys.stdout.flush()
     if args.baseline:
         rows += [{**r, "form": f"{r['form']} (before)"} for r in json.loads(Path(args.baseline).read_text())["rows"]]

@@ -10,19 +10,18 @@ rollout-sized batch), and the whole iteration as the training chunk runs it. The
 env a chunk steps (``train.trainer.train_env``: over generated walks, a bank of them, drawn once
 per chunk; the whole iteration draws its own, once per ``--inner`` updates). Prints a table,
 writes JSON. ``--trace DIR`` also runs the whole update once more under ``jax.profiler`` (a
-perfetto trace in ``DIR/<envs>``) and lists its costliest kernels (ops on a CPU). No XLA cost
+perfetto trace in ``DIR/<envs>``) and lists its costliest kernels (ops on a CPU), each with the
+JAX op and source line that made it, and their time by source line (XLA's command buffers off,
+so a GPU's kernels are traced one by one). No XLA cost
 analysis: it counts a loop's body once, so it is no total of an update, whose rollout, epochs
 and minibatches are all loops.
 
-    python experiments/profile_train.py --config experiments/a3c.toml --envs 32 8192 [--trace DIR]
+    python experiments/profile_train.py --config experiments/a3c.toml --envs 32 8192 [--parts PART ...] [--trace DIR]
 """
 
 from __future__ import annotations
 
 import argparse
-import collections
-import gzip
-import json
 import platform
 import sys
 import time
@@ -34,6 +33,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import traces  # noqa: E402
+
+if traces.tracing(sys.argv[1:]):  # before the imports below start JAX's backend
+    traces.no_command_buffers()
 
 from benchlib import git_commit  # noqa: E402
 
@@ -61,33 +65,6 @@ def _timed(fn, args, reps: int) -> float:
     return float(np.median(times))
 
 
-def _kernel_times(trace_dir: Path, top: int) -> list[dict]:
-    """The ``top`` ops by total time in the newest perfetto trace under ``trace_dir``: a GPU's
-    kernels (processes ``/device:*``), else the XLA ops of the CPU client's threads (``tf_XLA*``;
-    a loop's op there includes the ops inside it). Each: name, ms, count, share of the sum."""
-    path = max(trace_dir.rglob("perfetto_trace.json.gz"), key=lambda q: q.stat().st_mtime)
-    data = json.loads(gzip.open(path).read())
-    events = data["traceEvents"] if isinstance(data, dict) else data
-    process, thread = {}, {}
-    for e in events:
-        if e.get("ph") == "M" and e.get("name") == "process_name":
-            process[e["pid"]] = e["args"]["name"]
-        elif e.get("ph") == "M" and e.get("name") == "thread_name":
-            thread[(e["pid"], e["tid"])] = e["args"]["name"]
-    spans = [e for e in events if e.get("ph") == "X"]
-    on_device = [e for e in spans if process.get(e["pid"], "").startswith("/device:")]
-    chosen = on_device or [e for e in spans if thread.get((e["pid"], e.get("tid")), "").startswith("tf_XLA")
-                           and not e["name"].startswith("ThunkExecutor")]
-    total, count = collections.Counter(), collections.Counter()
-    for e in chosen:
-        total[e["name"]] += e.get("dur", 0.0) / 1e3
-        count[e["name"]] += 1
-    whole = sum(total.values()) or 1.0
-    if not chosen:
-        raise RuntimeError(f"{path}: no device kernels or XLA ops in the trace (processes: {sorted(set(process.values()))})")
-    return [{"name": name, "ms": ms, "count": count[name], "share": ms / whole} for name, ms in total.most_common(top)]
-
-
 def _repeat(body, inner: int):
     """``body(carry) -> carry`` ``inner`` times in one scan (the carry keeps each pass live)."""
     def run(carry):
@@ -95,7 +72,9 @@ def _repeat(body, inner: int):
     return run
 
 
-def profile(config, inner: int, reps: int, trace_dir: Path | None = None) -> dict:
+def profile(config, inner: int, reps: int, trace_dir: Path | None = None, parts=PARTS) -> dict:
+    """The row of one config: ms per update of each of ``parts`` (``PARTS``), env steps per
+    second of the whole update where timed, and the traced kernels with ``trace_dir``."""
     trainer = make_train(config)
     a = config.algo
     # the env a training chunk steps: over generated walks, a bank of them drawn once a chunk (stepping
@@ -148,26 +127,24 @@ def profile(config, inner: int, reps: int, trace_dir: Path | None = None) -> dic
     one_update = make_train(train_config.replace(config, train={
         "total_steps": a.num_envs * a.num_steps * inner, "chunks": 1}))
 
-    rows = {
-        "env steps": _timed(_repeat(rollout(uniform, None), inner), (start,), reps),
-        "policy forward": _timed(_repeat(forward, inner * a.num_steps), (jnp.float32(0),), reps) / a.num_steps,
-        "rollout": _timed(_repeat(rollout(ac.apply, value_fn), inner), (start,), reps),
-        "returns (GAE)": _timed(_repeat(gae, inner), (jnp.zeros((1, 1)),), reps),
-        "gradient + optimiser": _timed(_repeat(grad_step, inner), ((runner.params, runner.opt_state),), reps),
-        "whole update": _timed(lambda r: one_update.chunk(r, env, trainer.expert)[0], (runner,), reps),
+    programs = {
+        "env steps": lambda: (_repeat(rollout(uniform, None), inner), (start,)),
+        "policy forward": lambda: (_repeat(forward, inner * a.num_steps), (jnp.float32(0),)),  # the rollout's forwards
+        "rollout": lambda: (_repeat(rollout(ac.apply, value_fn), inner), (start,)),
+        "returns (GAE)": lambda: (_repeat(gae, inner), (jnp.zeros((1, 1)),)),
+        "gradient + optimiser": lambda: (_repeat(grad_step, inner), ((runner.params, runner.opt_state),)),
+        "whole update": lambda: (lambda r: one_update.chunk(r, env, trainer.expert)[0], (runner,)),
     }
-    per_update = {k: 1e3 * v / inner for k, v in rows.items()}
-    per_update["policy forward"] *= a.num_steps  # the rollout's num_steps forwards
+    per_update = {k: 1e3 * _timed(*programs[k](), reps) / inner for k in parts}
     steps = a.num_envs * a.num_steps
     row = {"algo": a.name, "network": config.network.kind, "n_modules": env.n_modules, "num_envs": a.num_envs,
-           "num_steps": a.num_steps, "inner": inner, "ms_per_update": per_update,
-           "env_steps_per_s": steps / (per_update["whole update"] / 1e3)}
+           "num_steps": a.num_steps, "inner": inner, "ms_per_update": per_update}
+    if "whole update" in per_update:
+        row["env_steps_per_s"] = steps / (per_update["whole update"] / 1e3)
     if trace_dir is not None:  # one more run of the whole update (inner updates) under the profiler
-        whole = jax.jit(lambda r: one_update.chunk(r, env, trainer.expert)[0])
-        jax.block_until_ready(whole(runner))
-        with jax.profiler.trace(str(trace_dir), create_perfetto_trace=True):
-            jax.block_until_ready(whole(runner))
-        row["kernels"] = _kernel_times(trace_dir, 25)
+        whole = jax.jit(lambda r: one_update.chunk(r, env, trainer.expert)[0]).lower(runner).compile()
+        kernels = traces.traced(whole, (runner,), trace_dir)
+        row["kernels"], row["sources"] = kernels[:100], traces.by_source(kernels)
     return row
 
 
@@ -179,25 +156,30 @@ def main(argv=None) -> int:
     parser.add_argument("--inner", type=int, default=20, help="updates per timed program")
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--out", default="out/bench/profile_train.json")
+    parser.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), metavar="PART",
+                        help=f"parts to time (default all: {', '.join(repr(p) for p in PARTS)})")
     parser.add_argument("--trace", default=None, metavar="DIR",
                         help="also trace one whole update (jax.profiler, perfetto) into DIR/<envs> and list its costliest ops")
     args = parser.parse_args(argv)
     device = jax.devices()[0]
     machine = f"{device.platform}: {getattr(device, 'device_kind', '')} ({platform.node()})"
     print(f"profile_train {args.config} on {machine}, jax {jax.__version__}")
-    print(f"{'envs':>6} " + " ".join(f"{p:>21}" for p in PARTS) + f" {'env steps/s':>12}")
+    print(f"{'envs':>6} " + " ".join(f"{p:>21}" for p in args.parts) + f" {'env steps/s':>12}")
     rows = []
     for envs in args.envs:
         config = train_config.load(args.config, args.overrides + [f"algo.num_envs={envs}", "train.num_seeds=1",
                                                                   "imitation.kind=\"none\""])
-        row = profile(config, args.inner, args.reps, None if args.trace is None else Path(args.trace) / str(envs))
+        row = profile(config, args.inner, args.reps, None if args.trace is None else Path(args.trace) / str(envs),
+                      args.parts)
         rows.append(row)
         ms = row["ms_per_update"]
-        print(f"{envs:>6} " + " ".join(f"{ms[p]:>18.3f} ms" for p in PARTS)
-              + f" {row['env_steps_per_s']:>12,.0f}",
-              flush=True)
-        for k in row.get("kernels", [])[:12]:
-            print(f"         {k['ms'] / args.inner:10.3f} ms/update {100 * k['share']:5.1f} % {k['count']:>7}x  {k['name'][:90]}")
+        rate = f"{row['env_steps_per_s']:>12,.0f}" if "env_steps_per_s" in row else f"{'-':>12}"
+        print(f"{envs:>6} " + " ".join(f"{ms[p]:>18.3f} ms" for p in args.parts) + f" {rate}", flush=True)
+        for k in row.get("kernels", [])[:15]:
+            print(f"         {k['ms'] / args.inner:10.3f} ms/update {100 * k['share']:5.1f} % {k['count']:>7}x  "
+                  f"{k['name'][:40]:40} {k['source']:24} {k['op'][-80:]}")
+        for k in row.get("sources", [])[:12]:
+            print(f"         {k['ms'] / args.inner:10.3f} ms/update {100 * k['share']:5.1f} % {k['count']:>7}x  {k['source'][-110:]}")
     write_json_atomic(Path(args.out), {"machine": machine, "jax": jax.__version__, "commit": git_commit(),
                                        "config": args.config, "overrides": args.overrides, "rows": rows})
     print(f"wrote {args.out}")
