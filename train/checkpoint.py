@@ -28,6 +28,8 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from envs import factored
+from envs.state import EnvState
 from reconfig.core.io import FormatError, write_json_atomic
 from train.config import Config, from_dict
 from train.runner import Runner, from_legacy, legacy_tree
@@ -171,13 +173,19 @@ class Checkpointer:
     def restore(self, chunk: int, template: Any) -> Any:
         """The runner state saved at ``chunk``, with the structure and dtypes of ``template``; a
         checkpoint of the untyped runner (its extra state in a dict ``extra``) is read in that
-        layout (``train.runner.legacy_tree``)."""
+        layout (``train.runner.legacy_tree``), and one saved before env states carried
+        ``DERIVED_ENV_FIELDS`` gets them derived (``_derive_env_fields``)."""
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
         with _restoring(self.run_dir / "checkpoints" / str(chunk)):
-            legacy = isinstance(abstract, Runner) and "extra" in self._saved_tree(chunk)
+            saved = self._saved_tree(chunk)
+            legacy = isinstance(abstract, Runner) and "extra" in saved
             target = legacy_tree(abstract) if legacy else abstract
+            derived = _missing_env_fields(abstract, saved)
+            if derived:
+                target = _without_env_fields(target, derived)
             out = self.manager.restore(chunk, args=ocp.args.Composite(state=ocp.args.StandardRestore(target)))
         state = from_legacy(abstract, out.state) if legacy else out.state
+        state = _derive_env_fields(state, derived)
         mismatch = _first_mismatch(abstract, state)
         if mismatch:
             raise FormatError(f"{self.run_dir / 'checkpoints' / str(chunk)}: not a checkpoint of this config ({mismatch})")
@@ -190,6 +198,41 @@ class Checkpointer:
 
     def close(self) -> None:
         self.manager.close()
+
+
+#: ``EnvState`` fields that later code added and derives from the rest of a saved runner.
+DERIVED_ENV_FIELDS = ("moves", "neighbourhood")
+
+
+def _missing_env_fields(abstract: Any, saved: dict) -> tuple[str, ...]:
+    """The ``DERIVED_ENV_FIELDS`` that ``abstract``'s env state has and the saved tree lacks."""
+    env, stored = getattr(abstract, "env_state", None), saved.get("env_state")
+    if not isinstance(env, EnvState) or not isinstance(stored, dict):
+        return ()
+    return tuple(f for f in DERIVED_ENV_FIELDS if getattr(env, f) is not None and stored.get(f) is None)
+
+
+def _without_env_fields(tree: Any, fields: tuple[str, ...]) -> Any:
+    """A runner (or its untyped layout) whose env state has ``fields`` set to ``None``."""
+    env = tree["env_state"] if isinstance(tree, dict) else tree.env_state
+    env = env.replace(**dict.fromkeys(fields))
+    return {**tree, "env_state": env} if isinstance(tree, dict) else tree.replace(env_state=env)
+
+
+def _derive_env_fields(runner: Any, fields: tuple[str, ...]) -> Any:
+    """``runner`` with the env state's ``fields`` derived: ``moves`` from the observations
+    (``FactoredObservation.moves``), ``neighbourhood`` looked up from the positions."""
+    if not fields:
+        return runner
+    env = runner.env_state
+    found = {}
+    if "moves" in fields:
+        found["moves"] = runner.obs.moves
+    if "neighbourhood" in fields:
+        lead, n = env.positions.shape[:-2], env.positions.shape[-2]
+        near = jax.jit(jax.vmap(factored.Neighbourhood.of))(env.positions.reshape((-1, n, 3)))
+        found["neighbourhood"] = jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), near)
+    return runner.replace(env_state=env.replace(**found))
 
 
 def restore_numpy(manager: ocp.CheckpointManager, step: int, item: str) -> Any:

@@ -69,6 +69,25 @@ def test_a_checkpoint_of_the_untyped_runner_still_restores(tmp_path):
     chex.assert_trees_all_equal(restored, runner)
 
 
+def test_a_checkpoint_saved_before_env_states_carried_their_words_still_restores(tmp_path):
+    """A factored env's runner saved without ``EnvState.moves`` and ``neighbourhood`` (as code
+    before them wrote it) restores with both derived: equal to the runner that carries them."""
+    import envs
+    from reconfig.core import generate
+    from train.runner import Runner
+
+    env = envs.from_suite(generate.make_suite("scramble", 6, 2, seed=1, depth=3, bounds=3), actions="factored")
+    keys = jax.random.split(jax.random.PRNGKey(0), 6).reshape(2, 3, 2)  # seeds x envs
+    state, ts = jax.jit(jax.vmap(jax.vmap(env.reset)))(keys)
+    runner = Runner({"actor": jnp.arange(3.0)}, {}, state, ts.observation, RunningEpisodes.create(3),
+                    jax.random.PRNGKey(1), jnp.int32(2), {})
+    ckpt = Checkpointer(tmp_path / "run")
+    ckpt.save(1, runner.replace(env_state=state.replace(moves=None, neighbourhood=None)), {"params": runner.params})
+    restored = ckpt.restore(1, runner)
+    ckpt.close()
+    chex.assert_trees_all_equal(restored, runner)
+
+
 def _params(run_dir):
     return load_policy(run_dir)[1]["params"]
 
