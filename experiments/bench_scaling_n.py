@@ -250,8 +250,8 @@ def plot_env(rows, path) -> None:
             ax2.loglog([r["n"] for r in sel], [r["mask_bytes"] for r in sel], "o-", label=f"{form} mask")
         if sel and "obs_bytes" in sel[0] and not form.startswith("env-dense"):
             ax2.loglog([r["n"] for r in sel], [r["obs_bytes"] for r in sel], "^:", label=f"{form} observation")
-    sel = _one_per_n([r for r in rows if r["form"] == "factored"] or rows)
-    ax2.loglog([r["n"] for r in sel], [r["state_bytes"] for r in sel], "s--", label="env state")
+        if sel and (form.startswith("factored") or form.startswith("env")) and not form.startswith("env-dense"):
+            ax2.loglog([r["n"] for r in sel], [r["state_bytes"] for r in sel], "s--", label=f"{form} state")
     ax1.set(xlabel="modules N", ylabel="env steps / s", title="random legal steps (mask every step)")
     ax2.set(xlabel="modules N", ylabel="bytes per env", title="memory per env")
     ns = sorted({r["n"] for r in rows})

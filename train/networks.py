@@ -219,6 +219,18 @@ class PairwiseHead(nn.Module):
         return nn.Dense(1)(x)[..., 0].reshape(-1)
 
 
+class GeometryScore(nn.Module):
+    """``nn.Dense(1)`` of the action geometry's features stacked on a last axis, as a weighted
+    sum of the feature arrays instead: the same parameters (``kernel`` (F, 1), ``bias`` (1,)) and
+    values, without the (..., F) array (XLA built it and ran a matrix product of inner size F)."""
+
+    @nn.compact
+    def __call__(self, features):
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), (len(features), 1))
+        bias = self.param("bias", nn.initializers.zeros_init(), (1,))
+        return sum(kernel[f, 0] * x for f, x in enumerate(features)) + bias[0]
+
+
 class FactoredHead(nn.Module):
     """The factorised policy (``[network] head = "factored"``): logits of the module i to move
     from h_i, and of its target (j, k, r) by a bilinear form of h_i with h_j plus face and roll
@@ -238,8 +250,8 @@ class FactoredHead(nn.Module):
         face = self.param("face", nn.initializers.normal(0.1), (6, self.width))
         roll = self.param("roll", nn.initializers.normal(0.1), (4, self.width))[:n_rolls]
         key = nn.Dense(self.width)(h)[:, None, None, :] + face[None, :, None, :] + roll[None, None, :, :]
-        geo = jnp.stack([geometry[k] for k in ("goal", "closer", "satisfied", "blocking")], axis=-1)
-        target = jnp.einsum("iw,jkrw->ijkr", query, key) / jnp.sqrt(self.width) + nn.Dense(1)(geo)[..., 0]
+        geo = GeometryScore(name="Dense_4")([geometry[k] for k in ("goal", "closer", "satisfied", "blocking")])
+        target = jnp.einsum("iw,jkrw->ijkr", query, key) / jnp.sqrt(self.width) + geo
         rows = mask.reshape(n, -1)  # [i]: module i's targets
         log_module = jax.nn.log_softmax(masked_logits(module, jnp.any(rows, axis=1)))
         log_target = jax.nn.log_softmax(masked_logits(target.reshape(n, -1), rows), axis=1)

@@ -3,7 +3,10 @@ distribution over the legal (module, target) pairs, trained by BC then PPO and c
 
 from __future__ import annotations
 
+import chex
+import flax.linen as nn
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from train_helpers import tiny_config, tiny_suite
@@ -13,7 +16,7 @@ from reconfig.core import generate
 from reconfig.core.task import load_suite
 from train import loop
 from train.config import ConfigError, NetworkConfig
-from train.networks import env_spec, make_actor_critic
+from train.networks import GeometryScore, env_spec, make_actor_critic
 from train.policy import Policy
 
 
@@ -57,3 +60,23 @@ def test_the_factored_head_needs_the_attention_network_and_a_policy_algorithm(tm
             tiny_config(suite, tmp_path, network=network, algo=algo)
     with pytest.raises(ConfigError, match="env.actions: must be one of dense, factored"):
         tiny_config(suite, tmp_path, env={"actions": "sparse"})
+
+
+def test_the_geometry_score_is_a_dense_layer_of_the_stacked_features():
+    """``GeometryScore`` named like the ``nn.Dense(1)`` it replaced: the same parameters at init
+    (so checkpoints of the factored head load) and the same outputs to float rounding."""
+    class Stacked(nn.Module):
+        @nn.compact
+        def __call__(self, features):
+            return nn.Dense(1)(jnp.stack(features, axis=-1))[..., 0]
+
+    class Summed(nn.Module):
+        @nn.compact
+        def __call__(self, features):
+            return GeometryScore(name="Dense_0")(features)
+
+    features = [jax.random.normal(jax.random.key(f), (5, 5, 6, 2)) for f in range(4)]
+    stacked, summed = Stacked().init(jax.random.key(0), features), Summed().init(jax.random.key(0), features)
+    chex.assert_trees_all_equal(stacked, summed)
+    params = jax.tree.map(lambda x: x + 0.3, stacked)
+    np.testing.assert_allclose(Summed().apply(params, features), Stacked().apply(params, features), rtol=1e-6, atol=1e-6)

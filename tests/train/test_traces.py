@@ -17,9 +17,9 @@ def test_the_costliest_ops_of_a_traced_program_are_listed_with_their_source(tmp_
     """A program whose matrix products dominate: they head the list, counted once a run, named
     by the JAX op and the source line that traced them; the shares are of the ops' sum (no
     profiler or executor spans among them), and the time by source line adds up to it."""
-    x = jnp.ones((384, 384))
+    x = jnp.ones((512, 512))  # two products of 2 * 512^3 flops against one add of 512^2: the products lead
     line = sys._getframe().f_lineno + 1
-    run = jax.jit(lambda a: jnp.tanh(a @ a) @ a + 1.0).lower(x).compile()
+    run = jax.jit(lambda a: (a @ a) @ a + 1.0).lower(x).compile()
     jax.block_until_ready(run(x))
     kernels = traces.traced(run, (x,), tmp_path)
     assert kernels and all(k["ms"] > 0 and k["count"] >= 1 for k in kernels)
