@@ -21,7 +21,9 @@ where it failed, ``--plan-seconds`` each); the rows then count replans and goals
 ``--arm-aware`` the first plan is greedy over the arm-feasible moves too (``planners.arm_replanner``:
 the moves the feasibility mask keeps or one relay gets through), not pure greedy; the rows give
 the planning time of the first plans (``plan_s``). ``per_task`` keeps each task's replans
-(``replan_events``: where, status, planning time, the forbidden set that gave the plan).
+(``replan_events``: where, status, planning time, the forbidden set that gave the plan). A
+task's first plan and its replans share what the arm-aware model found about states and moves
+(``feasibility.ArmVerdicts``).
 With ``--fallback-seconds`` a task with no arm-aware first plan is planned by ``--fallback``
 (``unconfirmed``: arm-aware greedy without the handling's check of each move it commits to, the
 default; ``plain``: plain greedy) and that plan executed, replanned around as above (listed in
@@ -45,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchlib import git_commit  # noqa: E402
 
 from reconfig.arm import handling  # noqa: E402
+from reconfig.arm.feasibility import ArmVerdicts  # noqa: E402
 from reconfig.arm.motion import executed_actions  # noqa: E402
 from reconfig.arm.motion import replans as motion_replans  # noqa: E402
 from reconfig.commands import planners
@@ -132,9 +135,13 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
     physics, per_task, tried, taken, no_plan, fallbacks = [], [], 0, 0, [], []
-    replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds))
-    first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds)) if arm_aware
-                  else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
+    # the first plan and the replans of a task share the arm's verdicts (feasibility.ArmVerdicts:
+    # a replan's tries and the states the first plan went through ask the same moves)
+    verdicts = ArmVerdicts()
+    replanner = None if replan is None else planners.arm_replanner(planners.search_of(replan, time_budget=plan_seconds),
+                                                                   verdicts=verdicts)
+    first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds), verdicts=verdicts)
+                  if arm_aware else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
     for entry in entries[start:]:
         if taken >= limit:
             break

@@ -163,6 +163,52 @@ _FACE_TOWARD = lattice.BODY_FACE.tolist()
 _ROLL = lattice.ROLL.tolist()
 
 
+class ArmVerdicts:
+    """What ``ArmAwareModel`` computes about states and moves that does not depend on its
+    ``forbidden`` set or on its search, kept for the models of later searches of the same task
+    (``planners.arm_replanner``: a replan's tries, the replans after it and the first plan):
+    ``handling.plans`` verdicts (``plans``), ``relayed`` verdicts, feasibility masks and the
+    structures' ``transfer.Scenes``. Each is the same pure function of the same state and move
+    (the move model's cell codes, which depend only on the task's bounds), so a model that
+    takes a kept one decides as one that computes it. Where a replan starts on the first
+    plan's path, greedy asks most of its moves again (heldout-n64 task 13). The masks and
+    relay verdicts are dropped when they exceed ``MAX_MASKS`` and ``MAX_RELAYED``. The verdicts
+    hold for one task's rules, goal and bounds: ``bind`` empties the store for a model of
+    another task (the start may differ: a replan's task starts where the arm failed)."""
+
+    MAX_MASKS = 2048
+    MAX_RELAYED = 1 << 16
+
+    def __init__(self):
+        self._task = None
+        self.plans: dict[tuple, bool] = {}
+        self.relayed: dict[tuple, bool] = _Bounded(self.MAX_RELAYED)
+        self.masks: dict[tuple, np.ndarray] = _Bounded(self.MAX_MASKS)
+        self.scenes = Scenes()
+
+    def bind(self, task: Task) -> ArmVerdicts:
+        """The store for a model of ``task``: emptied first if its last task differs in anything
+        but the start (name, bounds, rolls, types, modules' types, goal)."""
+        what = (task.name, task.bounds, task.roll_actions, tuple(task.types.items()), task.module_types, task.goal)
+        if what != self._task:
+            self.__init__()
+            self._task = what
+        return self
+
+
+class _Bounded(dict):
+    """A dict emptied when an insertion would take it past ``size`` entries."""
+
+    def __init__(self, size: int):
+        super().__init__()
+        self.size = size
+
+    def __setitem__(self, key, value):
+        if key not in self and len(self) >= self.size:
+            self.clear()
+        super().__setitem__(key, value)
+
+
 class ArmAwareModel(MoveModel):
     """The search planners' move model with only arm-feasible moves: a successor (module, target
     cell, facing) is kept when ``feasibility_mask`` keeps one of its actions (anchors and rolls
@@ -193,16 +239,18 @@ class ArmAwareModel(MoveModel):
     CONFIRM_DIRECT_ABOVE = 16
 
     def __init__(self, task: Task, forbidden: set | frozenset = frozenset(), relays: bool = True,
-                 confirm: bool = True):
+                 confirm: bool = True, verdicts: ArmVerdicts | None = None):
         super().__init__(task)
         self.forbidden = forbidden
         self.relays = relays
         self.confirm = confirm
+        self.verdicts = (ArmVerdicts() if verdicts is None else verdicts).bind(task)
         self._confirmed: dict[tuple, bool] = {}
-        self._scenes = Scenes()
+        self._scenes = self.verdicts.scenes
         self._rejected: set[tuple] = set()
-        self._relayed: dict[tuple, bool] = {}
-        self._masks: dict[tuple, np.ndarray] = {}
+        self._relayed = self.verdicts.relayed
+        self._masks = self.verdicts.masks
+        self._kept_plans = self.verdicts.plans
         self._reach: dict[tuple, StateReach] = {}
         self._index: dict[tuple, set] = {}
         self._sites: dict[tuple, set] = {}
@@ -303,8 +351,6 @@ class ArmAwareModel(MoveModel):
         key = (cells, rotations, action)
         verdict = self._relayed.get(key)
         if verdict is None:
-            if len(self._relayed) >= 16 * self.CACHED_STATES:
-                self._relayed.clear()
             before = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
             here = self.state_reach(cells, rotations)
             surf_without = self._scenes.of(before).without(action[0])[0]
@@ -334,10 +380,18 @@ class ArmAwareModel(MoveModel):
         if verdict is None:
             state = rules.State(self.positions(cells), np.asarray(rotations, dtype=np.int64))
             site = handling.move_site(self, state, action)
-            verdict = site not in self._rejected and handling.plans(self.task, state, action, self._scenes)
+            verdict = site not in self._rejected and self._plans(state, key)
             if not verdict:
                 self._rejected.add(site)
             self._confirmed[key] = verdict
+        return verdict
+
+    def _plans(self, state: rules.State, key: tuple) -> bool:
+        """``handling.plans`` of the move ``key`` (cells, rotations, action) from ``state``, kept
+        in ``verdicts`` (as it was bound to this model's task)."""
+        verdict = self._kept_plans.get(key)
+        if verdict is None:
+            verdict = self._kept_plans[key] = handling.plans(self.task, state, key[2], self._scenes)
         return verdict
 
     def _resolve(self, cells, rotations, item, kept) -> tuple | None:
@@ -373,9 +427,15 @@ class ArmAwareModel(MoveModel):
 
     def successors(self, cells, rotations, wanted=None):
         """As ``MoveModel.successors`` (``wanted`` as in ``moves``), restricted to arm-feasible,
-        not forbidden moves."""
-        mask = self.arm_mask(cells, rotations)
-        kept = lambda a: bool(mask[a])  # noqa: E731
+        not forbidden moves: checked by the state's JAX mask (``arm_mask``) where every move is
+        wanted, else (greedy asks only the moves that may lower its score) one move at a time
+        by its ``StateReach``, which equals the mask at every action (tested at N = 64 too) and
+        spares the whole mask (about a second a state at N = 64)."""
+        if wanted is None:
+            mask = self.arm_mask(cells, rotations)
+            kept = lambda a: bool(mask[a])  # noqa: E731
+        else:
+            kept = self.state_reach(cells, rotations).feasible
         for item in self.candidates(cells, rotations, wanted):
             item = self._resolve(cells, rotations, item, kept)
             if item is not None:

@@ -29,13 +29,29 @@ from reconfig.core.task import Task
 MAX_REACH_RELAYS = 6
 
 
+def move_model(task: Task) -> MoveModel:
+    """The ``MoveModel`` of ``task``, kept for the last ``_KEPT_MODELS`` tasks (by identity): its
+    neighbour codes and immovable-module memo fill as it is used, and ``relay_actions`` asks it
+    of every move it relays, from the same few structures."""
+    entry = _MODELS.get(id(task))
+    if entry is None or entry[0] is not task:
+        if len(_MODELS) >= _KEPT_MODELS:
+            del _MODELS[next(iter(_MODELS))]
+        entry = _MODELS[id(task)] = (task, MoveModel(task))
+    return entry[1]
+
+
+_KEPT_MODELS = 8
+_MODELS: dict[int, tuple[Task, MoveModel]] = {}
+
+
 def relay_actions(task: Task, before: rules.State, action, carry_cells, surf_without) -> tuple[list, list]:
     """Legal moves that put module ``i`` down first: on a free cell of the A* face path, farthest
     first; then (at most ``MAX_REACH_RELAYS``) on other free cells within the arm's reach of its
     cell, nearest the target face on the surface map first."""
     i, j, k, _r = action
     n = task.n_modules
-    model = MoveModel(task)
+    model = move_model(task)
     codes = tuple(model.encode(p) for p in before.positions)
     # the cells i may move to: a move's legality depends on its target cell, not on its anchor
     legal = {model.decode(t) for _i, t, _anchors in model.moves(codes, lambda m: None if m == i else ())}

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 
 import numpy as np
 
@@ -201,25 +200,65 @@ def solve_path(targets, q_start) -> tuple[np.ndarray | None, str | None, int]:
     turns) nearest the previous sample, starting from ``q_start``.
 
     Returns ``(q, None, M)`` or ``(None, reason, m)`` for the first sample ``m`` with no branch.
+    The choice at a sample depends on the one before, but only through which branch and which
+    roll turns it takes, so it is found over all samples at once (``_settle``) and equals the
+    sample-by-sample choice exactly.
     """
-    q_prev = [float(x) for x in q_start]
-    solutions, valid, reason = inverse_kinematics_batch(targets, q1_hint=q_prev[0])
-    out = np.empty((len(solutions), 5))
-    branches, valid = solutions.tolist(), valid.tolist()
-    for m in range(len(solutions)):
-        if reason[m]:
-            return None, REASONS[reason[m]], m
-        best, gap = None, math.inf
-        for q, ok in zip(branches[m], valid[m]):
-            if ok:  # as ``shift_rolls``, in floats: the per-sample arrays cost more than the arithmetic
-                for a, low, high in _ROLL_LIMITS:
-                    shifted = q[a] + _TURN * round((q_prev[a] - q[a]) / _TURN)
-                    q[a] = shifted - _TURN if shifted > high else shifted + _TURN if shifted < low else shifted
-                d = max(abs(x - y) for x, y in zip(q, q_prev))
-                if d < gap:
-                    best, gap = q, d
-        out[m] = q_prev = best
-    return out, None, len(solutions)
+    q_start = np.asarray(q_start, dtype=np.float64)
+    solutions, valid, reason = inverse_kinematics_batch(targets, q1_hint=float(q_start[0]))
+    bad = np.flatnonzero(reason)
+    if len(bad):
+        return None, REASONS[reason[bad[0]]], int(bad[0])
+    return _settle(solutions, valid, q_start), None, len(solutions)
+
+
+def _nearest(solutions, valid, prev) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample (K,): the valid branch of ``solutions`` (K, 4, 5), rolls shifted by whole turns
+    within the limits to lie nearest ``prev`` (K, 5), that is nearest ``prev`` (max joint
+    difference; the first of equals), as ``shift_rolls`` and an argmin give it: (K, 5) and the
+    branch indices (K,)."""
+    q = solutions.copy()
+    for a, low, high in _ROLL_LIMITS:
+        q[..., a] = _within(q[..., a] + _TURN * np.round((prev[:, None, a] - q[..., a]) / _TURN), low, high)
+    branch = np.argmin(np.where(valid, np.abs(q - prev[:, None]).max(axis=-1), np.inf), axis=1)
+    return q[np.arange(len(q)), branch], branch
+
+
+def _within(shifted, low: float, high: float):
+    """Roll angles shifted by whole turns back within ``[low, high]`` where one turn too far."""
+    return np.where(shifted > high, shifted - _TURN, np.where(shifted < low, shifted + _TURN, shifted))
+
+
+def _settle(solutions, valid, q_start) -> np.ndarray:
+    """The sample-by-sample choice of ``solve_path`` (every sample has a valid branch), in rounds
+    over all samples at once. From the first sample ``s`` whose predecessor is known, a round
+    guesses the rest of the path: ``s``'s nearest branch (``_nearest``), then the same branch on,
+    its rolls unwrapped from sample to sample. It then chooses every later sample's nearest
+    branch to its guessed predecessor. Up to the first choice that differs from its guess, the
+    guesses are the sample-by-sample choices (each follows from the one before, the first from a
+    known one), and that choice is one too (its predecessor is). A round costs a few array
+    operations; a path takes one more round per change of branch or roll turn the guess missed
+    (the lines are smooth: few)."""
+    m = len(solutions)
+    out = np.empty((m, 5))
+    done, prev = 0, q_start
+    while done < m:
+        first, branch = _nearest(solutions[done:done + 1], valid[done:done + 1], prev[None])
+        out[done] = first[0]
+        rest = solutions[done:, branch[0]]
+        guess = rest.copy()
+        for a, low, high in _ROLL_LIMITS:
+            turns = np.round((first[0, a] - rest[0, a]) / _TURN) + np.concatenate(
+                [[0.0], np.cumsum(np.round((rest[:-1, a] - rest[1:, a]) / _TURN))])
+            guess[:, a] = _within(rest[:, a] + _TURN * turns, low, high)
+        guess[0] = first[0]
+        chosen, _ = _nearest(solutions[done + 1:], valid[done + 1:], guess[:-1])
+        differs = np.flatnonzero(np.any(chosen != guess[1:], axis=1))
+        k = len(chosen) if not len(differs) else int(differs[0]) + 1
+        out[done + 1:done + 1 + k] = chosen[:k]
+        done += 1 + k
+        prev = out[done - 1]
+    return out
 
 
 _TURN = 2 * np.pi

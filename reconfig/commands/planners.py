@@ -39,15 +39,20 @@ def search_of(name: str, **options) -> Callable[..., PlanResult]:
 
 
 def arm_replanner(search: Callable[..., PlanResult], relays: bool = True,
-                  confirm: bool = True) -> Callable[[Task, set], PlanResult]:
+                  confirm: bool = True, verdicts=None) -> Callable[[Task, set], PlanResult]:
     """``handling.execute_plan``'s ``replan``: ``search`` over the moves of
     ``feasibility.ArmAwareModel`` (arm-feasible, not forbidden; ``relays``: also the moves one
     relay gets through, for a handling that relays; without ``confirm``, no move committed to
     is checked by the handling's transfer planning: the mask and relay checks only, several
-    times cheaper at N = 64 and less often executable)."""
-    from reconfig.arm.feasibility import ArmAwareModel
+    times cheaper at N = 64 and less often executable). Every call's model shares one
+    ``feasibility.ArmVerdicts`` (``verdicts``, made if None): the tries of a replan, the
+    replans of a task and, where the caller passes the same one, its first plan ask many of the
+    same moves. One replanner serves one task (its goal and bounds)."""
+    from reconfig.arm.feasibility import ArmAwareModel, ArmVerdicts
 
-    return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden, relays, confirm))
+    verdicts = ArmVerdicts() if verdicts is None else verdicts
+    return lambda here, forbidden=frozenset(): search(here, model=ArmAwareModel(here, forbidden, relays, confirm,
+                                                                             verdicts))
 
 
 def plan_arm_aware(task: Task, search: Callable[..., PlanResult]) -> PlanResult:

@@ -652,3 +652,114 @@ def test_greedy_s_lookahead_skips_the_state_a_rejected_move_leads_to():
     model = RejectingWhileHeld(task)
     plan = confirmed_greedy_plan(task, model)
     assert plan.actions[0][0] == 10 and [a[0] for a in plan.actions].count(9) == 1
+
+
+def test_an_arm_replanner_s_searches_share_the_handling_s_verdicts(monkeypatch):
+    # planners.arm_replanner's models share one feasibility.ArmVerdicts: a replan's later tries
+    # and later replans take handling.plans' verdicts of the moves asked before and ask each
+    # move once (heldout-n64 task 13: a replan after move 18 asks greedy's moves from the first
+    # plan's states again); the plans are those of models that ask everything anew
+    monkeypatch.setattr(feasibility.ArmAwareModel, "CONFIRM_DIRECT_ABOVE", 0)  # every committed move asked
+    task = generate.scrambled_task(1, 6, 4).task
+    asked = []
+    real = handling.plans
+
+    def plans(task_, state, action, scenes=None):
+        asked.append((state.positions.tobytes(), state.rotations.tobytes(), tuple(action)))
+        return real(task_, state, action, scenes)
+
+    monkeypatch.setattr(handling, "plans", plans)
+    replan = planners.arm_replanner(planners.search_of("greedy"))
+    first = replan(task)
+    n = len(asked)
+    assert first.solved and n > 0
+    forbidden = {handling.move_edge(MoveModel(task), rules.State.of(task), first.actions[0])}
+    tries = [replan(task), replan(task, forbidden)]
+    state = rules.apply(task, rules.State.of(task), first.actions[0])
+    here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
+    later = replan(here)
+    assert len(asked) == len(set(asked))  # each move asked once over the four searches
+    fresh = [greedy(task, model=feasibility.ArmAwareModel(task)),
+             greedy(task, model=feasibility.ArmAwareModel(task, forbidden)),
+             greedy(here, model=feasibility.ArmAwareModel(here))]
+    assert len(asked) > len(set(asked))  # new models ask again
+    for kept, anew in zip([first] + tries + [later], fresh[:1] + fresh[:2] + fresh[2:]):
+        assert kept.status == anew.status and kept.actions == anew.actions
+    assert tries[0].actions == first.actions and tries[1].actions != first.actions
+    verdicts = feasibility.ArmVerdicts()
+    verdicts.bind(task).plans["x"] = True
+    assert verdicts.bind(here).plans == {"x": True}  # a replan's task: another start only
+    assert verdicts.bind(line_task(6)).plans == {}
+
+
+def test_relays_take_one_move_model_per_task():
+    # handling.relay_actions asks the legal cells of every relayed move of the task's MoveModel,
+    # kept per task (its neighbour codes and memo fill as it is used), not a new one per call
+    task = line_task(9)
+    model = handling.move_model(task)
+    assert handling.move_model(task) is model and isinstance(model, MoveModel)
+    other = line_task(9)
+    assert handling.move_model(other) is not model and handling.move_model(task) is model
+    state = rules.State.of(task)
+    before = len(model.neighbours)
+    path, reach = handling.relays(task, state, (8, 0, 2, 0))
+    assert path + reach and len(model.neighbours) > before
+
+
+class MaskEverywhere(feasibility.ArmAwareModel):
+    """``ArmAwareModel`` as it was: ``successors`` checks every move by the state's JAX mask."""
+
+    def successors(self, cells, rotations, wanted=None):
+        mask = self.arm_mask(cells, rotations)
+        for item in self.candidates(cells, rotations, wanted):
+            item = self._resolve(cells, rotations, item, lambda a: bool(mask[a]))
+            if item is not None:
+                yield item
+
+
+@pytest.mark.parametrize("seed, n, depth, roll", [(1, 6, 4, False), (0, 12, 6, False), (3, 5, 3, True)])
+def test_greedy_checks_the_moves_it_wants_by_state_reach_without_the_whole_mask(seed, n, depth, roll):
+    # greedy asks successors of the moves that may lower h only: ArmAwareModel checks them one at
+    # a time (StateReach), computing no JAX mask; same plans, expansions and moves generated
+    task = generate.scrambled_task(seed, n, depth, roll_actions=roll).task
+    model = feasibility.ArmAwareModel(task)
+    lazy, eager = greedy(task, model=model), greedy(task, model=MaskEverywhere(task))
+    assert lazy.solved and (lazy.actions, lazy.nodes, lazy.generated) == (eager.actions, eager.nodes, eager.generated)
+    assert not model.verdicts.masks
+    cells, rots = model.start()
+    assert list(model.successors(cells, rots)) == list(MaskEverywhere(task).successors(cells, rots))
+    assert model.verdicts.masks  # every move wanted: the mask
+
+
+def _task13_states():
+    """heldout-n64 task 13 and the distinct states of tests/arm/data/plans_verdicts_n64_task13.json,
+    and those after 0, 10, 20 and 30 moves of greedy_n64_task13_first40.json."""
+    import json
+    from pathlib import Path
+
+    from reconfig.core.task import load_suite
+
+    here = Path(__file__).parent / "data"
+    data = json.loads((here / "plans_verdicts_n64_task13.json").read_text())
+    task = load_suite(f"experiments/suites/{data['suite']}.json")[1][data["task"]].task
+    states = {(tuple(map(tuple, m["positions"])), tuple(m["rotations"])) for m in data["moves"]}
+    state = rules.State.of(task)
+    for step, action in enumerate(json.loads((here / "greedy_n64_task13_first40.json").read_text())["actions"]):
+        if step % 10 == 0:
+            states.add((tuple(map(tuple, state.positions.tolist())), tuple(state.rotations.tolist())))
+        state = rules.apply(task, state, action)
+    return task, sorted(states)
+
+
+@pytest.mark.slow
+def test_state_reach_equals_the_jax_mask_at_every_action_on_heldout_n64_states():
+    # what lets greedy's successors use StateReach at N = 64: equal to the mask at all 24,576
+    # actions of each of task 13's recorded states
+    task, states = _task13_states()
+    assert len(states) >= 6
+    for positions, rotations in states:
+        mask = np.asarray(MASK(np.array(positions), np.array(rotations), 1)).reshape(64, 64, 6, 1)
+        reach = feasibility.StateReach(np.array(positions), np.array(rotations))
+        got = np.array([reach.feasible(a) for a in np.ndindex(mask.shape)]).reshape(mask.shape)
+        np.testing.assert_array_equal(got, mask)
+        assert 0 < mask.sum() < mask.size

@@ -129,3 +129,79 @@ def test_solve_path_picks_what_shift_rolls_picks():
         shifted = kin.shift_rolls(solutions[s][valid[s]], prev)
         prev = shifted[np.argmin(np.abs(shifted - prev).max(axis=1))]
         np.testing.assert_array_equal(q[s], prev)
+
+
+def _per_sample(solutions, valid, q_start):
+    """solve_path's choice sample by sample, as it was written before ``kin._settle``: in floats,
+    each sample's valid branches shifted by whole roll turns nearest the previous choice."""
+    import math
+
+    q_prev = [float(x) for x in q_start]
+    out = np.empty((len(solutions), 5))
+    branches, valid = solutions.tolist(), valid.tolist()
+    for m in range(len(solutions)):
+        best, gap = None, math.inf
+        for q, ok in zip(branches[m], valid[m]):
+            if ok:
+                for a, low, high in kin._ROLL_LIMITS:
+                    shifted = q[a] + kin._TURN * round((q_prev[a] - q[a]) / kin._TURN)
+                    q[a] = shifted - kin._TURN if shifted > high else shifted + kin._TURN if shifted < low else shifted
+                d = max(abs(x - y) for x, y in zip(q, q_prev))
+                if d < gap:
+                    best, gap = q, d
+        out[m] = q_prev = best
+    return out
+
+
+def _reachable_paths(rng, count, m, drift, noise):
+    """``count`` IK batches (solutions, valid, q_start) of ``m`` poses, every pose reachable:
+    joint paths drifting by up to ``drift`` rad, with Gaussian ``noise`` (jumps between branches)."""
+    lo, hi = kin.JOINT_LIMITS[:, 0], kin.JOINT_LIMITS[:, 1]
+    out = []
+    while len(out) < count:
+        q0 = rng.uniform(lo, hi)
+        qs = q0 + np.linspace(0, 1, m)[:, None] * rng.uniform(-drift, drift, 5) + rng.normal(0, noise, (m, 5))
+        start = q0 if len(out) % 2 else rng.uniform(lo, hi)
+        solutions, valid, reason = kin.inverse_kinematics_batch(kin.forward_kinematics(qs), q1_hint=float(start[0]))
+        if not reason.any():
+            out.append((solutions, valid, start))
+    return out
+
+
+def test_solve_path_over_all_samples_equals_the_sample_by_sample_choice():
+    # kin._settle (rounds over all samples) against the per-sample loop it replaced: bit for bit,
+    # on smooth lines, long roll drifts (turn changes, limits) and noisy paths (branch changes)
+    rng = np.random.default_rng(7)
+    rounds = []
+    original = kin._nearest
+
+    def counted(*args):
+        rounds.append(1)
+        return original(*args)
+
+    for drift, noise in ((0.5, 0.0), (12.0, 0.0), (1.0, 0.4), (6.0, 0.2)):
+        for solutions, valid, start in _reachable_paths(rng, 60, int(rng.integers(2, 160)), drift, noise):
+            kin._nearest = counted
+            try:
+                got = kin._settle(solutions, valid, start)
+            finally:
+                kin._nearest = original
+            np.testing.assert_array_equal(got, _per_sample(solutions, valid, start))
+    assert len(rounds) > 2 * 240  # some paths took more than one round
+    poses = kin.forward_kinematics(np.zeros((3, 5)))
+    poses[1, :3, 3] = [0.0, 0.0, 7.0]
+    assert kin.solve_path(poses, np.zeros(5)) == (None, kin.REASONS[2], 1)
+
+
+def test_solve_path_over_all_samples_is_faster_than_sample_by_sample():
+    # the 129-sample lines of trajectory.cartesian_segment: 4-5x on an idle core, asked >= 2x
+    import time
+
+    data = _reachable_paths(np.random.default_rng(8), 100, 129, 0.5, 0.0)
+    best = {}
+    for name, fn in (("loop", _per_sample), ("settle", kin._settle)) * 3:
+        start = time.perf_counter()
+        for d in data:
+            fn(*d)
+        best[name] = min(best.get(name, np.inf), time.perf_counter() - start)
+    assert best["loop"] > 2 * best["settle"], best
