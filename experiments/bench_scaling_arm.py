@@ -3,7 +3,7 @@
 
     python experiments/bench_scaling_arm.py [--suites heldout-n8 heldout-n16 heldout-n32 heldout-n64]
         [--limit 2] [--start 0] [--plan-seconds 60] [--dt 0.05] [--replan greedy] [--arm-aware]
-        [--fallback-seconds S] [--fallback unconfirmed|plain]
+        [--fallback-seconds S] [--fallback unconfirmed|plain] [--replan-fallback-seconds S]
         [--out out/bench/scaling_arm.json]
 
 Per suite (the first ``--limit`` tasks from ``--start``; a task greedy finds no first plan for
@@ -27,7 +27,9 @@ task's first plan and its replans share what the arm-aware model found about sta
 With ``--fallback-seconds`` a task with no arm-aware first plan is planned by ``--fallback``
 (``unconfirmed``: arm-aware greedy without the handling's check of each move it commits to, the
 default; ``plain``: plain greedy) and that plan executed, replanned around as above (listed in
-``fallbacks``; its row's ``fallback``).
+``fallbacks``; its row's ``fallback``). With ``--replan-fallback-seconds`` a replan that no
+forbidden set plans is asked of ``unconfirmed`` greedy (every entry forbidden; the try's set
+``fallback``).
 ``--suites`` takes names in experiments/suites or paths ending in .json. Prints a table and
 writes JSON.
 """
@@ -124,13 +126,16 @@ def suite_path(name: str) -> Path:
 
 
 def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: int = 0, replan: str | None = None,
-                arm_aware: bool = False, fallback_seconds: float | None = None, fallback: str = "unconfirmed") -> dict:
+                arm_aware: bool = False, fallback_seconds: float | None = None, fallback: str = "unconfirmed",
+                replan_fallback_seconds: float | None = None) -> dict:
     """The suite's row: tasks ``start`` on until ``limit`` were planned (a task without a first
     plan counts toward ``limit`` and gets its ``per_task`` row, ``no_plan_row``). With
     ``arm_aware`` and ``fallback_seconds``, where the arm-aware first plan is not found, the
     ``fallback`` planner (``fallback_planner``, ``fallback_seconds``) plans the task and that plan
     is executed, the arm's failures replanned around as any (the row's ``fallback``; ``plan_s``
-    counts both planners)."""
+    counts both planners). With ``replan_fallback_seconds``, where no forbidden set gives a replan,
+    the ``unconfirmed`` planner (that budget, every entry forbidden) gives the rest
+    (``execute_plan``'s ``fallback``; the try's set is ``handling.FALLBACK``)."""
     _suite, entries = load_suite(suite_path(name))
     n = entries[0].task.n_modules
     reports, arm_s, done, sim_steps, sim_s, n_replans, goals, plan_s = [], 0.0, 0, 0, 0.0, 0, 0, 0.0
@@ -142,6 +147,8 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
                                                                    verdicts=verdicts)
     first_plan = (planners.arm_replanner(planners.search_of("greedy", time_budget=plan_seconds), verdicts=verdicts)
                   if arm_aware else lambda task: planners.plan(task, "greedy", time_budget=plan_seconds))
+    replan_fallback = (None if replan_fallback_seconds is None
+                       else fallback_planner("unconfirmed", replan_fallback_seconds))
     for entry in entries[start:]:
         if taken >= limit:
             break
@@ -164,7 +171,8 @@ def bench_suite(name: str, limit: int, plan_seconds: float, dt: float, start: in
         plan_s += first["plan_s"]
         done += 1
         start = time.perf_counter()
-        motion = handling.execute_plan(entry.task, actions, dt=dt, replan=replanner, progress=_progress)
+        motion = handling.execute_plan(entry.task, actions, dt=dt, replan=replanner, progress=_progress,
+                                       fallback=replan_fallback)
         arm_s += time.perf_counter() - start
         reports += motion.report
         task_replans = len(motion_replans(motion))
@@ -238,6 +246,9 @@ def main(argv=None) -> int:
     parser.add_argument("--fallback", choices=FALLBACKS, default="unconfirmed",
                         help="unconfirmed: greedy over the arm-feasible moves without the handling's check of "
                              "each move committed to; plain: greedy over every legal move")
+    parser.add_argument("--replan-fallback-seconds", type=float, default=None,
+                        help="with --replan: where no forbidden set gives a replan, plan the rest by arm-aware "
+                             "greedy without the handling's check of each move (this budget)")
     parser.add_argument("--out", default="out/bench/scaling_arm.json")
     args = parser.parse_args(argv)
     rows = []
@@ -245,7 +256,7 @@ def main(argv=None) -> int:
           f"{'s/executed':>10} {'geoms':>6} {'sim steps/s':>11} {'replans':>7} {'goals':>5}")
     for name in args.suites:
         r = bench_suite(name, args.limit, args.plan_seconds, args.dt, args.start, args.replan, args.arm_aware,
-                        args.fallback_seconds, args.fallback)
+                        args.fallback_seconds, args.fallback, args.replan_fallback_seconds)
         rows.append(r)
         frac = "-" if r["executable_fraction"] is None else f"{r['executable_fraction']:.0%}"
         per = "-" if r["arm_s_per_move"] is None else f"{r['arm_s_per_move']:.3f}"

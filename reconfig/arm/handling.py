@@ -322,6 +322,8 @@ def is_everywhere(entry) -> bool:
 
 #: The names of ``named_relaxations``' sets, in order (recorded by the ``replan`` event's ``tries``).
 RELAXATIONS = ("all", "no_everywhere", "no_sites")
+#: The name of ``execute_plan``'s fallback try in the ``replan`` event's ``tries`` (every entry forbidden).
+FALLBACK = "fallback"
 
 
 def named_relaxations(forbidden: set) -> list[tuple[str, set]]:
@@ -339,7 +341,7 @@ def named_relaxations(forbidden: set) -> list[tuple[str, set]]:
 
 
 def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, progress=None,
-                 replan=None, max_replans: int = 8) -> Motion:
+                 replan=None, max_replans: int = 8, fallback=None) -> Motion:
     """Turn a legal plan into a Motion; moves run in order. When one cannot be executed it is
     reported to ``progress`` and recorded by an ``unexecutable`` event; then, without ``replan``,
     execution stops there and the rest is reported as not attempted. With ``replan(task_here,
@@ -360,7 +362,9 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
     with fewer (``named_relaxations``: first without those that hold in every structure, then without
     any site entry); the event's ``tries`` lists each set asked (``named_relaxations``' name,
     its size, the planner's status, time and moves), ``status`` and ``planning_time`` are the
-    last try's. The bookkeeping is ``forbid_failed``. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
+    last try's. Where no set gives a plan, ``fallback`` (same signature, None: none) is asked
+    with every entry forbidden, a try named ``FALLBACK`` (``planners.arm_replanner`` without
+    ``confirm``: the handling judges the moves it gives, as any). The bookkeeping is ``forbid_failed``. ``report`` and ``positions`` follow the executed moves (and, after a stop, the
     failed one and the rest)."""
     check = rules.check_plan(task, actions)
     if check.bad_step is not None:
@@ -394,8 +398,9 @@ def execute_plan(task: Task, actions, dt: float = 0.05, max_relays: int = 2, pro
             forbid_failed(model, task, state, a, forbidden, failures)
             here = dataclasses.replace(task, positions=state.positions.copy(), rotations=state.rotations.copy())
             tries = []
-            for name, allowed in named_relaxations(forbidden):
-                result = replan(here, allowed)
+            asks = [(name, allowed, replan) for name, allowed in named_relaxations(forbidden)]
+            for name, allowed, planner in asks + ([] if fallback is None else [(FALLBACK, set(forbidden), fallback)]):
+                result = planner(here, allowed)
                 tries.append({"set": name, "forbidden": len(allowed), "status": result.status,
                               "planning_time": result.time_s, "moves": len(result.actions)})
                 if result.solved:

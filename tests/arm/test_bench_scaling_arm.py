@@ -80,3 +80,25 @@ def test_a_task_without_an_arm_aware_first_plan_falls_back_to_another_planner_s(
     # without the fallback the task has no first plan
     assert bench_scaling_arm.main(args[:-2]) == 0
     assert json.loads(out.read_text())["rows"][0]["no_first_plan"] == [name]
+
+
+def test_a_replan_no_forbidden_set_plans_falls_back_to_the_unconfirmed_planner(tmp_path):
+    # heldout-n64 task 13's second failure (move 57): no set gave a replan in its budget and the
+    # task stopped. With execute_plan's fallback (--replan-fallback-seconds), unconfirmed
+    # arm-aware greedy plans the rest with every entry forbidden, and the handling judges it
+    task, move = line_task(10), (9, 0, 2, 0)
+    none = planners.arm_replanner(planners.search_of("greedy", node_budget=0))  # plans nothing
+    kwargs = {"max_relays": 0, "replan": none}
+    stopped = handling.execute_plan(task, [move], **kwargs)
+    (row,) = bench_scaling_arm.replan_rows(stopped)
+    assert row["new_moves"] is None and [t["set"] for t in row["tries"]] == ["all", "no_sites"]
+    motion = handling.execute_plan(task, [move], fallback=bench_scaling_arm.fallback_planner("unconfirmed", 60), **kwargs)
+    row = bench_scaling_arm.replan_rows(motion)[0]
+    assert [t["set"] for t in row["tries"]] == ["all", "no_sites", handling.FALLBACK]
+    assert row["set"] == handling.FALLBACK and row["new_moves"] and row["tries"][-1]["forbidden"] == 2
+    assert motion.report[0]["executable"]  # the fallback's first move (its later ones need relays here)
+    out = tmp_path / "arm.json"
+    suite = tiny_suite(tmp_path, count=1)
+    assert bench_scaling_arm.main(["--suites", str(suite), "--limit", "1", "--replan", "greedy",
+                                   "--replan-fallback-seconds", "5", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["args"]["replan_fallback_seconds"] == 5
