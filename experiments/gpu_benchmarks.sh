@@ -9,7 +9,7 @@
 # ship16 / ship32 train the shipped policies (SIGINT at the limit keeps the last chunk's
 # checkpoint), then evaluate and install experiments/checkpoints/n16 / n32 and tar them to OUT.
 # factored: the pieces of the factored env step at N = 64 (look-up forms, R5, the step's move check
-# with and without the state's carried moves).
+# with and without the state's carried moves and neighbourhood).
 # dagger64: experiments/dagger.py from the shipped n64 policy on out/dagger/train-n64.json (made
 # by the command in BENCHMARKS "DAgger at N = 64"; carry out/dagger in), the rounds tarred to
 # OUT/dagger64.tgz; put that in out/dagger to go on from them in the next call. Planned on
@@ -51,8 +51,8 @@ stage() {
     scaling) set -- python experiments/bench_scaling.py --devices 1 2 4 8 --n 16 --batch 65536 \
            --out "$out/scaling.json" ;;
     scalingn) set -- python experiments/bench_scaling_n.py --preset gpu --out "$out/scaling_n.json" ;;
-    factored) set -- python experiments/profile_factored.py --n 64 --batch 65536 --only lookup_sorted lookup_compared \
-           cut_vertices action_legal words_allow parts env.step env.step_unobserved --out "$out/factored.json" ;;
+    factored) set -- python experiments/profile_factored.py --n 64 --batch 65536 --only neighbourhood.sorted \
+           neighbourhood.compared cut_vertices action_legal words_allow parts env.step env.step_unobserved --out "$out/factored.json" ;;
     scale64) set -- bash -c "timeout -k 20 -s INT $((limit * 3 / 4)) python -m reconfig train \
            --config experiments/scale-n64.toml --out runs/scale-n64; python experiments/bench_beam.py \
            --checkpoint runs/scale-n64 --suites experiments/suites/heldout-n64.json --widths 1 16 --samples 0 \

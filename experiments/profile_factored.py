@@ -9,12 +9,13 @@ structure of ``bench_scaling_n`` (a random typed polycube), a different walk per
 differ as they do in training (the R5 fixed points run until the batch's slowest lane is done).
 Pieces: ``neighbourhood`` (the look-ups and words the env uses), ``neighbourhood.FORM`` (by
 each of ``factored.LOOKUPS``: sort and binary search, or comparing with every module), ``cut_vertices`` (R5 of every module, the env's), ``cut_vertices.DTYPE`` (with each
-integer type that numbers N modules: ``factored.r5_dtypes``), ``separates`` (R5 of one module), ``parts`` (all the per-module words: the observation's masks), ``distance`` (the goal
+integer type that numbers N modules: ``factored.r5_dtypes``), ``separates`` (R5 of one module), ``parts`` (all the per-module words: the observation's masks), ``parts.carried`` (the same
+from the carried ``Neighbourhood``, as a step computes them: R5 and O(N) words), ``distance`` (the goal
 entries met), ``action_legal`` (the rule check of a state without its moves), ``words_allow``
 (the check against the carried ``MoveWords``), ``random_move`` (masks and a draw),
 ``observation`` (``Env.observation_of``), ``env.step`` (check, move, reward, next observation;
-the lane's legal move; the state carries its moves, as after ``reset`` or a step) and
-``env.step_unobserved`` (the same from a state without them). Per piece: ms per batch (best of
+the lane's legal move; the state carries its moves and neighbourhood, as after ``reset`` or a
+step) and ``env.step_unobserved`` (the same from a state without them). Per piece: ms per batch (best of
 ``--repeats`` after a compile), and lanes per second. Prints a table and writes JSON.
 """
 
@@ -59,13 +60,15 @@ def walked_batch(task, batch: int, walk: int, seed: int = 0):
 
 def pieces(env):
     """name -> function of (task, positions, rotations, key, legal move (i, j, k, r), the
-    configuration's ``MoveWords``) for one lane; the task is an argument, not a constant (XLA
-    compiles the goal look-ups for minutes when it is folded in)."""
+    configuration's carried words: ``(MoveWords, factored.Neighbourhood)``) for one lane; the
+    task is an argument, not a constant (XLA compiles the goal look-ups for minutes when it is
+    folded in)."""
     template = env.reset(jax.random.key(0))[0]
 
-    def step(task, p, q, key, move, words):
+    def step(task, p, q, key, move, carried):
+        words, near = (None, None) if carried is None else carried
         state = template.replace(task=task, positions=p, rotations=q, distance=st.distance(task, p, q), key=key,
-                                 moves=words)
+                                 moves=words, neighbourhood=near)
         return env.step(state, moves.encode(*move, p.shape[0], 1))  # all of it, or XLA drops the observation
 
     def lookup(form):
@@ -82,9 +85,10 @@ def pieces(env):
         **{f"cut_vertices.{dtype}": r5(dtype) for dtype in factored.r5_dtypes(n)},
         "separates": lambda task, p, q, key, move, words: factored.separates(factored.module_neighbours(p), move[0]),
         "parts": lambda task, p, q, key, move, words: factored.parts(p, q, task.bounds),
+        "parts.carried": lambda task, p, q, key, move, words: factored.parts(p, q, task.bounds, words[1]),
         "distance": lambda task, p, q, key, move, words: st.distance(task, p, q),
         "action_legal": lambda task, p, q, key, move, words: factored.action_legal(p, q, task.bounds, *move[:3]),
-        "words_allow": lambda task, p, q, key, move, words: factored.words_allow(words, p, q, *move[:3]),
+        "words_allow": lambda task, p, q, key, move, words: factored.words_allow(words[0], p, q, *move[:3]),
         "random_move": lambda task, p, q, key, move, words: factored.random_move(key, p, q, task.bounds, 1),
         "observation": lambda task, p, q, key, move, words: env.observation_of(task, p, q, jnp.int32(0)),
         "env.step": step,
@@ -128,7 +132,9 @@ def main(argv=None) -> int:
     print(f"{'N':>4} {'batch':>6} {'piece':19} {'ms/batch':>10} {'lanes/s':>12} {'compile s':>9}", flush=True)
     for batch in args.batch:
         positions, rotations, move = walked_batch(task, batch, args.walk)
+        near = jax.jit(jax.vmap(factored.Neighbourhood.of))(positions)
         words = jax.jit(jax.vmap(lambda p, q: factored.move_words(factored.parts(p, q, task.bounds))))(positions, rotations)
+        words = (words, near)
         lanes = (positions, rotations, jax.random.split(jax.random.key(1), batch), move, words)
         for name, fn in table.items():
             if args.only and name not in args.only:
