@@ -206,16 +206,6 @@ def measure(n: int, form: str, batch: int, steps: int, repeats: int, trace_dir: 
     return row
 
 
-def print_trace(row, top: int = 12) -> None:
-    """A traced row's costliest source lines and kernels, ms per step of the batch."""
-    per_step = 1.0 / row["steps"]
-    print(f"  traced {row['form']} N={row['n']} B={row['batch']}: ms per step of the batch")
-    for k in row["sources"][:top]:
-        print(f"    {k['ms'] * per_step:8.3f} {100 * k['share']:5.1f} %  {k['source'][-100:]}")
-    for k in row["kernels"][:top]:
-        print(f"    {k['ms'] * per_step:8.3f} {100 * k['share']:5.1f} %  {k['name'][:36]:36} {k['source']:22} {k['op'][-60:]}")
-
-
 def print_table(rows) -> None:
     print(f"{'N':>4} {'form':12} {'batch':>6} {'steps/s':>11} {'compile s':>9} {'state B':>8} {'mask B':>8} {'obs B':>8}")
     for r in rows:
@@ -345,7 +335,9 @@ def main(argv=None) -> int:
                                     None if args.trace is None else Path(args.trace)))
                 print_table(rows[-1:])
                 if args.trace is not None:
-                    print_trace(rows[-1])
+                    r = rows[-1]
+                    print(f"  traced {r['form']} N={r['n']} B={r['batch']}: ms per step of the batch")
+                    traces.print_summary(r["kernels"], r["sources"], 1.0 / r["steps"], "ms/step")
                 sys.stdout.flush()
     if args.baseline:
         rows += [{**r, "form": f"{r['form']} (before)"} for r in json.loads(Path(args.baseline).read_text())["rows"]]

@@ -54,7 +54,8 @@ from train.trainer import flat, train_env  # noqa: E402
 PARTS = ("env steps", "policy forward", "rollout", "returns (GAE)", "gradient + optimiser", "whole update")
 
 
-def _timed(fn, args, reps: int) -> float:
+def _timed(fn, args, reps: int):
+    """``(median seconds of reps runs, the compiled program)`` of ``fn(*args)``."""
     compiled = jax.jit(fn).lower(*args).compile()
     jax.block_until_ready(compiled(*args))
     times = []
@@ -62,7 +63,7 @@ def _timed(fn, args, reps: int) -> float:
         t0 = time.perf_counter()
         jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return float(np.median(times)), compiled
 
 
 def _repeat(body, inner: int):
@@ -135,15 +136,17 @@ def profile(config, inner: int, reps: int, trace_dir: Path | None = None, parts=
         "gradient + optimiser": lambda: (_repeat(grad_step, inner), ((runner.params, runner.opt_state),)),
         "whole update": lambda: (lambda r: one_update.chunk(r, env, trainer.expert)[0], (runner,)),
     }
-    per_update = {k: 1e3 * _timed(*programs[k](), reps) / inner for k in parts}
+    timed = {k: _timed(*programs[k](), reps) for k in parts}
+    per_update = {k: 1e3 * seconds / inner for k, (seconds, _compiled) in timed.items()}
     steps = a.num_envs * a.num_steps
     row = {"algo": a.name, "network": config.network.kind, "n_modules": env.n_modules, "num_envs": a.num_envs,
            "num_steps": a.num_steps, "inner": inner, "ms_per_update": per_update}
     if "whole update" in per_update:
         row["env_steps_per_s"] = steps / (per_update["whole update"] / 1e3)
     if trace_dir is not None:  # one more run of the whole update (inner updates) under the profiler
-        whole = jax.jit(lambda r: one_update.chunk(r, env, trainer.expert)[0]).lower(runner).compile()
-        kernels = traces.traced(whole, (runner,), trace_dir)
+        fn, args = programs["whole update"]()
+        whole = timed["whole update"][1] if "whole update" in timed else jax.jit(fn).lower(*args).compile()
+        kernels = traces.traced(whole, args, trace_dir)
         row["kernels"], row["sources"] = kernels[:100], traces.by_source(kernels)
     return row
 
@@ -175,11 +178,8 @@ def main(argv=None) -> int:
         ms = row["ms_per_update"]
         rate = f"{row['env_steps_per_s']:>12,.0f}" if "env_steps_per_s" in row else f"{'-':>12}"
         print(f"{envs:>6} " + " ".join(f"{ms[p]:>18.3f} ms" for p in args.parts) + f" {rate}", flush=True)
-        for k in row.get("kernels", [])[:15]:
-            print(f"         {k['ms'] / args.inner:10.3f} ms/update {100 * k['share']:5.1f} % {k['count']:>7}x  "
-                  f"{k['name'][:40]:40} {k['source']:24} {k['op'][-80:]}")
-        for k in row.get("sources", [])[:12]:
-            print(f"         {k['ms'] / args.inner:10.3f} ms/update {100 * k['share']:5.1f} % {k['count']:>7}x  {k['source'][-110:]}")
+        if "kernels" in row:
+            traces.print_summary(row["kernels"], row["sources"], 1.0 / args.inner, "ms/update")
     write_json_atomic(Path(args.out), {"machine": machine, "jax": jax.__version__, "commit": git_commit(),
                                        "config": args.config, "overrides": args.overrides, "rows": rows})
     print(f"wrote {args.out}")

@@ -146,3 +146,13 @@ def by_source(kernels: list[dict]) -> list[dict]:
         count[where] += k["count"]
     whole = sum(total.values()) or 1.0
     return [{"source": s, "ms": ms, "count": count[s], "share": ms / whole} for s, ms in total.most_common()]
+
+
+def print_summary(kernels: list[dict], sources: list[dict], per: float, unit: str, top: int = 12) -> None:
+    """The ``top`` costliest source lines (``by_source``), then kernels, their ms scaled by
+    ``per`` (e.g. one over the traced updates) and labelled ``unit``."""
+    for k in sources[:top]:
+        print(f"    {k['ms'] * per:10.3f} {unit} {100 * k['share']:5.1f} % {k['count']:>7}x  {k['source'][-100:]}")
+    for k in kernels[:top]:
+        print(f"    {k['ms'] * per:10.3f} {unit} {100 * k['share']:5.1f} % {k['count']:>7}x  "
+              f"{k['name'][:36]:36} {k['source']:24} {k['op'][-70:]}")
