@@ -90,40 +90,45 @@ class Env(struct.PyTreeNode):
 
     @property
     def keeps_neighbourhood(self) -> bool:
-        """Whether states carry their ``factored.Neighbourhood`` (the factorised form without an
-        arm mask, whose observation reads it)."""
+        """Whether states carry their ``factored.Neighbourhood`` and ``st.GoalStatus`` (the
+        factorised form without an arm mask, whose steps are O(N) but for R5)."""
         return self.actions == "factored" and self.arm_mask_fn is None
 
     def observation_of(
         self, task: st.TaskArrays, positions: jax.Array, rotations: jax.Array, steps: jax.Array | int = 0,
-        neighbourhood: factored.Neighbourhood | None = None,
+        neighbourhood: factored.Neighbourhood | None = None, goals: st.GoalStatus | None = None,
     ) -> Observation:
         """The observation of any configuration of ``task`` (e.g. expert states);
-        ``neighbourhood`` as in ``observe``."""
+        ``neighbourhood`` and ``goals`` as in ``observe``."""
         arm = None if self.arm_mask_fn is None else self.arm_mask_fn(task, positions, rotations)
         return observe(
             task, positions, rotations, n_types=self.n_types, n_rolls=self.n_rolls,
             steps=steps, max_steps=self.params.max_steps, arm_mask=arm, actions=self.actions,
-            neighbourhood=neighbourhood,
+            neighbourhood=neighbourhood, goals=goals,
         )
 
     def observe(self, state: st.EnvState) -> Observation:
-        return self.observation_of(state.task, state.positions, state.rotations, state.steps, state.neighbourhood)
+        return self.observation_of(state.task, state.positions, state.rotations, state.steps, state.neighbourhood,
+                                   state.goals)
 
     def init_state(self, key: jax.Array) -> st.EnvState:
         """A fresh episode's state (``stuck`` and ``moves`` are set from its observation by
-        ``observed`` in ``reset``; ``neighbourhood`` is looked up here where the env keeps it)."""
+        ``observed`` in ``reset``; ``neighbourhood`` is looked up and ``goals`` made here where
+        the env keeps them)."""
         key, draw = jax.random.split(key)
         task = self.source.sample(draw)
+        goals = st.GoalStatus.of(task, task.positions, task.rotations)
+        keeps = self.keeps_neighbourhood
         return st.EnvState(
             task=task,
             positions=task.positions,
             rotations=task.rotations,
             steps=jnp.int32(0),
-            distance=st.distance(task, task.positions, task.rotations),
+            distance=goals.distance,
             stuck=jnp.bool_(False),
             key=key,
-            neighbourhood=factored.Neighbourhood.of(task.positions) if self.keeps_neighbourhood else None,
+            neighbourhood=factored.Neighbourhood.of(task.positions) if keeps else None,
+            goals=goals if keeps else None,
         )
 
     def observed(self, state: st.EnvState, obs: Observation) -> st.EnvState:
@@ -144,7 +149,8 @@ class Env(struct.PyTreeNode):
         """The move without the observation: ``(next_state, reward, terminated, truncated,
         extras)``; ``next_state.moves`` is ``None`` until ``observed``. The move is checked
         against ``state.moves`` where the state carries them (O(N)), else against the rules;
-        a carried ``neighbourhood`` is moved with the module (O(N), ``Neighbourhood.moved``).
+        a carried ``neighbourhood`` and ``goals`` are moved with the module (O(N),
+        ``Neighbourhood.moved``; O(G), ``GoalStatus.moved``).
         Without an arm mask ``stuck`` cannot change (a legal move leaves its inverse legal, an
         illegal one changes nothing); with one it is recomputed from the next mask."""
         n, p = self.n_modules, self.params
@@ -157,10 +163,14 @@ class Env(struct.PyTreeNode):
         moved_p, moved_q = moves.apply(state.positions, state.rotations, i, j, k, r)
         positions = jnp.where(legal, moved_p, state.positions)
         rotations = jnp.where(legal, moved_q, state.rotations)
-        near = state.neighbourhood
+        near, goals = state.neighbourhood, state.goals
         if near is not None:
-            near = jax.tree.map(lambda a, b: jnp.where(legal, a, b), near.moved(state.positions, i, moved_p[i]), near)
-        dist = st.distance(state.task, positions, rotations)
+            near = select(legal, near.moved(state.positions, i, moved_p[i]), near)
+        if goals is None:
+            dist = st.distance(state.task, positions, rotations)
+        else:
+            goals = select(legal, goals.moved(state.task, state.positions, i, moved_p[i], moved_q[i]), goals)
+            dist = goals.distance
         solved = dist == 0
         steps = state.steps + 1
         if self.arm_mask_fn is None:
@@ -178,7 +188,7 @@ class Env(struct.PyTreeNode):
         ).astype(jnp.float32)
         key, _ = jax.random.split(state.key)
         nxt = state.replace(positions=positions, rotations=rotations, steps=steps, distance=dist, stuck=stuck, key=key,
-                            moves=None, neighbourhood=near)
+                            moves=None, neighbourhood=near, goals=goals)
         extras = {"illegal": ~legal, "solved": solved, "distance": dist, "dead_end": stuck & ~solved}
         return nxt, reward, terminated, truncated, extras
 
@@ -189,6 +199,11 @@ class Env(struct.PyTreeNode):
         nxt = self.observed(nxt, obs)  # its moves; stuck stays what transition gave (the same mask)
         discount = jnp.where(terminated, 0.0, 1.0).astype(jnp.float32)
         return nxt, TimeStep(obs, reward, discount, terminated, truncated, extras)
+
+
+def select(flag: jax.Array, when_true, when_false):
+    """``when_true`` where ``flag``, else ``when_false``, leaf by leaf."""
+    return jax.tree.map(lambda a, b: jnp.where(flag, a, b), when_true, when_false)
 
 
 def from_bank(

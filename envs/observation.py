@@ -139,6 +139,7 @@ def observe(
     arm_mask: jax.Array | None = None,
     actions: str = "dense",
     neighbourhood: factored.Neighbourhood | None = None,
+    goals: st.GoalStatus | None = None,
 ) -> Observation | FactoredObservation:
     """The observation of configuration ``(positions, rotations)`` of ``task``.
 
@@ -147,14 +148,17 @@ def observe(
     how the mask is computed (the same mask either way): ``"factored"`` without an arm mask gives
     a ``FactoredObservation`` (O(N) per state; its ``action_mask`` is composed on demand), any
     other an ``Observation``; ``neighbourhood``, the configuration's ``envs.factored.Neighbourhood``
-    where the caller keeps it, spares that form its cell look-ups. Usable on its own to turn expert (state, action) pairs into
+    where the caller keeps it, spares that form its cell look-ups, and ``goals``, the
+    configuration's ``envs.state.GoalStatus`` where the caller keeps it, every form its
+    module-by-entry comparisons. Usable on its own to turn expert (state, action) pairs into
     observations.
     """
     n = positions.shape[0]
     rel = positions - positions[0]
     pose = jnp.asarray(tables.POSES)[rotations]
     face_dir = st.facing(task, rotations)
-    goal_ok = st.satisfied(task, positions, rotations)
+    goals = st.GoalStatus.of(task, positions, rotations) if goals is None else goals
+    goal_ok = goals.satisfied
     scale = 1.0 / jnp.maximum(task.bounds, 1).astype(jnp.float32)
     goal_facing_hot = jax.nn.one_hot(task.goal_facing, 6, dtype=jnp.float32)  # -1 gives zeros
     matrix = jnp.concatenate(
@@ -168,12 +172,6 @@ def observe(
         ],
         axis=1,
     )
-    on_goal = jnp.any(
-        jnp.all(positions[:, None, :] == task.goal_positions[None, :, :], axis=-1)
-        & (task.types[:, None] == task.goal_types[None, :])
-        & goal_ok[None, :],
-        axis=1,
-    )
     module_features = jnp.concatenate(
         [
             rel.astype(jnp.float32) * scale,
@@ -181,7 +179,7 @@ def observe(
             _one_hot_direction(face_dir),
             jax.nn.one_hot(task.types, n_types, dtype=jnp.float32),
             (jnp.arange(n) == 0)[:, None].astype(jnp.float32),
-            on_goal[:, None].astype(jnp.float32),
+            goals.held[:, None].astype(jnp.float32),
         ],
         axis=1,
     )

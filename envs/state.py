@@ -51,7 +51,9 @@ class EnvState:
     ``neighbourhood`` is the configuration's ``envs.factored.Neighbourhood`` in the same envs
     (looked up at reset, then kept up to date by each step in O(N)); ``None`` otherwise, and then
     the next observation looks it up. Code that changes ``positions`` or ``rotations`` must set
-    ``moves`` and ``neighbourhood`` to ``None``."""
+    ``moves``, ``neighbourhood`` and ``goals`` to ``None``. ``goals`` is the configuration's
+    ``GoalStatus`` in the same envs (made at reset, moved by each step in O(G)); ``None``
+    otherwise, and then the step and the observation compare every module with every entry."""
 
     task: TaskArrays
     positions: jax.Array  # (N, 3) int32
@@ -62,6 +64,7 @@ class EnvState:
     key: jax.Array
     moves: Any = None  # envs.factored.MoveWords of this configuration, or None
     neighbourhood: Any = None  # envs.factored.Neighbourhood of this configuration, or None
+    goals: Any = None  # GoalStatus of this configuration, or None
 
 
 def type_vocabulary(tasks: Sequence[Task]) -> tuple[str, ...]:
@@ -151,6 +154,38 @@ def satisfied(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> j
 def distance(task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> jax.Array:
     """Number of unsatisfied goal entries, () int32."""
     return jnp.sum(~satisfied(task, positions, rotations)).astype(jnp.int32)
+
+
+@struct.dataclass
+class GoalStatus:
+    """Which goal entries hold, ``satisfied`` (G,) bool, and which modules hold one, ``held``
+    (N,) bool, of one configuration; ``moved`` keeps them up to date move by move in O(G)
+    (``of`` compares every module with every entry, O(G N))."""
+
+    satisfied: jax.Array
+    held: jax.Array
+
+    @classmethod
+    def of(cls, task: TaskArrays, positions: jax.Array, rotations: jax.Array) -> GoalStatus:
+        """The status of configuration ``(positions, rotations)`` of ``task``."""
+        meets = _meets(task, positions, rotations)
+        return cls(jnp.any(meets, axis=1), jnp.any(meets, axis=0))
+
+    def moved(self, task: TaskArrays, positions: jax.Array, i, cell: jax.Array, rotation) -> GoalStatus:
+        """The status after module ``i`` leaves ``positions[i]`` for the empty ``cell`` (3,) with
+        ``rotation``, every other module staying put; equal to ``of`` the moved configuration:
+        only the entries of the two cells can change (one module a cell), and only i's hold."""
+        left = jnp.all(task.goal_positions == positions[i], axis=-1)
+        face = task.faces[i]
+        faced = jnp.where(face >= 0, jnp.asarray(tables.FACE_DIRECTION)[rotation, jnp.maximum(face, 0)], -1)
+        meets = (jnp.all(task.goal_positions == cell, axis=-1) & (task.goal_types == task.types[i])
+                 & ((task.goal_facing < 0) | (task.goal_facing == faced)))
+        return GoalStatus((self.satisfied & ~left) | meets, self.held.at[i].set(jnp.any(meets)))
+
+    @property
+    def distance(self) -> jax.Array:
+        """Number of unsatisfied goal entries, () int32 (``distance``; over any leading batch axes)."""
+        return jnp.sum(~self.satisfied, axis=-1).astype(jnp.int32)
 
 
 def distance_after_moves(task: TaskArrays, positions: jax.Array, rotations: jax.Array, n_rolls: int) -> jax.Array:

@@ -10,11 +10,7 @@ import jax.numpy as jnp
 from flax import struct
 from jax import lax
 
-from envs.env import Env, TimeStep
-
-
-def _select(flag, when_true, when_false):
-    return jax.tree.map(lambda a, b: jnp.where(flag, a, b), when_true, when_false)
+from envs.env import Env, TimeStep, select
 
 
 class AutoReset(struct.PyTreeNode):
@@ -35,7 +31,7 @@ class AutoReset(struct.PyTreeNode):
     def step(self, state, action: jax.Array):
         nxt, reward, terminated, truncated, extras = self.env.transition(state, action)
         done = terminated | truncated
-        chosen = _select(done, self.env.init_state(nxt.key), nxt)
+        chosen = select(done, self.env.init_state(nxt.key), nxt)
         obs = self.env.observe(chosen)
         chosen = self.env.observed(chosen, obs)
         extras = {**extras, "final_observation": self.env.observe(nxt)}

@@ -29,7 +29,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from envs import factored
-from envs.state import EnvState
+from envs.state import EnvState, GoalStatus
 from reconfig.core.io import FormatError, write_json_atomic
 from train.config import Config, from_dict
 from train.runner import Runner, from_legacy, legacy_tree
@@ -201,7 +201,7 @@ class Checkpointer:
 
 
 #: ``EnvState`` fields that later code added and derives from the rest of a saved runner.
-DERIVED_ENV_FIELDS = ("moves", "neighbourhood")
+DERIVED_ENV_FIELDS = ("moves", "neighbourhood", "goals")
 
 
 def _missing_env_fields(abstract: Any, saved: dict) -> tuple[str, ...]:
@@ -221,18 +221,31 @@ def _without_env_fields(tree: Any, fields: tuple[str, ...]) -> Any:
 
 def _derive_env_fields(runner: Any, fields: tuple[str, ...]) -> Any:
     """``runner`` with the env state's ``fields`` derived: ``moves`` from the observations
-    (``FactoredObservation.moves``), ``neighbourhood`` looked up from the positions."""
+    (``FactoredObservation.moves``), ``neighbourhood`` looked up from the positions, ``goals``
+    from the task and the configuration."""
     if not fields:
         return runner
     env = runner.env_state
+    lead = env.rotations.shape[:-1]
     found = {}
     if "moves" in fields:
         found["moves"] = runner.obs.moves
     if "neighbourhood" in fields:
-        lead, n = env.positions.shape[:-2], env.positions.shape[-2]
-        near = jax.jit(jax.vmap(factored.Neighbourhood.of))(env.positions.reshape((-1, n, 3)))
-        found["neighbourhood"] = jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), near)
+        found["neighbourhood"] = _unflat(jax.jit(jax.vmap(factored.Neighbourhood.of))(_flat(env.positions, len(lead))), lead)
+    if "goals" in fields:
+        flat = _flat((env.task, env.positions, env.rotations), len(lead))
+        found["goals"] = _unflat(jax.jit(jax.vmap(GoalStatus.of))(*flat), lead)
     return runner.replace(env_state=env.replace(**found))
+
+
+def _flat(tree: Any, batch_axes: int) -> Any:
+    """``tree`` with its first ``batch_axes`` axes merged into one."""
+    return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[batch_axes:]), tree)
+
+
+def _unflat(tree: Any, lead: tuple[int, ...]) -> Any:
+    """``tree`` with its first axis split into ``lead``."""
+    return jax.tree.map(lambda x: x.reshape(lead + x.shape[1:]), tree)
 
 
 def restore_numpy(manager: ocp.CheckpointManager, step: int, item: str) -> Any:

@@ -12,6 +12,7 @@ import pytest
 import envs
 from envs import factored
 from envs.generator import from_generator
+from envs.state import GoalStatus
 from envs.testing import check_env_does_not_smoke
 from envs.wrappers import AutoReset, draw_actions
 from reconfig.arm.feasibility import with_arm_mask
@@ -69,19 +70,23 @@ def test_a_step_checks_its_move_against_the_carried_moves_as_against_the_rules(e
     assert not illegal[:, :4].any() and illegal[:, 4:].any()
 
 
-@pytest.mark.parametrize("n_modules", [7, 40])
-def test_a_carried_neighbourhood_equals_the_looked_up_one_after_every_step(n_modules):
+@pytest.mark.parametrize("kind, n_modules, rolls", [("scramble", 7, False), ("scramble", 40, False), ("paper", 16, True)])
+def test_a_carried_neighbourhood_and_goal_status_equal_the_looked_up_ones_after_every_step(kind, n_modules, rolls):
     """Every state of a factored env (reset, legal and illegal steps, auto-resets) carries the
-    ``Neighbourhood`` that a look-up of its cells gives, and its observation equals the one
-    looked up from scratch."""
-    tasks = generate.make_suite("scramble", n_modules, 3, seed=5, depth=6, bounds=6)
+    ``Neighbourhood`` that a look-up of its cells gives and the ``GoalStatus`` that comparing
+    every module with every entry gives, and its observation equals the one made from scratch
+    (the paper's tasks: a facing for every entry, moves that roll)."""
+    tasks = generate.make_suite(kind, n_modules, 3, seed=5, depth=6, bounds=6, roll_actions=rolls)
     env = AutoReset(envs.from_suite(tasks, actions="factored", params=envs.EnvParams(max_steps=5)))
     reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
     look_up = jax.jit(jax.vmap(lambda p: factored.Neighbourhood.of(p, "sorted")))
-    afresh = jax.jit(jax.vmap(lambda s: env.observe(s.replace(neighbourhood=None))))
+    goal_status = jax.jit(jax.vmap(GoalStatus.of))
+    afresh = jax.jit(jax.vmap(lambda s: env.observe(s.replace(neighbourhood=None, goals=None))))
     state, ts = reset(jax.random.split(jax.random.key(6), 6))
     for key in jax.random.split(jax.random.key(7), 12):
         chex.assert_trees_all_equal(state.neighbourhood, look_up(state.positions))
+        chex.assert_trees_all_equal(state.goals, goal_status(state.task, state.positions, state.rotations))
+        np.testing.assert_array_equal(state.distance, state.goals.distance)
         chex.assert_trees_all_equal(ts.observation, afresh(state))
         draw, pick = jax.random.split(key)
         actions = jnp.where(jnp.arange(6) < 4, draw_actions(draw, ts.observation.action_mask),

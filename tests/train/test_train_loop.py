@@ -70,8 +70,9 @@ def test_a_checkpoint_of_the_untyped_runner_still_restores(tmp_path):
 
 
 def test_a_checkpoint_saved_before_env_states_carried_their_words_still_restores(tmp_path):
-    """A factored env's runner saved without ``EnvState.moves`` and ``neighbourhood`` (as code
-    before them wrote it) restores with both derived: equal to the runner that carries them."""
+    """A factored env's runner saved without ``EnvState.moves``, ``neighbourhood`` and ``goals``
+    (as code before them wrote it) restores with them derived: equal to the runner that carries
+    them."""
     import envs
     from reconfig.core import generate
     from train.runner import Runner
@@ -82,7 +83,7 @@ def test_a_checkpoint_saved_before_env_states_carried_their_words_still_restores
     runner = Runner({"actor": jnp.arange(3.0)}, {}, state, ts.observation, RunningEpisodes.create(3),
                     jax.random.PRNGKey(1), jnp.int32(2), {})
     ckpt = Checkpointer(tmp_path / "run")
-    ckpt.save(1, runner.replace(env_state=state.replace(moves=None, neighbourhood=None)), {"params": runner.params})
+    ckpt.save(1, runner.replace(env_state=state.replace(moves=None, neighbourhood=None, goals=None)), {"params": runner.params})
     restored = ckpt.restore(1, runner)
     ckpt.close()
     chex.assert_trees_all_equal(restored, runner)
