@@ -161,6 +161,7 @@ class Env(struct.PyTreeNode):
             allowed = factored.words_allow(state.moves, state.positions, state.rotations, i, j, k)
         legal = in_range & allowed
         moved_p, moved_q = moves.apply(state.positions, state.rotations, i, j, k, r)
+        legal, moved_p, moved_q = factored.kept((legal, moved_p, moved_q))  # read by every select below
         positions = jnp.where(legal, moved_p, state.positions)
         rotations = jnp.where(legal, moved_q, state.rotations)
         near, goals = state.neighbourhood, state.goals

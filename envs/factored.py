@@ -55,6 +55,15 @@ def _take(values: jax.Array, index: jax.Array) -> jax.Array:
     return jnp.take(values, index, mode="clip")
 
 
+def kept(x):
+    """``x`` (any pytree), computed once and stored: an ``optimization_barrier``, so that XLA does
+    not fuse its producers into the kernels that gather from it. Fused, every element that reads
+    it redoes its computation; on an H100 (not an H200) the fusion reading ``cut_vertices``'
+    ``joined_up`` re-derived the sparse table of ``_subtree_extremes`` per look-up, 17 % of an
+    N = 64 env step (BENCHMARKS "Goal status carried; the step traced on an H100")."""
+    return lax.optimization_barrier(x)
+
+
 def _search(keys: jax.Array, query: jax.Array) -> jax.Array:
     """The number of sorted ``keys`` below each ``query`` (``searchsorted``, left), by a static
     binary search of ``floor(log2 N) + 1`` steps (a loop: unrolled, XLA fuses the steps and
@@ -256,7 +265,7 @@ def cut_vertices(neighbours: jax.Array, dtype=None) -> jax.Array:
     unrelated = non_tree & ~inside & ~above
     ps = jnp.maximum(parent, 0)
     escapes = (low < pre[ps]) | (high >= pre[ps] + size[ps])  # v's subtree reaches outside its parent's
-    joined_up = ~root & (parent > 0) & escapes  # edge of v joined to the edge of its parent
+    joined_up = kept(~root & (parent > 0) & escapes)  # edge of v joined to the edge of its parent
     joined = unrelated | (joined_up[:, None] & (jnp.arange(6) == parent_dir[:, None])) \
         | (child & ~root[:, None] & gather(joined_up))
 
@@ -323,15 +332,18 @@ def _subtree_extremes(pre, size, low0, high0):
     order = jnp.zeros(n, dtype).at[pre].set(jnp.arange(n, dtype=dtype))
     levels = max(n.bit_length() - 1, 0)
     lows, highs = [_take(low0, order)], [_take(high0, order)]
-    for t in range(levels):
+    for t in range(levels):  # each level kept (``kept``), not recomputed inside its readers
         span = 1 << t
-        lows.append(jnp.minimum(lows[-1], jnp.concatenate([lows[-1][span:], jnp.full(span, n + 1, dtype)])))
-        highs.append(jnp.maximum(highs[-1], jnp.concatenate([highs[-1][span:], jnp.full(span, -1, dtype)])))
+        low, high = kept((
+            jnp.minimum(lows[-1], jnp.concatenate([lows[-1][span:], jnp.full(span, n + 1, dtype)])),
+            jnp.maximum(highs[-1], jnp.concatenate([highs[-1][span:], jnp.full(span, -1, dtype)]))))
+        lows.append(low)
+        highs.append(high)
     size = size.astype(jnp.int32)  # table indices reach levels * N
     level = 31 - lax.clz(size)
     left = level * n + pre
     right = level * n + pre + size - (1 << level)
-    low_table, high_table = jnp.concatenate(lows), jnp.concatenate(highs)
+    low_table, high_table = kept((jnp.concatenate(lows), jnp.concatenate(highs)))
     return (jnp.minimum(_take(low_table, left), _take(low_table, right)),
             jnp.maximum(_take(high_table, left), _take(high_table, right)))
 
