@@ -14,8 +14,8 @@ from the carried ``Neighbourhood``, as a step computes them: R5 and O(N) words),
 entries met), ``action_legal`` (the rule check of a state without its moves), ``words_allow``
 (the check against the carried ``MoveWords``), ``random_move`` (masks and a draw),
 ``observation`` (``Env.observation_of``), ``env.step`` (check, move, reward, next observation;
-the lane's legal move; the state carries its moves and neighbourhood, as after ``reset`` or a
-step) and ``env.step_unobserved`` (the same from a state without them). Per piece: ms per batch (best of
+the lane's legal move; the state carries its moves, neighbourhood and goal status, as after
+``reset`` or a step) and ``env.step_unobserved`` (the same from a state without them). Per piece: ms per batch (best of
 ``--repeats`` after a compile), and lanes per second. Prints a table and writes JSON.
 """
 
@@ -60,15 +60,15 @@ def walked_batch(task, batch: int, walk: int, seed: int = 0):
 
 def pieces(env):
     """name -> function of (task, positions, rotations, key, legal move (i, j, k, r), the
-    configuration's carried words: ``(MoveWords, factored.Neighbourhood)``) for one lane; the
+    configuration's carried words: ``(MoveWords, factored.Neighbourhood, st.GoalStatus)``) for one lane; the
     task is an argument, not a constant (XLA compiles the goal look-ups for minutes when it is
     folded in)."""
     template = env.reset(jax.random.key(0))[0]
 
     def step(task, p, q, key, move, carried):
-        words, near = (None, None) if carried is None else carried
+        words, near, goals = (None, None, None) if carried is None else carried
         state = template.replace(task=task, positions=p, rotations=q, distance=st.distance(task, p, q), key=key,
-                                 moves=words, neighbourhood=near)
+                                 moves=words, neighbourhood=near, goals=goals)
         return env.step(state, moves.encode(*move, p.shape[0], 1))  # all of it, or XLA drops the observation
 
     def lookup(form):
@@ -134,7 +134,8 @@ def main(argv=None) -> int:
         positions, rotations, move = walked_batch(task, batch, args.walk)
         near = jax.jit(jax.vmap(factored.Neighbourhood.of))(positions)
         words = jax.jit(jax.vmap(lambda p, q: factored.move_words(factored.parts(p, q, task.bounds))))(positions, rotations)
-        words = (words, near)
+        goals = jax.jit(jax.vmap(lambda p, q: st.GoalStatus.of(task, p, q)))(positions, rotations)
+        words = (words, near, goals)
         lanes = (positions, rotations, jax.random.split(jax.random.key(1), batch), move, words)
         for name, fn in table.items():
             if args.only and name not in args.only:
