@@ -15,7 +15,7 @@ from flax import struct
 
 from envs import factored
 from envs import state as st
-from envs.bank import bank_from_tasks, check_compatible, tasks_of
+from envs.bank import StartWords, TaskBank, bank_from_tasks, check_compatible, tasks_of
 from envs.observation import Observation, observe
 from reconfig.core import lattice, moves
 from reconfig.core.task import SuiteEntry, Task, load_suite, load_task
@@ -94,6 +94,13 @@ class Env(struct.PyTreeNode):
         factorised form without an arm mask, whose steps are O(N) but for R5)."""
         return self.actions == "factored" and self.arm_mask_fn is None
 
+    def over(self, source) -> Env:
+        """This env drawing its tasks from ``source``; a ``TaskBank`` gets its ``StartWords``
+        where the env keeps them (``TaskBank.with_starts``), so resets look nothing up."""
+        if self.keeps_neighbourhood and isinstance(source, TaskBank) and source.starts is None:
+            source = source.with_starts()
+        return self.replace(source=source)
+
     def observation_of(
         self, task: st.TaskArrays, positions: jax.Array, rotations: jax.Array, steps: jax.Array | int = 0,
         neighbourhood: factored.Neighbourhood | None = None, goals: st.GoalStatus | None = None,
@@ -113,12 +120,17 @@ class Env(struct.PyTreeNode):
 
     def init_state(self, key: jax.Array) -> st.EnvState:
         """A fresh episode's state (``stuck`` and ``moves`` are set from its observation by
-        ``observed`` in ``reset``; ``neighbourhood`` is looked up and ``goals`` made here where
-        the env keeps them)."""
+        ``observed`` in ``reset``; ``neighbourhood`` and ``goals`` are taken from the bank's
+        ``StartWords`` where the env keeps them and the bank has them (``over``), else derived)."""
         key, draw = jax.random.split(key)
-        task = self.source.sample(draw)
-        goals = st.GoalStatus.of(task, task.positions, task.rotations)
         keeps = self.keeps_neighbourhood
+        if isinstance(self.source, TaskBank):
+            task, start = self.source.sample_start(draw)
+        else:
+            task, start = self.source.sample(draw), None
+        if start is None and keeps:
+            start = StartWords.of(task)
+        goals = st.GoalStatus.of(task, task.positions, task.rotations) if start is None else start.goals
         return st.EnvState(
             task=task,
             positions=task.positions,
@@ -127,7 +139,7 @@ class Env(struct.PyTreeNode):
             distance=goals.distance,
             stuck=jnp.bool_(False),
             key=key,
-            neighbourhood=factored.Neighbourhood.of(task.positions) if keeps else None,
+            neighbourhood=start.neighbourhood if keeps else None,
             goals=goals if keeps else None,
         )
 
@@ -171,6 +183,7 @@ class Env(struct.PyTreeNode):
             dist = st.distance(state.task, positions, rotations)
         else:
             goals = select(legal, goals.moved(state.task, state.positions, i, moved_p[i], moved_q[i]), goals)
+            goals = factored.kept(goals)  # its sum alone: fused, the state's selects rode along (H200 0.36 ms)
             dist = goals.distance
         solved = dist == 0
         steps = state.steps + 1
@@ -215,7 +228,8 @@ def from_bank(
     source whose ``tasks`` or ``goals`` stack its task arrays)."""
     stacked = bank.tasks if hasattr(bank, "tasks") else bank.goals
     factored.check_size(n_modules, int(np.max(np.asarray(stacked.bounds))), actions)
-    return Env(bank, params or EnvParams(), n_modules, roll_actions, tuple(type_names), arm_mask_fn, actions)
+    env = Env(None, params or EnvParams(), n_modules, roll_actions, tuple(type_names), arm_mask_fn, actions)
+    return env.over(bank)
 
 
 def from_suite(

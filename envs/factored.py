@@ -49,10 +49,27 @@ _NEIGHBOURHOOD = jnp.asarray(tables.NEIGHBOURHOOD)
 _COMPARED_MODULES = range(32, 65)
 
 
+@jax.custom_batching.custom_vmap
 def _take(values: jax.Array, index: jax.Array) -> jax.Array:
     """``values[index]`` for a 1-D ``values`` and in-range ``index`` of any shape (``take``
-    with clipping: several times faster than ``values[index]`` on XLA's CPU back end)."""
+    with clipping: several times faster than ``values[index]`` on XLA's CPU back end). Under
+    ``vmap``, one gather from the lanes' values laid end to end (``_take_lanes``: on an H200
+    the N = 64 env step 1.16x as fast)."""
     return jnp.take(values, index, mode="clip")
+
+
+@_take.def_vmap
+def _take_lanes(axis_size: int, in_batched, values: jax.Array, index: jax.Array):
+    """``_take`` of a batch of lanes: each lane's index offset into the flattened values, so the
+    gather needs no lane number beside each index (``vmap`` of ``take`` concatenates one)."""
+    values_batched, index_batched = in_batched
+    if not values_batched:
+        return _take(values, index), True
+    if not index_batched:
+        index = jnp.broadcast_to(index, (axis_size,) + index.shape)
+    length = values.shape[1]
+    lane = (jnp.arange(axis_size, dtype=jnp.int32) * length).reshape((-1,) + (1,) * (index.ndim - 1))
+    return _take(values.reshape(-1), jnp.clip(index.astype(jnp.int32), 0, length - 1) + lane), True
 
 
 def kept(x):
@@ -60,7 +77,8 @@ def kept(x):
     not fuse its producers into the kernels that gather from it. Fused, every element that reads
     it redoes its computation; on an H100 (not an H200) the fusion reading ``cut_vertices``'
     ``joined_up`` re-derived the sparse table of ``_subtree_extremes`` per look-up, 17 % of an
-    N = 64 env step (BENCHMARKS "Goal status carried; the step traced on an H100")."""
+    N = 64 env step (BENCHMARKS "Goal status carried; the step traced on an H100"); on an H200
+    the goal distance's sum made one kernel with four of the state's selects, 10 % of it."""
     return lax.optimization_barrier(x)
 
 
@@ -202,6 +220,18 @@ def _r5_dtype(n_modules: int):
     return jnp.dtype("int16" if "int16" in r5_dtypes(n_modules) else "int32")
 
 
+def _module_dtype(n_modules: int, dtype):
+    """``cut_vertices``' default type of the module numbers, depths and labels (up to N + 2) for
+    tour slots of type ``dtype``: off the CPU the narrowest that holds them (its fixed points
+    gather them every round: int8 up to 125 modules, half the bytes of the int16 that the tour
+    needs beyond 63; on an H200 at N = 64 the env 1.04x as fast), on XLA's CPU back end
+    ``dtype`` itself (int8 there 0.76x as fast: BENCHMARKS "Scaling in modules")."""
+    if jax.default_backend() == "cpu":
+        return dtype
+    narrow = jnp.dtype(next(t for t in ("int8", "int16", "int32") if n_modules + 2 <= jnp.iinfo(t).max))
+    return min(narrow, dtype, key=lambda t: t.itemsize)
+
+
 def _fixed_point(f, x):
     """Iterate ``f`` from ``x`` until nothing changes (``f`` must be idempotent at its fixed
     point); off the CPU ``_GPU_ROUNDS_PER_CHECK`` rounds between checks."""
@@ -221,7 +251,7 @@ def _fixed_point(f, x):
     return lax.while_loop(lambda c: c[1], body, (x, jnp.bool_(True)))[0]
 
 
-def cut_vertices(neighbours: jax.Array, dtype=None) -> jax.Array:
+def cut_vertices(neighbours: jax.Array, dtype=None, module_dtype=None) -> jax.Array:
     """R5 for every module at once: ``[m]`` is True when the structure without m falls apart
     (m is a cut vertex), (N,) bool, for a face-connected structure with ``neighbours`` from
     ``module_neighbours``. Tarjan-Vishkin: in a breadth-first spanning tree from module 0 with
@@ -230,16 +260,21 @@ def cut_vertices(neighbours: jax.Array, dtype=None) -> jax.Array:
     edges (named by their child) are joined when a non-tree edge links two unrelated subtrees,
     or when the child's subtree reaches outside its parent's; m is a cut vertex exactly when its
     tree edges fall in two or more components. Two fixed points (the tree's height, the
-    components' diameter) and O(log N) static rounds. ``dtype``: the integer type of the module
-    numbers, depths and tour slots the rounds gather (default ``_r5_dtype``; the same result)."""
+    components' diameter) and O(log N) static rounds. ``dtype``: the integer type of the tour
+    slots and preorder numbers (default ``_r5_dtype``), ``module_dtype`` that of the module
+    numbers, depths and labels the fixed points gather (default ``_module_dtype``); the same
+    result in any types that hold them."""
     n = neighbours.shape[0]
     dtype = _r5_dtype(n) if dtype is None else jnp.dtype(dtype)
     if dtype.name not in r5_dtypes(n):
         raise ValueError(f"cut_vertices: {dtype} cannot number the {2 * n + 1} tour slots of {n} modules")
-    ids = jnp.arange(n, dtype=dtype)
-    big = jnp.asarray(n + 1, dtype)
+    narrow = _module_dtype(n, dtype) if module_dtype is None else jnp.dtype(module_dtype)
+    if n + 2 > jnp.iinfo(narrow).max:
+        raise ValueError(f"cut_vertices: {narrow} cannot number the depths of {n} modules")
+    ids = jnp.arange(n, dtype=narrow)
+    big = jnp.asarray(n + 1, narrow)
     has = neighbours >= 0
-    nb = jnp.maximum(neighbours, 0).astype(dtype)
+    nb = jnp.maximum(neighbours, 0).astype(narrow)
     root = ids == 0
 
     def gather(x):  # x[neighbour] per face, (N, 6)
@@ -249,13 +284,13 @@ def cut_vertices(neighbours: jax.Array, dtype=None) -> jax.Array:
                          jnp.where(root, 0, big))
     up = has & (gather(depth) == depth[:, None] - 1)
     parent_dir = jnp.argmax(up, axis=1).astype(dtype)
-    parent = jnp.where(root, jnp.asarray(-1, dtype), jnp.take_along_axis(nb, parent_dir[:, None], axis=1)[:, 0])
+    parent = jnp.where(root, jnp.asarray(-1, narrow), jnp.take_along_axis(nb, parent_dir[:, None], axis=1)[:, 0])
     child = has & (gather(parent) == ids[:, None])  # [v, d]: the neighbour across d is v's child
     tree_dir = child | (jnp.arange(6) == parent_dir[:, None]) & ~root[:, None]
     non_tree = has & ~tree_dir
 
-    pre, size = _tour_ranks(nb, parent, parent_dir, tree_dir, root)
-    low0 = jnp.minimum(pre, jnp.min(jnp.where(non_tree, gather(pre), big), axis=1))
+    pre, size = _tour_ranks(nb.astype(dtype), parent.astype(dtype), parent_dir, tree_dir, root)
+    low0 = jnp.minimum(pre, jnp.min(jnp.where(non_tree, gather(pre), big.astype(dtype)), axis=1))
     high0 = jnp.maximum(pre, jnp.max(jnp.where(non_tree, gather(pre), jnp.asarray(-1, dtype)), axis=1))
     low, high = _subtree_extremes(pre, size, low0, high0)
 

@@ -99,17 +99,17 @@ def _task(n: int):
 
 
 def _env_draw(flat: bool):
-    """``draw(key, obs) -> flat action``: from the observation's move words unless ``flat`` or
-    it has none (an older checkout), else from its flat mask."""
+    """``draw(key, obs) -> flat action``: from the observation's move words (a uniformly random
+    legal module, then a uniformly random legal target of it, each ``pick_legal`` on random
+    bits) unless ``flat`` or it has none (an older checkout), else from its flat mask."""
 
     def draw(key, obs):
         if flat or not hasattr(obs, "moves"):
             return argmax_legal(key, obs.action_mask)
-        pick_module, pick_target = jax.random.split(key)
-        low = jnp.finfo(jnp.float32).min
+        bits = jax.random.bits(key, (2,), jnp.uint32)
         n = obs.rotations.shape[0]
-        i = jax.random.categorical(pick_module, jnp.where(obs.moves.module, 0.0, low)).astype(jnp.int32)
-        t = jax.random.categorical(pick_target, jnp.where(obs.target_mask(i).reshape(-1), 0.0, low)).astype(jnp.int32)
+        i = pick_legal(bits[0], obs.moves.module)
+        t = pick_legal(bits[1], obs.target_mask(i).reshape(-1))
         return moves.encode(i, t // 6, t % 6, 0, n, 1)
 
     return draw

@@ -60,7 +60,7 @@ def chunk_layout(config: Config) -> tuple[int, int]:
 def train_env(env: Env, key: jax.Array, bank_size: int) -> Env:
     """The env a chunk steps: itself over a suite; a fresh bank of generated walks otherwise."""
     if isinstance(env.source, WalkGenerator):
-        return env.replace(source=make_bank(env.source, key, bank_size)[0])
+        return env.over(make_bank(env.source, key, bank_size)[0])
     return env
 
 

@@ -11,12 +11,14 @@ import pytest
 
 import envs
 from envs import factored
+from envs.bank import TaskBank
 from envs.generator import from_generator
 from envs.state import GoalStatus
 from envs.testing import check_env_does_not_smoke
 from envs.wrappers import AutoReset, draw_actions
 from reconfig.arm.feasibility import with_arm_mask
 from reconfig.core import generate, moves
+from train.trainer import train_env
 
 
 @pytest.fixture(scope="module")
@@ -92,6 +94,28 @@ def test_a_carried_neighbourhood_and_goal_status_equal_the_looked_up_ones_after_
         actions = jnp.where(jnp.arange(6) < 4, draw_actions(draw, ts.observation.action_mask),
                             jax.random.randint(pick, (6,), 0, env.env.num_actions))
         state, ts = step(state, actions)
+
+
+def test_a_factored_bank_keeps_its_start_words_and_resets_step_as_without_them(entries):
+    """A factorised env's bank (a suite's, and each chunk's bank of walks) keeps every task's
+    ``StartWords``; a dense env's keeps none. Auto-resetting from the kept words gives the same
+    states, observations and rewards as deriving them at every reset."""
+    cached = envs.from_suite(entries, actions="factored", params=envs.EnvParams(max_steps=3))
+    assert cached.source.starts is not None and envs.from_suite(entries).source.starts is None
+    walks = from_generator(entries, 1, 3, actions="factored")
+    assert train_env(walks, jax.random.key(0), 4).source.starts is not None
+    derived = cached.replace(source=TaskBank(cached.source.tasks))
+    runs = []
+    for env in (AutoReset(cached), AutoReset(derived)):
+        reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+        state, ts = reset(jax.random.split(jax.random.key(8), 6))
+        run = [(state, ts)]
+        for key in jax.random.split(jax.random.key(9), 8):
+            state, ts = step(state, draw_actions(key, ts.observation.action_mask))
+            run.append((state, ts))
+        runs.append(run)
+    chex.assert_trees_all_equal(*runs)
+    assert sum(int(np.sum(ts.last())) for _, ts in runs[0]) >= 6  # every lane auto-reset (max_steps 3)
 
 
 def test_the_factored_observation_is_linear_in_n_and_composes_every_row(entries):

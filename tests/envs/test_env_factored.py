@@ -100,13 +100,15 @@ def _tree_structures():
     return out
 
 
-@pytest.mark.parametrize("dtype", ["int8", "int16", "int32"])
-def test_cut_vertices_equal_networkx(dtype):
+@pytest.mark.parametrize("dtype, module_dtype", [("int8", "int8"), ("int16", "int16"), ("int32", "int32"),
+                                                 ("int16", "int8")])
+def test_cut_vertices_equal_networkx(dtype, module_dtype):
     """R5 (Tarjan-Vishkin on an Euler tour) against networkx's articulation points on dense
     random structures, where breadth-first trees have many cross edges, and on trees (lines,
     staircases, combs), whose tours are long and whose every inner module is a cut vertex; in
-    each integer type that numbers the structure's tour slots (int8: up to 63 modules)."""
-    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p), dtype))
+    each integer type that numbers the structure's tour slots (int8: up to 63 modules), and
+    with int8 module numbers beside int16 tour slots (the GPU's default at 64 modules)."""
+    cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p), dtype, module_dtype))
     structures = [s for n in (2, 7, 24, 40, 64) for s in _grid_structures(n, 60 if n < 40 else 15)]
     for order, graph in structures + _tree_structures():
         if dtype not in factored.r5_dtypes(len(order)):
@@ -114,6 +116,20 @@ def test_cut_vertices_equal_networkx(dtype):
         expected = {order.index(c) for c in nx.articulation_points(graph)}
         got = np.flatnonzero(np.asarray(cut(jnp.asarray(order, jnp.int32))))
         assert set(got.tolist()) == expected, order
+
+
+def test_take_under_vmap_equals_take_for_every_batching():
+    """``factored._take``'s batching rule (one gather from the lanes laid end to end) gives
+    ``take``'s values with batched values, batched indices or both, nested vmaps included."""
+    values = jnp.arange(3 * 4 * 7, dtype=jnp.int16).reshape(3, 4, 7) * 5 - 40
+    index = (jnp.arange(3 * 4 * 2 * 5, dtype=jnp.int8).reshape(3, 4, 2, 5) * 3) % 7
+    expect = jnp.take_along_axis(values[:, :, None, :], index.astype(jnp.int32).reshape(3, 4, 1, 10), axis=-1)
+    expect = expect.reshape(3, 4, 2, 5)
+    np.testing.assert_array_equal(jax.jit(jax.vmap(jax.vmap(factored._take)))(values, index), expect)
+    np.testing.assert_array_equal(jax.vmap(factored._take, in_axes=(0, None))(values[:, 0], index[0, 0]),
+                                  jnp.stack([jnp.take(v, index[0, 0]) for v in values[:, 0]]))
+    np.testing.assert_array_equal(jax.vmap(factored._take, in_axes=(None, 0))(values[0, 0], index[:, 0]),
+                                  jnp.take(values[0, 0], index[:, 0]))
 
 
 def test_random_move_is_legal_at_40_modules():
