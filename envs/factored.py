@@ -232,23 +232,34 @@ def _module_dtype(n_modules: int, dtype):
     return min(narrow, dtype, key=lambda t: t.itemsize)
 
 
-def _fixed_point(f, x):
+def _fixed_point(f, x, index=None):
     """Iterate ``f`` from ``x`` until nothing changes (``f`` must be idempotent at its fixed
-    point); off the CPU ``_GPU_ROUNDS_PER_CHECK`` rounds between checks."""
+    point); off the CPU ``_GPU_ROUNDS_PER_CHECK`` rounds between checks. With ``index`` (an
+    array ``f`` gathers at), ``f(y, index)``: off the CPU the index rides in the loop's state
+    and is ``kept`` in every round, so that XLA does not hoist its lanes' int32 flat form
+    (``_take_lanes``) out of the loop and read that, four times the bytes of an int8 index,
+    every round (on XLA's CPU back end the hoisted form is the faster)."""
     per_check = 1 if jax.default_backend() == "cpu" else _GPU_ROUNDS_PER_CHECK
 
-    def rounds(y):
-        return f(y) if per_check == 1 else lax.fori_loop(0, per_check, lambda _, z: f(z), y)
+    def once(c):
+        y, i = c
+        if i is None:
+            return f(y), i
+        i = kept(i) if per_check > 1 else i  # kept and carried on: a value of the loop, never hoisted
+        return f(y, i), i
+
+    def rounds(c):
+        return once(c) if per_check == 1 else lax.fori_loop(0, per_check, lambda _, d: once(d), c)
 
     def changed(a, b):
         return jnp.any(jnp.stack([jnp.any(u != v) for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b))]))
 
     def body(carry):
-        y, _ = carry
-        z = rounds(y)
-        return z, changed(y, z)
+        (y, i), _ = carry
+        z, i = rounds((y, i))
+        return (z, i), changed(y, z)
 
-    return lax.while_loop(lambda c: c[1], body, (x, jnp.bool_(True)))[0]
+    return lax.while_loop(lambda c: c[1], body, ((x, index), jnp.bool_(True)))[0][0]
 
 
 def cut_vertices(neighbours: jax.Array, dtype=None, module_dtype=None) -> jax.Array:
@@ -280,8 +291,12 @@ def cut_vertices(neighbours: jax.Array, dtype=None, module_dtype=None) -> jax.Ar
     def gather(x):  # x[neighbour] per face, (N, 6)
         return _take(x, nb)
 
-    depth = _fixed_point(lambda d: jnp.minimum(d, jnp.min(jnp.where(has, gather(d) + 1, big), axis=1)),
-                         jnp.where(root, 0, big))
+    def least(x, at):  # min of x over the modules ``at`` (N, 6): each one's own where no edge counts
+        return jnp.min(_take(x, at), axis=1)
+
+    own = ids[:, None]
+    depth = _fixed_point(lambda d, at: jnp.minimum(d, least(d, at) + 1), jnp.where(root, 0, big),
+                         jnp.where(has, nb, own))
     up = has & (gather(depth) == depth[:, None] - 1)
     parent_dir = jnp.argmax(up, axis=1).astype(dtype)
     parent = jnp.where(root, jnp.asarray(-1, narrow), jnp.take_along_axis(nb, parent_dir[:, None], axis=1)[:, 0])
@@ -304,11 +319,11 @@ def cut_vertices(neighbours: jax.Array, dtype=None, module_dtype=None) -> jax.Ar
     joined = unrelated | (joined_up[:, None] & (jnp.arange(6) == parent_dir[:, None])) \
         | (child & ~root[:, None] & gather(joined_up))
 
-    def spread(label):
-        label = jnp.minimum(label, jnp.min(jnp.where(joined, gather(label), big), axis=1))
+    def spread(label, at):
+        label = jnp.minimum(label, least(label, at))
         return _take(label, label)
 
-    label = _fixed_point(spread, ids)
+    label = _fixed_point(spread, ids, jnp.where(joined, nb, own))
     child_label = gather(label)
     split_below = jnp.any(child & (child_label != label[:, None]), axis=1)
     root_split = (jnp.min(jnp.where(child, child_label, big), axis=1)

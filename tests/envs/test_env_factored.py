@@ -100,14 +100,19 @@ def _tree_structures():
     return out
 
 
-@pytest.mark.parametrize("dtype, module_dtype", [("int8", "int8"), ("int16", "int16"), ("int32", "int32"),
-                                                 ("int16", "int8")])
-def test_cut_vertices_equal_networkx(dtype, module_dtype):
+@pytest.mark.parametrize("dtype, module_dtype, backend", [("int8", "int8", None), ("int16", "int16", None),
+                                                          ("int32", "int32", None), ("int16", "int8", None),
+                                                          ("int16", None, "gpu")])
+def test_cut_vertices_equal_networkx(dtype, module_dtype, backend, monkeypatch):
     """R5 (Tarjan-Vishkin on an Euler tour) against networkx's articulation points on dense
     random structures, where breadth-first trees have many cross edges, and on trees (lines,
     staircases, combs), whose tours are long and whose every inner module is a cut vertex; in
-    each integer type that numbers the structure's tour slots (int8: up to 63 modules), and
-    with int8 module numbers beside int16 tour slots (the GPU's default at 64 modules)."""
+    each integer type that numbers the structure's tour slots (int8: up to 63 modules), with
+    int8 module numbers beside int16 tour slots (the GPU's default at 64 modules), and in the
+    forms a GPU compiles (``backend``: several rounds a convergence check, the fixed points'
+    index carried and kept, the default types and cell look-ups off the CPU)."""
+    if backend is not None:
+        monkeypatch.setattr(jax, "default_backend", lambda: backend)
     cut = jax.jit(lambda p: factored.cut_vertices(factored.module_neighbours(p), dtype, module_dtype))
     structures = [s for n in (2, 7, 24, 40, 64) for s in _grid_structures(n, 60 if n < 40 else 15)]
     for order, graph in structures + _tree_structures():
