@@ -24,6 +24,7 @@ class StartWords:
 
     @classmethod
     def of(cls, task: st.TaskArrays) -> StartWords:
+        """The words of ``task``'s start configuration (one task; ``vmap`` it for a bank)."""
         return cls(factored.Neighbourhood.of(task.positions), st.GoalStatus.of(task, task.positions, task.rotations))
 
 
