@@ -26,6 +26,9 @@ and the log-log plots of every layer's scaling.
     python experiments/bench_scaling_n.py --plot-json after=A.json before=B.json --plot PNG
     python experiments/bench_scaling_n.py --plot-planners out/bench/planners-*.json \\
         --plot docs/figures/scaling_planners.png
+    python experiments/bench_scaling_n.py --plot-train out/bench/train_scale_cpu.json \\
+        --plot docs/figures/scaling_train.png
+    python experiments/bench_scaling_n.py --plot-arm out/bench/scaling_arm.json --plot docs/figures/scaling_arm.png
 
 A step is: the mask(s) of the current state, a uniformly random legal move drawn from them, the
 move, and the goal distance (``envs.state.distance``), for each ``--batch`` envs at once (vmap) over
@@ -54,6 +57,7 @@ import jax.numpy as jnp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import scaling_plots  # noqa: E402
 import traces  # noqa: E402
 
 if traces.tracing(sys.argv[1:]):  # before the imports below start JAX's backend
@@ -222,12 +226,7 @@ def _one_per_n(rows) -> list[dict]:
 
 
 def plot_env(rows, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.ticker
-
+    plt = scaling_plots.pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
     forms = list(dict.fromkeys(r["form"] for r in rows))
     for form in forms:
@@ -246,23 +245,13 @@ def plot_env(rows, path) -> None:
     ax2.set(xlabel="modules N", ylabel="bytes per env", title="memory per env")
     ns = sorted({r["n"] for r in rows})
     for ax in (ax1, ax2):
-        ax.set_xticks(ns, [str(n) for n in ns])
-        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.legend(fontsize=6)
-        ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    print(f"wrote {path}")
+        scaling_plots.module_axes(ax, ns)
+    scaling_plots.save(fig, path)
 
 
 def plot_planners(bench_jsons, path) -> None:
     """Planning time per solved task and per move against N from bench_planners.py JSONs."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = scaling_plots.pyplot()
     files = [(Path(f).stem, json.loads(Path(f).read_text())["runs"]) for f in bench_jsons]
     shared = {p for p in {r["planner"] for _s, rs in files for r in rs}
               if sum(any(r["planner"] == p for r in rs) for _s, rs in files) > 1}
@@ -282,9 +271,7 @@ def plot_planners(bench_jsons, path) -> None:
     ax.set(xlabel="modules N", ylabel="seconds", title="planning time (this CPU)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.02, 0.5))
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    print(f"wrote {path}")
+    scaling_plots.save(fig, path)
 
 
 def _labelled_rows(parser, specs) -> list[dict]:
@@ -309,6 +296,10 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="out/bench/scaling_n.json")
     parser.add_argument("--plot", default=None, help="figure to write (PNG)")
     parser.add_argument("--plot-planners", nargs="+", default=None, help="plot bench_planners.py JSONs instead")
+    parser.add_argument("--plot-train", nargs="+", default=None,
+                        help="plot bench_train.py JSONs (--preset scale-cpu) instead: time and memory per update")
+    parser.add_argument("--plot-arm", nargs="+", default=None,
+                        help="plot bench_scaling_arm.py JSONs instead: arm time per move, validation speed")
     parser.add_argument("--plot-json", nargs="+", default=None, metavar="LABEL=PATH",
                         help="plot JSONs of this script instead of measuring, each row's form tagged 'FORM (LABEL)'")
     parser.add_argument("--baseline", default=None,
@@ -324,6 +315,11 @@ def main(argv=None) -> int:
     if args.plot_planners:
         plot_planners(args.plot_planners, args.plot or "docs/figures/scaling_planners.png")
         return 0
+    for jsons, plot, default in ((args.plot_train, scaling_plots.plot_training, "scaling_train.png"),
+                                 (args.plot_arm, scaling_plots.plot_arm, "scaling_arm.png")):
+        if jsons:
+            plot(jsons, args.plot or f"docs/figures/{default}")
+            return 0
     if args.plot_json:
         plot_env(_labelled_rows(parser, args.plot_json), args.plot or "docs/figures/scaling_env.png")
         return 0

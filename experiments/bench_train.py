@@ -15,7 +15,7 @@ and A2C/PPO gradients are accumulated over microbatches of at most ``--max-micro
     python experiments/bench_train.py                       # this CPU: two small rows
     python experiments/bench_train.py --preset gpu          # one GPU, N = 16, in priority order
     python experiments/bench_train.py --preset grid         # the whole algorithm x network x envs x seeds grid
-    python experiments/bench_train.py --preset scale-cpu    # N = 32, 64: pairwise vs factored head (issue 15)
+    python experiments/bench_train.py --preset scale-cpu    # N = 8 to 64: pairwise vs factored head (issue 15)
     python experiments/bench_train.py --preset scale-gpu    # the same at GPU size
 
 Every row also reports XLA's memory analysis of the compiled program (``temp_mb``: scratch
@@ -80,8 +80,7 @@ PRESETS = {
         ("ppo", "attention", 8, 1, f"N={n} {actions} {head}", [
             f"env.suite=\"experiments/suites/heldout-n{n}.json\"", "env.max_steps=64", f"env.actions=\"{actions}\"",
             "network.kind=\"attention\"", f"network.head=\"{head}\""], "")
-        for n, actions, head in ((32, "factored", "pairwise"), (32, "factored", "factored"),
-                                 (64, "factored", "pairwise"), (64, "factored", "factored"))],
+        for n in (8, 16, 32, 64) for actions, head in (("factored", "pairwise"), ("factored", "factored"))],
     "scale-gpu": [
         ("ppo", "attention", envs, 1, f"N={n} factored {head}", [
             f"env.suite=\"experiments/suites/heldout-n{n}.json\"", "env.max_steps=128", "env.actions=\"factored\"",
