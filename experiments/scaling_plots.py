@@ -64,12 +64,12 @@ def plot_training(paths, path) -> None:
         raise ValueError(f"{', '.join(map(str, paths))}: no training row ran")
     plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for head in sorted({training_head(r) for r in rows}):
+    for k, head in enumerate(sorted({training_head(r) for r in rows})):
         sel = [r for r in rows if training_head(r) == head]
-        ns = [r["n_modules"] for r in sel]
-        ax1.plot(ns, [r["run_s"] / r["updates"] for r in sel], "o-", label=f"{head} head")
-        ax2.plot(ns, [r["temp_mb"] for r in sel], "o-", label=f"{head}: XLA scratch")
-        ax2.plot(ns, [r["max_rss_mb"] for r in sel], "s--", label=f"{head}: peak RSS")
+        ns, color = [r["n_modules"] for r in sel], f"C{k}"
+        ax1.plot(ns, [r["run_s"] / r["updates"] for r in sel], "o-", color=color, label=f"{head} head")
+        ax2.plot(ns, [r["temp_mb"] for r in sel], "o-", color=color, label=f"{head}: XLA scratch")
+        ax2.plot(ns, [r["max_rss_mb"] for r in sel], "s--", color=color, label=f"{head}: peak RSS")
     envs = sorted({r["num_envs"] for r in rows})
     ax1.set(ylabel="seconds per update", title=f"PPO update, {'/'.join(map(str, envs))} envs (this CPU)")
     ax2.set(ylabel="MB", title="memory of the update")
