@@ -368,7 +368,14 @@ def _tour_ranks(nb, parent, parent_dir, tree_dir, root):
         count, succ = carry
         return count + _take(count, succ), _take(succ, succ)
 
-    count = lax.fori_loop(0, (2 * n).bit_length(), jump, (count, succ))[0]
+    rounds = (2 * n).bit_length()
+    if jax.default_backend() == "cpu":
+        count = lax.fori_loop(0, rounds, jump, (count, succ))[0]
+    else:  # unrolled, each round kept: a loop copies its slots every round (H100, N = 64: env 1.06x; CPU: slower)
+        carry = (count, succ)
+        for t in range(rounds):
+            carry = kept(jump(t, carry))
+        count = carry[0]
     pre = jnp.where(root, 0, n - count[:n])
     size = jnp.where(root, n, count[:n] - count[n:2 * n])
     return pre, size
